@@ -1,0 +1,1 @@
+"""Agent-side algorithms (estimation, backstepping, DMPC/ACO, QP) and the agent loop."""

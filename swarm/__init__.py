@@ -1,0 +1,1 @@
+"""Shared kernel: configuration, messages, transport, recording, metrics, runners."""

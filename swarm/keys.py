@@ -1,0 +1,105 @@
+"""Key expressions, all under ``swarm/<run-id>/`` (ARCHITECTURE.md, Key expressions).
+
+Keys are built here and nowhere else; :func:`message_type_for` maps a concrete key back to the
+message type that travels on it (the recorder and the validating subscribers use it).
+"""
+
+from __future__ import annotations
+
+import re
+
+from swarm.messages import (
+    Clock,
+    Command,
+    Event,
+    Message,
+    Plan,
+    Sensors,
+    Telemetry,
+    Truth,
+)
+
+ROOT = "swarm"
+_RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+def check_run_id(run_id: str) -> str:
+    """Return ``run_id`` if it is a valid key chunk (letters, digits, '-', '_'), else raise."""
+    if not _RUN_ID.match(run_id):
+        raise ValueError(f"invalid run id {run_id!r}: use 1-64 letters, digits, '-' or '_'")
+    return run_id
+
+
+def run_prefix(run_id: str) -> str:
+    return f"{ROOT}/{check_run_id(run_id)}"
+
+
+def all_keys(run_id: str) -> str:
+    """Key expression matching every message of a run: ``swarm/<run>/**``."""
+    return f"{run_prefix(run_id)}/**"
+
+
+def clock(run_id: str) -> str:
+    return f"{run_prefix(run_id)}/world/clock"
+
+
+def truth(run_id: str) -> str:
+    return f"{run_prefix(run_id)}/world/truth"
+
+
+def sensors(run_id: str, agent: int) -> str:
+    return f"{run_prefix(run_id)}/agent/{agent}/sensors"
+
+
+def command(run_id: str, agent: int) -> str:
+    return f"{run_prefix(run_id)}/agent/{agent}/cmd"
+
+
+def plan(run_id: str, agent: int) -> str:
+    return f"{run_prefix(run_id)}/agent/{agent}/plan"
+
+
+def telemetry(run_id: str, agent: int) -> str:
+    return f"{run_prefix(run_id)}/agent/{agent}/telemetry"
+
+
+def alive(run_id: str, agent: int) -> str:
+    return f"{run_prefix(run_id)}/agent/{agent}/alive"
+
+
+def commands(run_id: str) -> str:
+    """Key expression matching every agent's command."""
+    return f"{run_prefix(run_id)}/agent/*/cmd"
+
+
+def events(run_id: str) -> str:
+    return f"{run_prefix(run_id)}/events"
+
+
+_SUFFIX_TYPES: dict[str, type[Message]] = {
+    "world/clock": Clock,
+    "world/truth": Truth,
+    "sensors": Sensors,
+    "cmd": Command,
+    "plan": Plan,
+    "telemetry": Telemetry,
+    "events": Event,
+}
+_KEY = re.compile(r"^swarm/[A-Za-z0-9_-]{1,64}/(world/clock|world/truth|events|agent/(\d+)/(sensors|cmd|plan|telemetry))$")
+
+
+def message_type_for(key: str) -> type[Message] | None:
+    """The message type carried on a concrete key, or None for a key that is not ours."""
+    m = _KEY.match(key)
+    if m is None:
+        return None
+    suffix = m.group(3) or m.group(1)
+    return _SUFFIX_TYPES[suffix]
+
+
+def agent_of(key: str) -> int | None:
+    """The agent id in an ``agent/<i>/...`` key, else None."""
+    m = _KEY.match(key)
+    if m is None or m.group(2) is None:
+        return None
+    return int(m.group(2))

@@ -1,0 +1,193 @@
+"""Every message of the emulator, one typed struct each (ARCHITECTURE.md, Messages).
+
+The wire encoding is JSON. One definition gives the encoder, the validating decoder and the JSON
+Schema written into each MCAP channel. Every message carries ``publisher`` (who sent it),
+``step`` (the control period it belongs to) and ``seq`` (a per-publisher counter starting at 0,
+so that loss and duplication can be counted from a recording alone).
+
+Vectors are plain lists of floats with the unit and frame in the field name; all angles are rad.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal, TypeVar
+
+import msgspec
+
+Vec3 = tuple[float, float, float]
+
+
+class Message(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Fields common to every message."""
+
+    publisher: str
+    step: int
+    seq: int
+
+
+class Clock(Message, frozen=True, kw_only=True):
+    """``world/clock``: the world announces step k (and the end of the run)."""
+
+    t_s: float
+    state: Literal["starting", "running", "done", "failed"]
+
+
+class Truth(Message, frozen=True, kw_only=True):
+    """``world/truth``: the true state of every UAV at step k, for the recorder."""
+
+    t_s: float
+    states: list[tuple[float, float, float, float, float, float]]
+    """Per UAV [x m, y m, z m, v m/s, chi rad, gamma rad], inertial ENU, index i-1 for UAV i."""
+    inputs_mps2: list[Vec3]
+    """Input applied over the period that ended at step k (velocity frame), m/s^2."""
+    wind_mps: list[Vec3]
+    """Wind velocity at each UAV, inertial ENU, m/s."""
+    reference_pos_m: Vec3
+    reference_state: Vec3
+    """Reference [v m/s, chi rad, gamma rad]."""
+
+
+class Navigation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Own navigation of a UAV (MODEL.md section 4)."""
+
+    pos_m: Vec3
+    ground_velocity_mps: Vec3
+    airspeed_mps: float
+    chi_rad: float
+    gamma_rad: float
+
+
+class VisionMeasurement(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Observer i looking at neighbour ``target`` (1-based id), in the observer's velocity frame."""
+
+    target: int
+    range_m: float
+    azimuth_rad: float
+    elevation_rad: float
+    t_s: float
+    """Time at which the measurement was taken (its age is t_now - t_s)."""
+
+
+class ReferenceSample(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """The virtual navigator, given to the leader only (Assumption 1)."""
+
+    pos_m: Vec3
+    state: Vec3
+    """[v m/s, chi rad, gamma rad]."""
+    state_rate: Vec3
+    """d/dt [v, chi, gamma], [m/s^2, rad/s, rad/s]."""
+    input_mps2: Vec3
+    """u_ref, the navigator's own input in its velocity frame, m/s^2."""
+
+
+class Sensors(Message, frozen=True, kw_only=True):
+    """``agent/<i>/sensors``: everything agent i may know at step k."""
+
+    agent: int
+    t_s: float
+    nav: Navigation
+    vision: list[VisionMeasurement]
+    reference: ReferenceSample | None = None
+
+
+class Command(Message, frozen=True, kw_only=True):
+    """``agent/<i>/cmd``: the input agent i asks for over the period starting at step k."""
+
+    agent: int
+    u_mps2: Vec3
+
+
+class Plan(Message, frozen=True, kw_only=True):
+    """``agent/<i>/plan``: the predicted input sequence of agent i (communication mode)."""
+
+    agent: int
+    inputs_mps2: list[Vec3]
+
+
+class Telemetry(Message, frozen=True, kw_only=True):
+    """``agent/<i>/telemetry``: what agent i computed at step k."""
+
+    agent: int
+    controller: str
+    solve_ms: float
+    """Wall-clock time of estimation + control, ms (a measurement: not deterministic)."""
+    cost: float
+    """Predicted cost of the applied plan (eqs. 11-12); NaN-free, 0 for backstepping."""
+    gains: list[float]
+    """(k1, k2) per horizon step used (backstepping: the fixed pair)."""
+    error: tuple[float, float, float, float, float, float]
+    """e = x_ref - x = [e1 m; e2 (m/s, rad, rad)] against the mean neighbour reference."""
+    u_mps2: Vec3
+    neighbours_seen: int
+    """How many sensing neighbours had a usable estimate at this step."""
+
+
+class Event(Message, frozen=True, kw_only=True):
+    """``events``: anything noteworthy: faults, crashes, rejected inputs, warnings."""
+
+    t_s: float
+    kind: str
+    detail: str
+    source: str = ""
+    """What the event is about (a key, an agent id, ...)."""
+
+
+MESSAGE_TYPES: tuple[type[Message], ...] = (
+    Clock,
+    Truth,
+    Sensors,
+    Command,
+    Plan,
+    Telemetry,
+    Event,
+)
+
+M = TypeVar("M", bound=Message)
+
+_encoder = msgspec.json.Encoder()
+_decoders: dict[type[Message], msgspec.json.Decoder[Any]] = {
+    t: msgspec.json.Decoder(t) for t in MESSAGE_TYPES
+}
+
+
+class MessageError(ValueError):
+    """A payload that is not a valid message of the expected type."""
+
+
+def encode(message: Message) -> bytes:
+    """Encode a message as JSON bytes."""
+    return _encoder.encode(message)
+
+
+def decode(payload: bytes, message_type: type[M]) -> M:
+    """Decode and validate ``payload`` as ``message_type``.
+
+    Raises :class:`MessageError` for anything that is not a well-formed message of that type:
+    bad JSON, wrong schema, a negative step or seq, or a non-finite number anywhere.
+    """
+    try:
+        message: M = _decoders[message_type].decode(payload)
+    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+        raise MessageError(f"invalid {message_type.__name__}: {exc}") from None
+    if message.step < 0 or message.seq < 0:
+        raise MessageError(f"invalid {message_type.__name__}: negative step or seq")
+    if not _all_finite(msgspec.to_builtins(message)):
+        raise MessageError(f"invalid {message_type.__name__}: non-finite number")
+    return message
+
+
+def _all_finite(value: object) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, dict):
+        return all(_all_finite(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return all(_all_finite(v) for v in value)
+    return True
+
+
+def json_schema(message_type: type[Message]) -> bytes:
+    """The JSON Schema (draft 2020-12) of a message type, as written into MCAP channels."""
+    schema = msgspec.json.schema(message_type)
+    return _encoder.encode(schema)

@@ -1,0 +1,1 @@
+"""World-side models (plant, wind, sensors, reference) and the world loop."""
