@@ -44,3 +44,9 @@ def direction(chi_rad: ArrayLike, gamma_rad: ArrayLike) -> FloatArray:
     gamma = np.asarray(gamma_rad, dtype=np.float64)
     cg = np.cos(gamma)
     return np.stack([cg * np.cos(chi), cg * np.sin(chi), np.sin(gamma) + 0.0 * chi], axis=-1)
+
+
+def circular_mean(angles_rad: ArrayLike, axis: int = 0) -> FloatArray:
+    """Mean direction of angles along ``axis``, rad (atan2 of the mean sine and cosine)."""
+    a = np.asarray(angles_rad, dtype=np.float64)
+    return np.arctan2(np.sin(a).mean(axis=axis), np.cos(a).mean(axis=axis))

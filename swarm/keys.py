@@ -20,12 +20,12 @@ from swarm.messages import (
 )
 
 ROOT = "swarm"
-_RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+_RUN_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
 
 
 def check_run_id(run_id: str) -> str:
     """Return ``run_id`` if it is a valid key chunk (letters, digits, '-', '_'), else raise."""
-    if not _RUN_ID.match(run_id):
+    if not _RUN_ID.fullmatch(run_id):
         raise ValueError(f"invalid run id {run_id!r}: use 1-64 letters, digits, '-' or '_'")
     return run_id
 
@@ -85,12 +85,15 @@ _SUFFIX_TYPES: dict[str, type[Message]] = {
     "telemetry": Telemetry,
     "events": Event,
 }
-_KEY = re.compile(r"^swarm/[A-Za-z0-9_-]{1,64}/(world/clock|world/truth|events|agent/(\d+)/(sensors|cmd|plan|telemetry))$")
+_KEY = re.compile(
+    r"swarm/[A-Za-z0-9_-]{1,64}/"
+    r"(world/clock|world/truth|events|agent/([0-9]+)/(sensors|cmd|plan|telemetry))"
+)
 
 
 def message_type_for(key: str) -> type[Message] | None:
     """The message type carried on a concrete key, or None for a key that is not ours."""
-    m = _KEY.match(key)
+    m = _KEY.fullmatch(key)
     if m is None:
         return None
     suffix = m.group(3) or m.group(1)
@@ -99,7 +102,7 @@ def message_type_for(key: str) -> type[Message] | None:
 
 def agent_of(key: str) -> int | None:
     """The agent id in an ``agent/<i>/...`` key, else None."""
-    m = _KEY.match(key)
+    m = _KEY.fullmatch(key)
     if m is None or m.group(2) is None:
         return None
     return int(m.group(2))

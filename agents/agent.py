@@ -1,0 +1,149 @@
+"""One agent's pipeline, free of transport: sensors -> estimate -> problem -> solve -> command.
+
+:class:`AgentLogic` turns a :class:`~swarm.messages.Sensors` bundle into an input and the
+telemetry that explains it. The process loop (agents/node.py) feeds it messages from a Bus.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.controllers import ControlResult, input_limits, make_controller
+from agents.estimation import NeighbourEstimator
+from agents.prediction import TrackingProblem
+from swarm.config import Scenario, sensing_targets
+from swarm.frames import FloatArray, circular_mean, direction, wrap_angle
+from swarm.messages import Sensors
+from world.sensors import reconstruct_position
+
+
+def agent_rng(seed: int, agent: int) -> np.random.Generator:
+    """The generator of agent ``agent`` (1-based), derived from the run seed."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, agent)))
+
+
+@dataclass(frozen=True)
+class AgentOutput:
+    u_mps2: FloatArray  # (3,) the input to apply over the coming period
+    result: ControlResult | None  # None when the agent had no reference and held its input
+    error: FloatArray  # (6,) e = x_ref - x against the mean reference (zeros if none)
+    neighbours_seen: int
+    solve_ms: float
+
+
+def _rotation_z(angle_rad: float) -> FloatArray:
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class AgentLogic:
+    """Estimator, controller and the little state between steps of UAV ``agent`` (1-based)."""
+
+    def __init__(self, scenario: Scenario, agent: int) -> None:
+        self.agent = agent
+        self._index = agent - 1
+        self._scenario = scenario
+        self._targets = [t + 1 for t in sensing_targets(scenario)[self._index]]
+        self._offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
+        self._limits = input_limits(scenario.vehicle)
+        est = scenario.estimator
+        self._estimator = NeighbourEstimator(
+            method=est.method,
+            accel_std_mps2=est.kalman_accel_std_mps2,
+            position_std_m=est.kalman_position_std_m,
+        )
+        self.controller = make_controller(scenario.controller, rng=agent_rng(scenario.seed, agent))
+        self._u_prev = np.zeros(3)
+        self._wind_prev: tuple[float, FloatArray] | None = None
+
+    @property
+    def is_leader(self) -> bool:
+        return self.agent == 1
+
+    def _formation_offset(self, target: int, neighbour_chi: float) -> FloatArray:
+        """d_i - d_j, inertial, or rotated with the neighbour's heading ('heading' frame)."""
+        d = self._offsets[self._index] - self._offsets[target - 1]
+        if self._scenario.formation.frame == "heading":
+            turn = neighbour_chi - self._scenario.reference.heading_rad
+            return _rotation_z(float(turn)) @ d
+        return d
+
+    def step(self, sensors: Sensors) -> AgentOutput:
+        """Process one sensor bundle (paper Steps 2-3) and return the input to apply."""
+        started = time.perf_counter()
+        nav = sensors.nav
+        own_pos = np.asarray(nav.pos_m, dtype=np.float64)
+        own_state = np.array([nav.airspeed_mps, nav.chi_rad, nav.gamma_rad])
+        ground_velocity = np.asarray(nav.ground_velocity_mps, dtype=np.float64)
+        own_wind = ground_velocity - nav.airspeed_mps * direction(nav.chi_rad, nav.gamma_rad)
+        wind_rate = np.zeros(3)
+        if self._wind_prev is not None and sensors.t_s > self._wind_prev[0]:
+            wind_rate = (own_wind - self._wind_prev[1]) / (sensors.t_s - self._wind_prev[0])
+        self._wind_prev = (sensors.t_s, own_wind)
+
+        for m in sensors.vision:
+            if m.target in self._targets:
+                pos = reconstruct_position(
+                    own_pos, nav.chi_rad, nav.gamma_rad, m.range_m, m.azimuth_rad, m.elevation_rad
+                )
+                self._estimator.update(m.target, np.asarray(pos), m.t_s, own_wind)
+
+        refs_pos, refs_state, refs_rate, refs_wind, refs_input = [], [], [], [], []
+        if self.is_leader and sensors.reference is not None:
+            ref = sensors.reference
+            refs_pos.append(np.asarray(ref.pos_m))
+            refs_state.append(np.asarray(ref.state))
+            refs_rate.append(np.asarray(ref.state_rate))
+            refs_wind.append(np.zeros(3))  # the virtual navigator is not moved by the wind
+            refs_input.append(np.asarray(ref.input_mps2))
+            wind_difference_rate = -wind_rate
+        else:
+            wind_difference_rate = np.zeros(3)  # uniform wind moves neighbour and self alike
+            for target in self._targets:
+                est = self._estimator.estimate(
+                    target, sensors.t_s, fallback_velocity_mps=ground_velocity, own_wind_mps=own_wind
+                )
+                if est is None:
+                    continue
+                refs_pos.append(est.pos_m + self._formation_offset(target, float(est.state[1])))
+                refs_state.append(est.state)
+                refs_rate.append(est.state_rate)
+                refs_wind.append(own_wind)
+                refs_input.append(est.input_mps2)
+
+        if not refs_pos:
+            # No reference at all: hold the last input (documented fallback).
+            solve_ms = (time.perf_counter() - started) * 1e3
+            return AgentOutput(self._u_prev.copy(), None, np.zeros(6), 0, solve_ms)
+
+        problem = TrackingProblem(
+            own_pos_m=own_pos,
+            own_state=own_state,
+            u_prev_mps2=self._u_prev.copy(),
+            ref_pos_m=np.array(refs_pos),
+            ref_state=np.array(refs_state),
+            ref_state_rate=np.array(refs_rate),
+            ref_wind_mps=np.array(refs_wind),
+            ref_input_mps2=np.array(refs_input),
+            own_wind_mps=own_wind,
+            wind_difference_rate_mps2=wind_difference_rate,
+            ts_s=self._scenario.time.ts_s,
+            limits=self._limits,
+        )
+        result = self.controller.solve(problem)
+        self._u_prev = result.u_mps2.copy()
+        error = self._mean_error(problem)
+        solve_ms = (time.perf_counter() - started) * 1e3
+        return AgentOutput(result.u_mps2, result, error, len(refs_pos), solve_ms)
+
+    @staticmethod
+    def _mean_error(problem: TrackingProblem) -> FloatArray:
+        e_pos = problem.ref_pos_m.mean(axis=0) - problem.own_pos_m
+        ref_s = problem.ref_state
+        mean_s = np.concatenate([[ref_s[:, 0].mean()], circular_mean(ref_s[:, 1:], axis=0)])
+        e_s = mean_s - problem.own_state
+        e_s[1] = float(wrap_angle(e_s[1]))
+        return np.concatenate([e_pos, e_s])

@@ -1,0 +1,173 @@
+"""The three controllers behind one small interface.
+
+- ``backstepping``: Algorithm I, the law of eq. 31 with fixed gains (paper section IV: "only
+  equation (31) is used as an input").
+- ``dmpc``: Algorithm II, eq. 12 minimised by ACO_R over the backstepping gains along the horizon
+  (paper section III.C: "the continuous optimization of the coefficients in the Backstepping
+  Control by the MPC"); receding horizon, the first input is applied.
+- ``qp``: the same cost on the linearised condensed model, solved exactly (agents/qp.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from agents.aco import AcoSettings, minimise
+from agents.prediction import (
+    CostWeights,
+    InputLimits,
+    TrackingProblem,
+    predict,
+    rollout,
+)
+from swarm.config import ControllerConfig, DmpcConfig, VehicleConfig
+from swarm.frames import FloatArray
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    u_mps2: FloatArray  # (3,) input to apply now
+    cost: float  # predicted eq. 12 cost of the plan
+    gains: FloatArray  # (N, 2) (k1, k2) per horizon step; the fixed pair for backstepping
+    plan_mps2: FloatArray  # (N, 3) predicted inputs, plan[0] == u
+
+
+class Controller(Protocol):
+    name: str
+
+    def solve(self, problem: TrackingProblem) -> ControlResult: ...
+
+
+def input_limits(vehicle: VehicleConfig) -> InputLimits:
+    return InputLimits(
+        a_max_mps2=np.asarray(vehicle.a_max_mps2, dtype=np.float64),
+        da_max_mps2=np.asarray(vehicle.da_max_mps2, dtype=np.float64),
+        v_min_mps=vehicle.v_min_mps,
+        v_max_mps=vehicle.v_max_mps,
+        gamma_max_rad=vehicle.gamma_max_rad,
+    )
+
+
+def cost_weights(dmpc: DmpcConfig) -> CostWeights:
+    return CostWeights(
+        p_diag=np.asarray(dmpc.p_diag, dtype=np.float64),
+        g_diag=np.asarray(dmpc.g_diag, dtype=np.float64),
+        q_diag=np.asarray(dmpc.q_diag, dtype=np.float64),
+        r_diag=np.asarray(dmpc.r_diag, dtype=np.float64),
+    )
+
+
+class BacksteppingController:
+    """Algorithm I: fixed (k1, k2); the cost is evaluated along the same prediction for reporting."""
+
+    name = "backstepping"
+
+    def __init__(self, *, k1: float, k2: float, horizon: int, weights: CostWeights) -> None:
+        self._k = np.array([k1, k2])
+        self._horizon = horizon
+        self._weights = weights
+
+    def solve(self, problem: TrackingProblem) -> ControlResult:
+        refs = predict(problem, self._horizon)
+        k1 = np.full((1, self._horizon), self._k[0])
+        k2 = np.full((1, self._horizon), self._k[1])
+        result = rollout(problem, refs, self._weights, k1, k2)
+        plan = result.inputs_mps2[0]
+        return ControlResult(
+            u_mps2=plan[0].copy(),
+            cost=float(result.cost[0]),
+            gains=np.tile(self._k, (self._horizon, 1)),
+            plan_mps2=plan,
+        )
+
+
+class DmpcController:
+    """Algorithm II: ACO_R over the backstepping gains along the horizon (warm-started)."""
+
+    name = "dmpc"
+
+    def __init__(
+        self,
+        *,
+        config: DmpcConfig,
+        fixed_gains: tuple[float, float],
+        weights: CostWeights,
+        rng: np.random.Generator,
+    ) -> None:
+        self._config = config
+        self._weights = weights
+        self._rng = rng
+        self._pairs = config.horizon if config.gains_per_step else 1
+        self._fixed = np.tile(np.asarray(fixed_gains, dtype=np.float64), self._pairs)
+        self._previous = self._fixed.copy()
+        self._lower = np.full(2 * self._pairs, config.gain_min)
+        self._upper = np.full(2 * self._pairs, config.gain_max)
+        self._settings = AcoSettings(
+            ants=config.ants,
+            archive=config.archive,
+            iterations=config.iterations,
+            q=config.q,
+            xi=config.xi,
+        )
+
+    def _gain_sequences(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(m, 2 pairs) decision vectors -> k1, k2 sequences of shape (m, N)."""
+        horizon = self._config.horizon
+        k1 = x[:, 0::2]
+        k2 = x[:, 1::2]
+        if self._pairs == 1:
+            return np.repeat(k1, horizon, axis=1), np.repeat(k2, horizon, axis=1)
+        return k1, k2
+
+    def solve(self, problem: TrackingProblem) -> ControlResult:
+        refs = predict(problem, self._config.horizon)
+        best: dict[str, FloatArray] = {}
+        best_cost = [np.inf]
+
+        def batch_cost(x: FloatArray) -> FloatArray:
+            k1, k2 = self._gain_sequences(x)
+            result = rollout(problem, refs, self._weights, k1, k2)
+            i = int(np.argmin(result.cost))
+            if result.cost[i] < best_cost[0]:
+                best_cost[0] = float(result.cost[i])
+                best["plan"] = result.inputs_mps2[i]
+            return result.cost
+
+        seeds = np.stack([self._previous, self._fixed])
+        found = minimise(
+            batch_cost,
+            lower=self._lower,
+            upper=self._upper,
+            seeds=seeds,
+            settings=self._settings,
+            rng=self._rng,
+        )
+        self._previous = found.best
+        k1, k2 = self._gain_sequences(found.best[None, :])
+        plan = best["plan"]
+        return ControlResult(
+            u_mps2=plan[0].copy(),
+            cost=found.best_cost,
+            gains=np.stack([k1[0], k2[0]], axis=-1),
+            plan_mps2=plan,
+        )
+
+
+def make_controller(
+    config: ControllerConfig, *, rng: np.random.Generator
+) -> Controller:
+    """The controller named by ``config.kind``, configured from the scenario."""
+    weights = cost_weights(config.dmpc)
+    gains = (config.backstepping.k1, config.backstepping.k2)
+    if config.kind == "backstepping":
+        return BacksteppingController(
+            k1=gains[0], k2=gains[1], horizon=config.dmpc.horizon, weights=weights
+        )
+    if config.kind == "dmpc":
+        return DmpcController(config=config.dmpc, fixed_gains=gains, weights=weights, rng=rng)
+    from agents.qp import QpController
+
+    return QpController(horizon=config.dmpc.horizon, weights=weights)

@@ -1,0 +1,150 @@
+"""Run metrics (the ``metrics`` object of the run summary), from truth and telemetry alone.
+
+Formation error of follower i: |p_i - p_1 - d_i| (offsets relative to UAV 1, as in the paper's
+tables); the leader's: |p_1 - p_ref|. :class:`RunCollector` gathers the arrays from the messages
+on a bus, so the in-process runner, the distributed runtime and offline analysis compute the same
+numbers the same way.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from swarm import keys
+from swarm.bus import Bus, Subscription
+from swarm.frames import FloatArray
+from swarm.messages import MessageError, Telemetry, Truth, decode
+
+SETTLING_THRESHOLD_M = 0.5
+
+
+def formation_errors(
+    positions_m: FloatArray, reference_m: FloatArray, offsets_m: FloatArray
+) -> FloatArray:
+    """Errors (K+1, N), m: column 0 the leader's tracking error, then each follower's.
+
+    positions_m (K+1, N, 3), reference_m (K+1, 3), offsets_m (N, 3).
+    """
+    leader = positions_m[:, :1, :]
+    err = np.linalg.norm(positions_m - leader - offsets_m[None, :, :], axis=-1)
+    err[:, 0] = np.linalg.norm(positions_m[:, 0, :] - reference_m, axis=-1)
+    return err
+
+
+def settling_time(errors: FloatArray, ts_s: float, threshold_m: float = SETTLING_THRESHOLD_M) -> float | None:
+    """First time after which every error stays below ``threshold_m``; None if never."""
+    above = np.flatnonzero((errors >= threshold_m).any(axis=1))
+    if above.size == 0:
+        return 0.0
+    last = int(above[-1])
+    if last == errors.shape[0] - 1:
+        return None
+    return (last + 1) * ts_s
+
+
+def min_separation(positions_m: FloatArray) -> float:
+    """Smallest distance between any two UAVs over the run, m (inf for one UAV)."""
+    if positions_m.shape[1] < 2:
+        return float("inf")
+    best = np.inf
+    for frame in positions_m:
+        d, _ = cKDTree(frame).query(frame, k=2)
+        best = min(best, float(d[:, 1].min()))
+    return best
+
+
+def percentiles_ms(samples: list[float]) -> dict[str, float]:
+    if not samples:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    a = np.asarray(samples)
+    return {
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
+
+
+def compute_metrics(
+    *,
+    positions_m: FloatArray,
+    reference_m: FloatArray,
+    inputs_mps2: FloatArray,
+    offsets_m: FloatArray,
+    ts_s: float,
+    solve_ms: list[float],
+) -> dict[str, object]:
+    """The summary metrics. inputs_mps2 (K, N, 3) are the inputs applied over each period."""
+    err = formation_errors(positions_m, reference_m, offsets_m)
+    followers = err[:, 1:]
+    du = np.diff(inputs_mps2, axis=0)
+    return {
+        "formation_rms_m": float(np.sqrt(np.mean(followers**2))) if followers.size else 0.0,
+        "formation_final_m": float(followers[-1].max()) if followers.size else 0.0,
+        "leader_tracking_rms_m": float(np.sqrt(np.mean(err[:, 0] ** 2))),
+        "settling_time_s": settling_time(err, ts_s),
+        "iae_m_s": float(np.trapezoid(err.sum(axis=1), dx=ts_s)),
+        "control_tv": float(np.abs(du).sum()),
+        "control_effort": float((inputs_mps2**2).sum() * ts_s),
+        "min_separation_m": min_separation(positions_m),
+        "solve_ms": percentiles_ms(solve_ms),
+    }
+
+
+@dataclass
+class RunCollector:
+    """Collects truth and telemetry of one run from a bus (thread-safe)."""
+
+    n_agents: int
+    truth: dict[int, Truth] = field(default_factory=dict)
+    solve_ms: list[float] = field(default_factory=list)
+    telemetry_count: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _subs: list[Subscription] = field(default_factory=list)
+
+    def attach(self, bus: Bus, run_id: str) -> None:
+        self._subs.append(bus.subscribe(keys.truth(run_id), self._on_truth))
+        self._subs.append(bus.subscribe(f"{keys.run_prefix(run_id)}/agent/*/telemetry", self._on_telemetry))
+
+    def _on_truth(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, Truth)
+        except MessageError:
+            return
+        with self._lock:
+            self.truth[msg.step] = msg
+
+    def _on_telemetry(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, Telemetry)
+        except MessageError:
+            return
+        with self._lock:
+            self.solve_ms.append(msg.solve_ms)
+            self.telemetry_count += 1
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.close()
+        self._subs.clear()
+
+    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(positions (K+1, N, 3), reference (K+1, 3), applied inputs (K, N, 3)) in step order."""
+        with self._lock:
+            steps = sorted(self.truth)
+            frames = [self.truth[k] for k in steps]
+        states = np.array([f.states for f in frames], dtype=np.float64)
+        reference = np.array([f.reference_pos_m for f in frames], dtype=np.float64)
+        inputs = np.array([f.inputs_mps2 for f in frames[1:]], dtype=np.float64)
+        if inputs.size == 0:
+            inputs = np.zeros((0, self.n_agents, 3))
+        return states[:, :, :3], reference, inputs
+
+    def states(self) -> FloatArray:
+        """All true states (K+1, N, 6) in step order."""
+        with self._lock:
+            frames = [self.truth[k] for k in sorted(self.truth)]
+        return np.array([f.states for f in frames], dtype=np.float64)

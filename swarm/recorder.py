@@ -1,0 +1,384 @@
+"""The recorder: every message of a run into one MCAP file (ARCHITECTURE.md, recorder).
+
+Layout of a recording (profile ``swarm``):
+
+- one channel per concrete key (topic = the key, created on the key's first message),
+  ``message_encoding`` ``json``, channel metadata ``{"message_type": "<type name>"}``;
+- one schema per message type, named ``swarm.<TypeName>`` (e.g. ``swarm.Sensors``), encoding
+  ``jsonschema``, data = :func:`swarm.messages.json_schema`;
+- an attachment ``config.json`` (``application/json``): the resolved configuration of the run;
+- a metadata record ``run`` (``run_id`` and the caller's metadata), written at start, and a
+  metadata record ``run_end`` (``status``, ``recorded``, ``rejected``, ...) written at close.
+
+Each message's ``log_time`` is the injected clock read at receipt (under the write lock, so log
+times follow file order for a monotonic clock); ``publish_time`` is the same value, because the
+Bus seam carries no sender timestamp. ``sequence`` is the message's ``seq`` modulo 2**32 (the
+MCAP field is a uint32; the full value stays in the payload).
+
+A payload that is not a valid message for its key is never written on a data channel: it is
+counted in ``rejected``, logged, and an :class:`~swarm.messages.Event` of kind
+``rejected_message`` (publisher ``recorder``) is written on the run's events channel instead.
+So the file's message count is ``recorded + rejected``.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import logging
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, Final
+
+from mcap.exceptions import UnsupportedCompressionError
+from mcap.records import Attachment, Channel, Metadata, Schema
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from swarm import keys
+from swarm.bus import Bus, Subscription
+from swarm.messages import (
+    MESSAGE_TYPES,
+    Clock,
+    Event,
+    Message,
+    MessageError,
+    decode,
+    encode,
+    json_schema,
+)
+
+__all__ = [
+    "CONFIG_ATTACHMENT",
+    "PROFILE",
+    "RUN_END_METADATA",
+    "RUN_METADATA",
+    "Recorder",
+    "Recording",
+    "read_recording",
+    "schema_name",
+]
+
+_log = logging.getLogger(__name__)
+
+PROFILE: Final = "swarm"
+SCHEMA_PREFIX: Final = "swarm."
+CONFIG_ATTACHMENT: Final = "config.json"
+RUN_METADATA: Final = "run"
+RUN_END_METADATA: Final = "run_end"
+RECORDER_PUBLISHER: Final = "recorder"
+REJECTED_KIND: Final = "rejected_message"
+
+_UINT32 = 1 << 32
+_LOG_FIRST = 10
+"""Rejections logged one by one; after that, one log line per 100."""
+
+try:
+    _VERSION = version("uav-swarm-sil")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    _VERSION = "0+unknown"
+LIBRARY: Final = f"uav-swarm-sil/{_VERSION} recorder ({LIBRARY_IDENTIFIER})"
+
+_TYPES_BY_NAME: dict[str, type[Message]] = {t.__name__: t for t in MESSAGE_TYPES}
+
+
+def schema_name(message_type: type[Message]) -> str:
+    """The MCAP schema name of a message type: ``swarm.<TypeName>``."""
+    return SCHEMA_PREFIX + message_type.__name__
+
+
+@functools.cache
+def _compression() -> CompressionType:
+    # mcap 1.6 depends on both zstandard and lz4, so zstd is the normal case; the fallbacks only
+    # matter for an installation that dropped them.
+    for candidate in (CompressionType.ZSTD, CompressionType.LZ4):
+        try:
+            Writer(io.BytesIO(), compression=candidate)
+        except UnsupportedCompressionError:
+            continue
+        return candidate
+    return CompressionType.NONE
+
+
+class Recorder:
+    """Writes every message it is given into one MCAP stream.
+
+    ``output`` is a binary stream that supports ``tell()`` (a file opened ``"wb"``, a BytesIO);
+    the recorder never closes it. ``log_time_ns`` is the clock stamped on every record
+    (e.g. ``time.time_ns``; tests pass a counter). Thread-safe: callbacks may arrive from any
+    thread. Use as a context manager, or call :meth:`close` (idempotent) when done.
+    """
+
+    def __init__(
+        self,
+        output: IO[bytes],
+        *,
+        run_id: str,
+        config_json: bytes,
+        metadata: Mapping[str, str],
+        log_time_ns: Callable[[], int],
+        chunk_size: int = 1 << 20,
+    ) -> None:
+        self.run_id = keys.check_run_id(run_id)
+        self._prefix = keys.run_prefix(run_id) + "/"
+        self._events_key = keys.events(run_id)
+        self._log_time_ns = log_time_ns
+        self._lock = threading.RLock()
+        self._closed = False
+        self._subscriptions: list[Subscription] = []
+        self._schemas: dict[type[Message], int] = {}
+        self._channels: dict[str, int] = {}
+        self._event_seq = 0
+        self._last_step = 0
+        self._last_t_s = 0.0
+
+        self.recorded = 0
+        """Valid messages received and written on their channels."""
+        self.rejected = 0
+        """Payloads that were not valid messages for their key (each noted by an Event)."""
+        self.ignored_after_close = 0
+        """Payloads received after close (not written)."""
+        self.counts: dict[str, int] = {}
+        """Valid messages recorded, per key."""
+
+        # mcap wraps a raw (unbuffered) stream in a BufferedWriter that it never flushes (the
+        # file stays empty until that wrapper is collected, which also closes the caller's
+        # file); wrap it ourselves so that close() can flush and detach it.
+        self._own_buffer: io.BufferedWriter | None = None
+        stream: IO[bytes] = output
+        if isinstance(output, io.RawIOBase):
+            self._own_buffer = io.BufferedWriter(output)
+            stream = self._own_buffer
+        self._output = stream
+        self._writer = Writer(stream, chunk_size=chunk_size, compression=_compression())
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        now = log_time_ns()
+        self._writer.add_attachment(
+            create_time=now,
+            log_time=now,
+            name=CONFIG_ATTACHMENT,
+            media_type="application/json",
+            data=bytes(config_json),
+        )
+        run_metadata = {str(k): str(v) for k, v in metadata.items()}
+        run_metadata["run_id"] = run_id  # the recorder's own run id wins over the caller's
+        self._writer.add_metadata(RUN_METADATA, run_metadata)
+
+    # -- subscription ------------------------------------------------------------------------
+
+    def attach(self, bus: Bus) -> None:
+        """Subscribe to every key of the run (``swarm/<run>/**``) on ``bus``."""
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("attach on a closed recorder")
+            self._subscriptions.append(bus.subscribe(keys.all_keys(self.run_id), self.on_message))
+
+    # -- recording ---------------------------------------------------------------------------
+
+    def on_message(self, key: str, payload: bytes) -> None:
+        """Validate one publication and write it (or an Event saying why it was rejected)."""
+        with self._lock:
+            if self._closed:
+                self.ignored_after_close += 1
+                if self.ignored_after_close == 1:
+                    _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
+                return
+            log_time = self._log_time_ns()
+            message_type = keys.message_type_for(key) if key.startswith(self._prefix) else None
+            if message_type is None:
+                self._reject(key, "not a message key of this run", len(payload), log_time)
+                return
+            try:
+                message = decode(payload, message_type)
+            except MessageError as exc:
+                self._reject(key, str(exc), len(payload), log_time)
+                return
+            self._write(key, message_type, message.seq, bytes(payload), log_time)
+            self.recorded += 1
+            self.counts[key] = self.counts.get(key, 0) + 1
+            if isinstance(message, Clock):
+                self._last_step, self._last_t_s = message.step, message.t_s
+
+    def _reject(self, key: str, reason: str, size: int, log_time: int) -> None:
+        self.rejected += 1
+        if self.rejected <= _LOG_FIRST or self.rejected % 100 == 0:
+            _log.warning(
+                "recorder rejected a payload on %r (%d rejected so far): %s",
+                key,
+                self.rejected,
+                reason,
+            )
+        event = Event(
+            publisher=RECORDER_PUBLISHER,
+            step=self._last_step,
+            seq=self._event_seq,
+            t_s=self._last_t_s,
+            kind=REJECTED_KIND,
+            detail=f"rejected {size}-byte payload on {key!r}: {reason}",
+            source=key,
+        )
+        self._event_seq += 1
+        self._write(self._events_key, Event, event.seq, encode(event), log_time)
+
+    def _write(
+        self, key: str, message_type: type[Message], seq: int, data: bytes, log_time: int
+    ) -> None:
+        channel_id = self._channels.get(key)
+        if channel_id is None:
+            channel_id = self._writer.register_channel(
+                topic=key,
+                message_encoding=MessageEncoding.JSON,
+                schema_id=self._schema_id(message_type),
+                metadata={"message_type": message_type.__name__},
+            )
+            self._channels[key] = channel_id
+        self._writer.add_message(
+            channel_id=channel_id,
+            log_time=log_time,
+            data=data,
+            publish_time=log_time,
+            sequence=seq % _UINT32,
+        )
+
+    def _schema_id(self, message_type: type[Message]) -> int:
+        schema_id = self._schemas.get(message_type)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(
+                name=schema_name(message_type),
+                encoding=SchemaEncoding.JSONSchema,
+                data=json_schema(message_type),
+            )
+            self._schemas[message_type] = schema_id
+        return schema_id
+
+    # -- closing -----------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self, *, status: str = "ok", error: str | None = None) -> None:
+        """Unsubscribe, write the ``run_end`` metadata and finish the file. Idempotent.
+
+        The output stream is flushed, not closed.
+        """
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            subscriptions, self._subscriptions = self._subscriptions, []
+        # Outside the lock: a bus may hold its own lock while delivering to on_message.
+        for sub in subscriptions:
+            try:
+                sub.close()
+            except Exception:
+                _log.exception("recorder: closing a subscription failed")
+        with self._lock:
+            end = {
+                "status": status,
+                "recorded": str(self.recorded),
+                "rejected": str(self.rejected),
+                "channels": str(len(self._channels)),
+            }
+            if error is not None:
+                end["error"] = error
+            try:
+                self._writer.add_metadata(RUN_END_METADATA, end)
+            finally:
+                self._writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
+                if self._own_buffer is not None:
+                    self._own_buffer.flush()
+                    self._own_buffer.detach()
+                else:
+                    self._output.flush()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc is None:
+            self.close(status="ok")
+        else:
+            self.close(status="failed", error=f"{type(exc).__name__}: {exc}")
+
+
+# -- reading ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A whole recording in memory (for tests and small analyses)."""
+
+    config_json: bytes | None
+    """The ``config.json`` attachment, or None if absent."""
+    metadata: dict[str, dict[str, str]]
+    """Metadata records by name (``run``, ``run_end``)."""
+    messages: list[tuple[str, int, Message]]
+    """(key, log_time ns, decoded message), in file order."""
+    channels: dict[str, str]
+    """Key -> schema name."""
+
+
+def read_recording(source: IO[bytes] | str | Path) -> Recording:
+    """Read a finished recording in one linear pass.
+
+    Raises :class:`~swarm.messages.MessageError` if a message does not decode against its
+    channel's schema, ValueError for a schema that is not one of ours, and the mcap library's
+    errors for a malformed file.
+    """
+    if isinstance(source, str | Path):
+        with open(source, "rb") as f:
+            return _read(f)
+    return _read(source)
+
+
+def _read(stream: IO[bytes]) -> Recording:
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    config_json: bytes | None = None
+    metadata: dict[str, dict[str, str]] = {}
+    messages: list[tuple[str, int, Message]] = []
+    record: Any
+    for record in StreamReader(stream).records:
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, McapMessage):
+            channel = channels[record.channel_id]
+            schema = schemas.get(channel.schema_id)
+            if schema is None:
+                raise ValueError(f"channel {channel.topic!r} has no schema")
+            message_type = _type_of_schema(schema.name)
+            messages.append((channel.topic, record.log_time, decode(record.data, message_type)))
+        elif isinstance(record, Attachment):
+            if record.name == CONFIG_ATTACHMENT:
+                config_json = bytes(record.data)
+        elif isinstance(record, Metadata):
+            metadata[record.name] = dict(record.metadata)
+    return Recording(
+        config_json=config_json,
+        metadata=metadata,
+        messages=messages,
+        channels={
+            c.topic: schemas[c.schema_id].name for c in channels.values() if c.schema_id in schemas
+        },
+    )
+
+
+def _type_of_schema(name: str) -> type[Message]:
+    message_type = _TYPES_BY_NAME.get(name.removeprefix(SCHEMA_PREFIX))
+    if message_type is None or not name.startswith(SCHEMA_PREFIX):
+        raise ValueError(f"unknown schema {name!r} in recording")
+    return message_type

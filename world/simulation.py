@@ -1,0 +1,144 @@
+"""The world's truth, free of transport: UAV states, wind, sensors and the reference.
+
+:class:`WorldModel` owns the true state of all N UAVs and simulated time. It builds each
+agent's sensor bundle for step k and integrates the plant over one control period with the
+inputs it is given (zero-order hold). The process loop (world/node.py) drives it from a Bus.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm.config import Scenario, sensing_targets
+from swarm.frames import FloatArray
+from swarm.messages import Navigation, ReferenceSample, Sensors, VisionMeasurement
+from world.dynamics import PlantLimits, ground_velocity, saturate_input, step_rk4
+from world.reference import ReferenceTrajectory
+from world.sensors import navigation, vision
+from world.wind import WindField, build_wind
+
+WORLD = "world"
+
+
+def world_rng(seed: int, stream: int) -> np.random.Generator:
+    """World generators derived from the run seed: stream 0 wind, 1 sensors."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0, stream)))
+
+
+def initial_states(scenario: Scenario) -> FloatArray:
+    """x(0) of every UAV, (N, 6): the scenario's positions, speed (v_min if unset), heading."""
+    init = scenario.initial
+    n = scenario.n_agents
+    x = np.zeros((n, 6))
+    x[:, :3] = np.asarray(init.positions_m, dtype=np.float64)
+    x[:, 3] = init.speed_mps if init.speed_mps is not None else scenario.vehicle.v_min_mps
+    x[:, 4] = init.heading_rad if init.heading_rad is not None else scenario.reference.heading_rad
+    x[:, 5] = init.gamma_rad
+    return x
+
+
+class WorldModel:
+    """Truth of one run; ``step`` counts control periods from 0."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        ts = scenario.time.ts_s
+        self.duration_s = ts * scenario.time.steps
+        self.limits = PlantLimits.from_config(scenario.vehicle)
+        self.reference = ReferenceTrajectory.from_config(
+            scenario.reference, duration_s=self.duration_s
+        )
+        self.wind: WindField = build_wind(
+            scenario.wind,
+            duration_s=self.duration_s + ts,
+            dt_s=ts / scenario.time.substeps / 2.0,
+            airspeed_mps=scenario.reference.speed_mps,
+            rng=world_rng(scenario.seed, 0),
+        )
+        self._sensor_rng = world_rng(scenario.seed, 1)
+        targets = sensing_targets(scenario)
+        self._observers = np.array(
+            [i for i, ts_ in enumerate(targets) for _ in ts_], dtype=np.int64
+        )
+        self._targets = np.array([t for ts_ in targets for t in ts_], dtype=np.int64)
+        self.step = 0
+        self.x = initial_states(scenario)
+        self.u_applied = np.zeros((scenario.n_agents, 3))
+
+    @property
+    def t_s(self) -> float:
+        return self.step * self.scenario.time.ts_s
+
+    def wind_now(self) -> FloatArray:
+        return self.wind.velocity(self.t_s, self.x[:, :3])
+
+    def sensor_bundles(self) -> list[Sensors]:
+        """Each agent's sensors at the current step (publisher/seq to be stamped by the caller)."""
+        t = self.t_s
+        w = self.wind_now()
+        nav = navigation(self.x, w, self.scenario.sensors, self._sensor_rng)
+        seen = vision(
+            self.x, self._observers, self._targets, self.scenario.sensors, self._sensor_rng
+        )
+        per_agent: list[list[VisionMeasurement]] = [[] for _ in range(self.scenario.n_agents)]
+        for e in np.flatnonzero(seen.visible):
+            per_agent[int(seen.observer[e])].append(
+                VisionMeasurement(
+                    target=int(seen.target[e]) + 1,
+                    range_m=float(seen.range_m[e]),
+                    azimuth_rad=float(seen.azimuth_rad[e]),
+                    elevation_rad=float(seen.elevation_rad[e]),
+                    t_s=t,
+                )
+            )
+        ref = self.reference.sample(t)
+        reference = ReferenceSample(
+            pos_m=_vec3(ref.pos_m),
+            state=_vec3(ref.state),
+            state_rate=_vec3(ref.state_rate),
+            input_mps2=_vec3(ref.input_mps2),
+        )
+        bundles = []
+        for i in range(self.scenario.n_agents):
+            bundles.append(
+                Sensors(
+                    publisher=WORLD,
+                    step=self.step,
+                    seq=0,
+                    agent=i + 1,
+                    t_s=t,
+                    nav=Navigation(
+                        pos_m=_vec3(nav.pos_m[i]),
+                        ground_velocity_mps=_vec3(nav.ground_velocity_mps[i]),
+                        airspeed_mps=float(nav.airspeed_mps[i]),
+                        chi_rad=float(nav.chi_rad[i]),
+                        gamma_rad=float(nav.gamma_rad[i]),
+                    ),
+                    vision=per_agent[i],
+                    reference=reference if i == 0 else None,
+                )
+            )
+        return bundles
+
+    def advance(self, commands_mps2: FloatArray) -> None:
+        """Apply the commanded inputs (N, 3) over one period: saturate, hold, integrate."""
+        u = saturate_input(np.asarray(commands_mps2, dtype=np.float64), self.u_applied, self.limits)
+        ts = self.scenario.time.ts_s
+        self.x = step_rk4(
+            self.x,
+            u,
+            t_s=self.t_s,
+            dt_s=ts,
+            substeps=self.scenario.time.substeps,
+            wind=self.wind,
+            limits=self.limits,
+        )
+        self.u_applied = u
+        self.step += 1
+
+    def ground_velocity(self) -> FloatArray:
+        return ground_velocity(self.x, self.wind_now())
+
+
+def _vec3(a: FloatArray) -> tuple[float, float, float]:
+    return (float(a[0]), float(a[1]), float(a[2]))
