@@ -24,9 +24,11 @@ BatchCost = Callable[[FloatArray], FloatArray]
 class AcoSettings:
     ants: int = 16
     archive: int = 8
-    iterations: int = 5
+    iterations: int = 2
     q: float = 0.3
     xi: float = 0.85
+    initial: int = 24
+    """Size of the first batch (seeds plus uniform draws), of which the best ``archive`` stay."""
 
 
 @dataclass(frozen=True)
@@ -55,14 +57,17 @@ def minimise(
 ) -> AcoResult:
     """Minimise ``cost`` over the box [lower, upper] (d,) with ACO_R.
 
-    ``seeds`` (s, d) are candidates put into the initial archive as they are (warm start: the
+    ``seeds`` (s, d) are candidates put into the first batch as they are (warm start: the
     previous step's best and the fixed backstepping gains), so the result is never worse than the
-    best seed; the rest of the archive is drawn uniformly in the box.
+    best seed; the rest of the batch is drawn uniformly in the box, and its best K form the
+    archive. Since one batched evaluation costs about the same for 8 or 32 candidates (the
+    rollout is dominated by per-operation overhead), a wide first batch and few iterations
+    buy more search per millisecond than many narrow iterations.
     """
     K = settings.archive
     d = lower.shape[0]
     seeds = np.clip(np.atleast_2d(seeds), lower, upper)
-    n_random = max(K - seeds.shape[0], 0)
+    n_random = max(max(settings.initial, K) - seeds.shape[0], 0)
     initial = np.concatenate([seeds, rng.uniform(lower, upper, size=(n_random, d))], axis=0)
     costs = cost(initial)
     order = np.argsort(costs, kind="stable")[:K]

@@ -111,6 +111,7 @@ class DmpcController:
             iterations=config.iterations,
             q=config.q,
             xi=config.xi,
+            initial=config.initial,
         )
 
     def _gain_sequences(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:

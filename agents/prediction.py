@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from swarm.frames import FloatArray, circular_mean
@@ -83,26 +84,20 @@ class Prediction:
     own_wind: FloatArray  # (3,)
 
 
-def _air_velocity(state: FloatArray) -> FloatArray:
-    v, chi, gamma = state[..., 0], state[..., 1], state[..., 2]
-    cg = np.cos(gamma)
-    return np.stack([v * cg * np.cos(chi), v * cg * np.sin(chi), v * np.sin(gamma)], axis=-1)
-
-
 def predict(problem: TrackingProblem, horizon: int) -> Prediction:
     """Propagate every reference N steps with its own state rate (trapezoidal positions)."""
-    n = problem.ref_pos_m.shape[0]
-    each = np.empty((horizon + 1, n, 6))
-    pos = problem.ref_pos_m.copy()
-    state = problem.ref_state.copy()
-    for step in range(horizon + 1):
-        each[step, :, :3] = pos
-        each[step, :, 3:] = state
-        nxt = state + problem.ts_s * problem.ref_state_rate
-        pos = pos + problem.ts_s * (
-            0.5 * (_air_velocity(state) + _air_velocity(nxt)) + problem.ref_wind_mps
-        )
-        state = nxt
+    steps = np.arange(horizon + 1, dtype=np.float64)[:, None, None] * problem.ts_s
+    states = problem.ref_state[None, :, :] + steps * problem.ref_state_rate[None, :, :]
+    v, chi, gamma = states[..., 0], states[..., 1], states[..., 2]
+    cg = np.cos(gamma)
+    ground = np.stack([v * cg * np.cos(chi), v * cg * np.sin(chi), v * np.sin(gamma)], axis=-1)
+    ground += problem.ref_wind_mps[None, :, :]
+    each = np.empty((horizon + 1, states.shape[1], 6))
+    each[:, :, 3:] = states
+    each[0, :, :3] = problem.ref_pos_m
+    each[1:, :, :3] = problem.ref_pos_m + np.cumsum(
+        0.5 * problem.ts_s * (ground[1:] + ground[:-1]), axis=0
+    )
     mean = np.empty((horizon + 1, 6))
     mean[:, :4] = each[:, :, :4].mean(axis=1)
     mean[:, 4:] = circular_mean(each[:, :, 4:], axis=1)
@@ -110,10 +105,10 @@ def predict(problem: TrackingProblem, horizon: int) -> Prediction:
         ref_each=each,
         ref_mean=mean,
         rate_mean=problem.ref_state_rate.mean(axis=0),
-        u_ref_each=problem.ref_input_mps2,
+        u_ref_each=np.ascontiguousarray(problem.ref_input_mps2, dtype=np.float64),
         wind_difference=problem.wind_difference_mps,
-        wind_difference_rate=problem.wind_difference_rate_mps2,
-        own_wind=problem.own_wind_mps,
+        wind_difference_rate=np.ascontiguousarray(problem.wind_difference_rate_mps2),
+        own_wind=np.ascontiguousarray(problem.own_wind_mps, dtype=np.float64),
     )
 
 
@@ -123,9 +118,6 @@ class Rollout:
 
     cost: FloatArray  # (m,)
     inputs_mps2: FloatArray  # (m, N, 3)
-
-
-_TWO_PI = 2.0 * np.pi
 
 
 def rollout(
@@ -146,83 +138,138 @@ def rollout(
     """
     m, horizon = k1.shape
     lim = problem.limits
-    ts = problem.ts_s
-    a_all = (k1 + k2)[:, :, None]
-    b_all = (k1 * k2)[:, :, None]
-    single = prediction.ref_each.shape[1] == 1
-    with_wind = bool(np.any(prediction.wind_difference) or np.any(prediction.wind_difference_rate))
-    # C^T applied to dw and dw_dot at once: columns of one (3, 2) block.
-    wind_block = np.stack([prediction.wind_difference, prediction.wind_difference_rate], axis=1)
-    u_j = prediction.u_ref_each
-    x = np.empty((m, 6))
-    x[:] = np.concatenate([problem.own_pos_m, problem.own_state])
-    x[:, 3] = np.maximum(x[:, 3], lim.v_min_mps)
-    D = np.ones((m, 3))
-    u_prev = np.broadcast_to(problem.u_prev_mps2, (m, 3))
-    lower_a, upper_a = -lim.a_max_mps2, lim.a_max_mps2
-    cost = np.zeros(m)
+    cost = np.empty(m)
     inputs = np.empty((m, horizon, 3))
-    cos_sc = np.cos(x[:, 4:6])
-    sin_sc = np.sin(x[:, 4:6])
-    for step in range(horizon + 1):
-        e = prediction.ref_mean[step] - x
-        e[:, 4] = (e[:, 4] + np.pi) % _TWO_PI - np.pi
-        if single:
-            e_each_cost = (e * e) @ (weights.p_diag if step < horizon else weights.g_diag)
-        else:
-            ee = prediction.ref_each[step][None, :, :] - x[:, None, :]
-            ee[:, :, 4] = (ee[:, :, 4] + np.pi) % _TWO_PI - np.pi
-            w = weights.p_diag if step < horizon else weights.g_diag
-            e_each_cost = ((ee * ee) @ w).sum(axis=1)
-        cost += e_each_cost
-        if step == horizon:
-            break
-        cc, cg = cos_sc[:, 0], cos_sc[:, 1]
-        sc, sg = sin_sc[:, 0], sin_sc[:, 1]
-        v = x[:, 3]
-        # q = C_VI^T e1 (the columns of C_VI are dir, [-sc, cc, 0], [-sg cc, -sg sc, cg]).
-        horizontal = cc * e[:, 0] + sc * e[:, 1]
-        q = np.empty((m, 3))
-        q[:, 0] = cg * horizontal + sg * e[:, 2]
-        q[:, 1] = cc * e[:, 1] - sc * e[:, 0]
-        q[:, 2] = cg * e[:, 2] - sg * horizontal
-        D[:, 1] = v * cg
-        D[:, 2] = v
-        a = a_all[:, step]
-        u = D * prediction.rate_mean + a * (D * e[:, 3:]) + (D * D + b_all[:, step]) * q
-        if with_wind:
-            h = cc[:, None] * wind_block[0] + sc[:, None] * wind_block[1]  # (m, 2)
-            wv = np.empty((m, 3, 2))
-            wv[:, 0] = cg[:, None] * h + sg[:, None] * wind_block[2]
-            wv[:, 1] = cc[:, None] * wind_block[1] - sc[:, None] * wind_block[0]
-            wv[:, 2] = cg[:, None] * wind_block[2] - sg[:, None] * h
-            u = u + a * wv[:, :, 0] + wv[:, :, 1]
-        u = np.minimum(
-            np.maximum(u, np.maximum(u_prev - lim.da_max_mps2, lower_a)),
-            np.minimum(u_prev + lim.da_max_mps2, upper_a),
-        )
-        inputs[:, step] = u
-        du_j = u[:, None, :] - u_j
-        cost += ((du_j * du_j) @ weights.r_diag).sum(axis=1)
-        if step > 0:
-            du = u - u_prev
-            cost += (du * du) @ weights.q_diag
-        # Own motion: [v, chi, gamma] by Euler with the plant's clamps, position trapezoidal.
-        air_before = np.empty((m, 3))
-        air_before[:, 0] = v * cg * cc
-        air_before[:, 1] = v * cg * sc
-        air_before[:, 2] = v * sg
-        x[:, 3:] += ts * (u / D)
-        x[:, 3] = np.minimum(np.maximum(x[:, 3], lim.v_min_mps), lim.v_max_mps)
-        x[:, 5] = np.minimum(np.maximum(x[:, 5], -lim.gamma_max_rad), lim.gamma_max_rad)
-        cos_sc = np.cos(x[:, 4:6])
-        sin_sc = np.sin(x[:, 4:6])
-        v = x[:, 3]
-        cg = cos_sc[:, 1]
-        air_after = np.empty((m, 3))
-        air_after[:, 0] = v * cg * cos_sc[:, 0]
-        air_after[:, 1] = v * cg * sin_sc[:, 0]
-        air_after[:, 2] = v * sin_sc[:, 1]
-        x[:, :3] += ts * (0.5 * (air_before + air_after) + prediction.own_wind)
-        u_prev = u
+    _rollout_kernel(
+        np.concatenate([problem.own_pos_m, problem.own_state]),
+        problem.u_prev_mps2,
+        prediction.ref_each,
+        prediction.ref_mean,
+        prediction.rate_mean,
+        prediction.u_ref_each,
+        prediction.wind_difference,
+        prediction.wind_difference_rate,
+        prediction.own_wind,
+        np.ascontiguousarray(k1 + k2),
+        np.ascontiguousarray(k1 * k2),
+        weights.p_diag,
+        weights.g_diag,
+        weights.q_diag,
+        weights.r_diag,
+        problem.ts_s,
+        lim.v_min_mps,
+        lim.v_max_mps,
+        lim.gamma_max_rad,
+        lim.a_max_mps2,
+        lim.da_max_mps2,
+        cost,
+        inputs,
+    )
     return Rollout(cost=cost, inputs_mps2=inputs)
+
+
+@numba.njit(cache=True)  # type: ignore[misc]  # numba is untyped
+def _rollout_kernel(  # noqa: PLR0913, PLR0915 - one flat kernel is the point
+    own: FloatArray,
+    u_prev0: FloatArray,
+    ref_each: FloatArray,
+    ref_mean: FloatArray,
+    rate: FloatArray,
+    u_j: FloatArray,
+    dw: FloatArray,
+    dwd: FloatArray,
+    wind: FloatArray,
+    gain_sum: FloatArray,
+    gain_product: FloatArray,
+    p: FloatArray,
+    g: FloatArray,
+    q_w: FloatArray,
+    r_w: FloatArray,
+    ts: float,
+    v_min: float,
+    v_max: float,
+    gamma_max: float,
+    a_max: FloatArray,
+    da_max: FloatArray,
+    cost_out: FloatArray,
+    inputs_out: FloatArray,
+) -> None:
+    """The rollout of :func:`rollout` for each ant, compiled (the ACO's hot loop).
+
+    Scalar code on purpose: a few hundred flops per ant and step, where the same in numpy
+    would be ~90 array operations dominated by call overhead.
+    """
+    m, horizon = gain_sum.shape
+    n_refs = ref_each.shape[1]
+    two_pi = 2.0 * np.pi
+    e = np.empty(6)
+    x = np.empty(6)
+    u = np.empty(3)
+    up = np.empty(3)
+    D = np.empty(3)
+    for i in range(m):
+        for k in range(6):
+            x[k] = own[k]
+        x[3] = min(max(x[3], v_min), v_max)
+        for k in range(3):
+            up[k] = u_prev0[k]
+        c = 0.0
+        for step in range(horizon + 1):
+            w = p if step < horizon else g
+            for k in range(6):
+                e[k] = ref_mean[step, k] - x[k]
+            e[4] = (e[4] + np.pi) % two_pi - np.pi
+            if n_refs == 1:
+                for k in range(6):
+                    c += w[k] * e[k] * e[k]
+            else:
+                for j in range(n_refs):
+                    for k in range(6):
+                        d = ref_each[step, j, k] - x[k]
+                        if k == 4:
+                            d = (d + np.pi) % two_pi - np.pi
+                        c += w[k] * d * d
+            if step == horizon:
+                break
+            v, chi, gam = x[3], x[4], x[5]
+            cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gam), np.sin(gam)
+            D[0], D[1], D[2] = 1.0, v * cg, v
+            a = gain_sum[i, step]
+            b = gain_product[i, step]
+            # C_VI^T of e1 and of the wind term (a dw + dw_dot); columns of C_VI are
+            # dir = [cg cc, cg sc, sg], [-sc, cc, 0], [-sg cc, -sg sc, cg].
+            wx, wy, wz = a * dw[0] + dwd[0], a * dw[1] + dwd[1], a * dw[2] + dwd[2]
+            h = cc * e[0] + sc * e[1]
+            hw = cc * wx + sc * wy
+            q0 = cg * h + sg * e[2]
+            q1 = cc * e[1] - sc * e[0]
+            q2 = cg * e[2] - sg * h
+            t0 = cg * hw + sg * wz
+            t1 = cc * wy - sc * wx
+            t2 = cg * wz - sg * hw
+            u[0] = D[0] * (rate[0] + a * e[3]) + (D[0] * D[0] + b) * q0 + t0
+            u[1] = D[1] * (rate[1] + a * e[4]) + (D[1] * D[1] + b) * q1 + t1
+            u[2] = D[2] * (rate[2] + a * e[5]) + (D[2] * D[2] + b) * q2 + t2
+            for k in range(3):
+                lo = max(up[k] - da_max[k], -a_max[k])
+                hi = min(up[k] + da_max[k], a_max[k])
+                u[k] = min(max(u[k], lo), hi)
+                inputs_out[i, step, k] = u[k]
+                for j in range(n_refs):
+                    d = u[k] - u_j[j, k]
+                    c += r_w[k] * d * d
+                if step > 0:
+                    d = u[k] - up[k]
+                    c += q_w[k] * d * d
+                up[k] = u[k]
+            # Own motion: Euler for [v, chi, gamma] with the plant's clamps; trapezoidal p.
+            ax0, ay0, az0 = v * cg * cc, v * cg * sc, v * sg
+            v2 = min(max(v + ts * u[0], v_min), v_max)
+            chi2 = chi + ts * u[1] / D[1]
+            gam2 = min(max(gam + ts * u[2] / v, -gamma_max), gamma_max)
+            cg2 = np.cos(gam2)
+            x[0] += ts * (0.5 * (ax0 + v2 * cg2 * np.cos(chi2)) + wind[0])
+            x[1] += ts * (0.5 * (ay0 + v2 * cg2 * np.sin(chi2)) + wind[1])
+            x[2] += ts * (0.5 * (az0 + v2 * np.sin(gam2)) + wind[2])
+            x[3], x[4], x[5] = v2, chi2, gam2
+        cost_out[i] = c

@@ -73,8 +73,9 @@ class VehicleConfig(_Cfg, frozen=True, kw_only=True):
     """Maximum |flight-path angle|, rad (< pi/2)."""
     a_max_mps2: Vec3 = (5.0, 5.0, 5.0)
     """|a_x|, |a_y|, |a_z| bounds in the velocity frame, m/s^2."""
-    da_max_mps2: Vec3 = (2.5, 2.5, 2.5)
-    """Bound on the change of each input component between two control periods, m/s^2."""
+    da_max_mps2: Vec3 = (5.0, 5.0, 5.0)
+    """Bound on the change of each input component between two control periods, m/s^2
+    (5 per 0.1 s: zero to full input in one period; 2.5 made Algorithm I limit-cycle)."""
 
 
 class FormationConfig(_Cfg, frozen=True, kw_only=True):
@@ -198,10 +199,13 @@ class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
 class BacksteppingConfig(_Cfg, frozen=True, kw_only=True):
     """Algorithm I gains (paper Theorem 1, eq. 31); also the ACO's warm start."""
 
-    k1: float = 1.0
+    k1: float = 0.5
     """Position-error gain, 1/s (> 0). Table 3's four cases are not in the text."""
-    k2: float = 1.5
-    """Velocity/angle-error gain, 1/s (> 0)."""
+    k2: float = 8.0
+    """Velocity/angle-error gain, 1/s (> 0). Eq. 28's modes solve
+    lambda^2 + (k1 + k2) lambda + k1 k2 + sigma^2 = 0 with sigma = v for the lateral and
+    vertical channels, so the damping (k1 + k2) / (2 sqrt(k1 k2 + v^2)) needs k2 >> k1 at
+    speed: 0.5 and 8 give 0.67 at the reference speed 6 m/s (docs/model.md)."""
 
 
 class DmpcConfig(_Cfg, frozen=True, kw_only=True):
@@ -219,9 +223,9 @@ class DmpcConfig(_Cfg, frozen=True, kw_only=True):
     """Diagonal of the input-difference weight R (Table 1: 0.1 I)."""
     gains_per_step: bool = False
     """False: one (k1, k2) pair for the whole horizon; True: one pair per prediction step."""
-    gain_min: float = 0.2
+    gain_min: float = 0.1
     """Lower bound of the ACO search box for each gain (> 0, Theorem 1 needs k > 0)."""
-    gain_max: float = 6.0
+    gain_max: float = 12.0
     """Upper bound of the ACO search box for each gain."""
     ants: int = 16
     """Ants (candidate gain sets) per iteration, >= 2."""
@@ -229,6 +233,8 @@ class DmpcConfig(_Cfg, frozen=True, kw_only=True):
     """ACO_R archive size K, >= 2."""
     iterations: int = 5
     """ACO_R iterations per control step, >= 1."""
+    initial: int = 24
+    """Size of the first batch (warm-start seeds plus uniform draws), >= archive."""
     q: float = 0.3
     """ACO_R locality of the search (rank-weight spread)."""
     xi: float = 0.85
@@ -644,6 +650,7 @@ def _check_controller(s: Scenario, source: str) -> None:
     _ge(source, f"{p}.ants", d.ants, 2)
     _ge(source, f"{p}.archive", d.archive, 2)
     _ge(source, f"{p}.iterations", d.iterations, 1)
+    _ge(source, f"{p}.initial", d.initial, d.archive)
     _gt(source, f"{p}.q", d.q, 0.0)
     _gt(source, f"{p}.xi", d.xi, 0.0)
 

@@ -178,7 +178,8 @@ SEMANTIC_CASES: list[tuple[str, Any, str, str]] = [
     ("vehicle.a_max_mps2[1]", 0.0, "vehicle.a_max_mps2[1]", "> 0"),
     ("vehicle.da_max_mps2[2]", -1.0, "vehicle.da_max_mps2[2]", "> 0"),
     (f"{D}.gain_min", 0.0, f"{D}.gain_min", "> 0"),
-    (f"{D}.gain_max", 0.2, f"{D}.gain_max", "gain_min"),
+    (f"{D}.gain_max", 0.1, f"{D}.gain_max", "gain_min"),
+    (f"{D}.initial", 4, f"{D}.initial", ">= 8"),
     ("controller.backstepping.k1", 0.0, "controller.backstepping.k1", "> 0"),
     ("controller.backstepping.k2", -1.0, "controller.backstepping.k2", "> 0"),
     (f"{D}.ants", 1, f"{D}.ants", ">= 2"),
@@ -285,7 +286,7 @@ def test_unreachable_follower_that_observes_no_one_is_explained() -> None:
         ("steps = 150", "steps = 0", "time.steps", ">= 1"),
         ("[4, 2], [4, 3]]", "[4, 2], [2, 4]]", "formation.sensing", "cycle 2 -> 4 -> 2"),
         ("speed_mps = 6.0", "speed_mps = 0.5", "reference.speed_mps", "v_min_mps"),
-        ("k1 = 1.0", "k1 = 0", "controller.backstepping.k1", "> 0"),
+        ("k1 = 0.5", "k1 = 0", "controller.backstepping.k1", "> 0"),
     ],
 )
 def test_semantic_errors_from_toml_text(old: str, new: str, field: str, fragment: str) -> None:
