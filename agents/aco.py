@@ -78,7 +78,9 @@ def minimise(
         k = archive.shape[0]
         spread = np.abs(archive[:, None, :] - archive[None, :, :]).sum(axis=1) / max(k - 1, 1)
         chosen = rng.choice(k, size=settings.ants, p=probabilities)
-        ants = archive[chosen] + settings.xi * spread[chosen] * rng.standard_normal((settings.ants, d))
+        ants = archive[chosen] + settings.xi * spread[chosen] * rng.standard_normal(
+            (settings.ants, d)
+        )
         ants = np.clip(ants, lower, upper)
         ant_cost = cost(ants)
         evaluations += settings.ants
@@ -86,4 +88,6 @@ def minimise(
         pool_cost = np.concatenate([archive_cost, ant_cost])
         order = np.argsort(pool_cost, kind="stable")[:K]
         archive, archive_cost = pool[order], pool_cost[order]
-    return AcoResult(best=archive[0].copy(), best_cost=float(archive_cost[0]), evaluations=evaluations)
+    return AcoResult(
+        best=archive[0].copy(), best_cost=float(archive_cost[0]), evaluations=evaluations
+    )

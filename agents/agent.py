@@ -65,10 +65,11 @@ class AgentLogic:
 
     def _formation_offset(self, target: int, neighbour_chi: float) -> FloatArray:
         """d_i - d_j, inertial, or rotated with the neighbour's heading ('heading' frame)."""
-        d = self._offsets[self._index] - self._offsets[target - 1]
+        d: FloatArray = self._offsets[self._index] - self._offsets[target - 1]
         if self._scenario.formation.frame == "heading":
             turn = neighbour_chi - self._scenario.reference.heading_rad
-            return _rotation_z(float(turn)) @ d
+            rotated: FloatArray = _rotation_z(float(turn)) @ d
+            return rotated
         return d
 
     def step(self, sensors: Sensors) -> AgentOutput:
@@ -104,7 +105,10 @@ class AgentLogic:
             wind_difference_rate = np.zeros(3)  # uniform wind moves neighbour and self alike
             for target in self._targets:
                 est = self._estimator.estimate(
-                    target, sensors.t_s, fallback_velocity_mps=ground_velocity, own_wind_mps=own_wind
+                    target,
+                    sensors.t_s,
+                    fallback_velocity_mps=ground_velocity,
+                    own_wind_mps=own_wind,
                 )
                 if est is None:
                     continue

@@ -11,7 +11,9 @@ evaluated at the UAV's own state with v clamped to v_min (evaluating them at the
 diverged from the paper's starts). Because J = C_VI D with D = diag(1, v cg, v), the law needs no
 matrix inverse: with q = C_VI^T e1,
 
-    u = D s_ref_dot + (k1+k2) D e2 + D^2 q + k1 k2 q + C_VI^T ((k1+k2) dw + dw_dot)   (elementwise D)
+    u = D s_ref_dot + (k1+k2) D e2 + D^2 q + k1 k2 q + C_VI^T ((k1+k2) dw + dw_dot)
+
+(products with D elementwise).
 """
 
 from __future__ import annotations
@@ -48,9 +50,9 @@ def backstepping_input(
     a = np.asarray(k1, dtype=np.float64) + np.asarray(k2, dtype=np.float64)
     b = np.asarray(k1, dtype=np.float64) * np.asarray(k2, dtype=np.float64)
 
-    def to_velocity_frame(x: FloatArray, y: FloatArray, z: FloatArray) -> tuple[
-        FloatArray, FloatArray, FloatArray
-    ]:
+    def to_velocity_frame(
+        x: FloatArray, y: FloatArray, z: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         # C_VI^T [x, y, z]; the columns of C_VI are dir, [-sc, cc, 0], [-sg cc, -sg sc, cg].
         horizontal = cc * x + sc * y
         return cg * horizontal + sg * z, cc * y - sc * x, cg * z - sg * horizontal

@@ -22,6 +22,7 @@ from agents.prediction import (
     TrackingProblem,
     predict,
     rollout,
+    warm_up,
 )
 from swarm.config import ControllerConfig, DmpcConfig, VehicleConfig
 from swarm.frames import FloatArray
@@ -61,7 +62,7 @@ def cost_weights(dmpc: DmpcConfig) -> CostWeights:
 
 
 class BacksteppingController:
-    """Algorithm I: fixed (k1, k2); the cost is evaluated along the same prediction for reporting."""
+    """Algorithm I: fixed (k1, k2); its cost is evaluated along the same prediction (reporting)."""
 
     name = "backstepping"
 
@@ -69,6 +70,7 @@ class BacksteppingController:
         self._k = np.array([k1, k2])
         self._horizon = horizon
         self._weights = weights
+        warm_up()
 
     def solve(self, problem: TrackingProblem) -> ControlResult:
         refs = predict(problem, self._horizon)
@@ -100,6 +102,7 @@ class DmpcController:
         self._config = config
         self._weights = weights
         self._rng = rng
+        warm_up()
         self._pairs = config.horizon if config.gains_per_step else 1
         self._fixed = np.tile(np.asarray(fixed_gains, dtype=np.float64), self._pairs)
         self._previous = self._fixed.copy()
@@ -157,9 +160,7 @@ class DmpcController:
         )
 
 
-def make_controller(
-    config: ControllerConfig, *, rng: np.random.Generator
-) -> Controller:
+def make_controller(config: ControllerConfig, *, rng: np.random.Generator) -> Controller:
     """The controller named by ``config.kind``, configured from the scenario."""
     weights = cost_weights(config.dmpc)
     gains = (config.backstepping.k1, config.backstepping.k2)

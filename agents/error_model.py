@@ -35,7 +35,9 @@ def input_gain(state: FloatArray) -> FloatArray:
     return np.stack([np.ones_like(v), 1.0 / (v * np.cos(gamma)), 1.0 / v], axis=-1)
 
 
-def continuous_error_model(state: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def continuous_error_model(
+    state: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """(A, B, H, E) of e_dot = A e + B u + H dw + E s_ref_dot at the own state s (eq. 9).
 
     A = [[0, J], [0, 0]], B = [[0], [-B21]], H = [[I3], [0]], E = [[0], [I3]]; shapes

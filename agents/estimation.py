@@ -37,16 +37,18 @@ def air_state(air_velocity_mps: FloatArray) -> FloatArray:
     va = np.asarray(air_velocity_mps, dtype=np.float64)
     horizontal = float(np.hypot(va[0], va[1]))
     return np.array(
-        [float(np.linalg.norm(va)), float(np.arctan2(va[1], va[0])), float(np.arctan2(va[2], horizontal))]
+        [
+            float(np.linalg.norm(va)),
+            float(np.arctan2(va[1], va[0])),
+            float(np.arctan2(va[2], horizontal)),
+        ]
     )
 
 
 def input_from_state_rate(state: FloatArray, state_rate: FloatArray) -> FloatArray:
     """u = [v_dot, chi_dot v cos(gamma), gamma_dot v]: the inverse of the plant's kinematics."""
     v, gamma = state[0], state[2]
-    return np.array(
-        [state_rate[0], state_rate[1] * v * np.cos(gamma), state_rate[2] * v]
-    )
+    return np.array([state_rate[0], state_rate[1] * v * np.cos(gamma), state_rate[2] * v])
 
 
 @dataclass
@@ -114,7 +116,12 @@ class NeighbourEstimator:
         return x[0], x[1]
 
     def estimate(
-        self, target: int, t_s: float, *, fallback_velocity_mps: FloatArray, own_wind_mps: FloatArray
+        self,
+        target: int,
+        t_s: float,
+        *,
+        fallback_velocity_mps: FloatArray,
+        own_wind_mps: FloatArray,
     ) -> NeighbourEstimate | None:
         """Best estimate of neighbour ``target`` at ``t_s``; None if it was never seen.
 
@@ -125,7 +132,9 @@ class NeighbourEstimator:
         if track is None:
             return None
         age = max(t_s - track.t_s, 0.0)
-        velocity = track.velocity if track.velocity is not None else np.asarray(fallback_velocity_mps)
+        velocity = (
+            track.velocity if track.velocity is not None else np.asarray(fallback_velocity_mps)
+        )
         state = track.state if track.state is not None else air_state(velocity - own_wind_mps)
         rate = track.state_rate
         predicted = state + rate * age

@@ -15,14 +15,14 @@ from agents.agent import AgentLogic
 from swarm import keys
 from swarm.bus import Bus, Publisher
 from swarm.config import Scenario
+from swarm.frames import FloatArray
 from swarm.messages import Command, Event, MessageError, Plan, Sensors, Telemetry, decode
 
 _log = logging.getLogger(__name__)
 
 
-def _vec3(a: object) -> tuple[float, float, float]:
-    x, y, z = a  # type: ignore[misc]
-    return (float(x), float(y), float(z))
+def _vec3(a: FloatArray) -> tuple[float, float, float]:
+    return (float(a[0]), float(a[1]), float(a[2]))
 
 
 class AgentNode:

@@ -168,8 +168,8 @@ def rollout(
     return Rollout(cost=cost, inputs_mps2=inputs)
 
 
-@numba.njit(cache=True)  # type: ignore[misc]  # numba is untyped
-def _rollout_kernel(  # noqa: PLR0913, PLR0915 - one flat kernel is the point
+@numba.njit(cache=True)
+def _rollout_kernel(
     own: FloatArray,
     u_prev0: FloatArray,
     ref_each: FloatArray,
@@ -273,3 +273,42 @@ def _rollout_kernel(  # noqa: PLR0913, PLR0915 - one flat kernel is the point
             x[2] += ts * (0.5 * (az0 + v2 * np.sin(gam2)) + wind[2])
             x[3], x[4], x[5] = v2, chi2, gam2
         cost_out[i] = c
+
+
+_warmed_up = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the rollout kernel now, not in the first solve.
+
+    Without it the first control step of a process pays 0.1-2 s of JIT work, which would show
+    up as that step's solve time.
+    """
+    global _warmed_up
+    if _warmed_up:
+        return
+    limits = InputLimits(
+        a_max_mps2=np.ones(3),
+        da_max_mps2=np.ones(3),
+        v_min_mps=1.0,
+        v_max_mps=2.0,
+        gamma_max_rad=0.5,
+    )
+    problem = TrackingProblem(
+        own_pos_m=np.zeros(3),
+        own_state=np.array([1.0, 0.0, 0.0]),
+        u_prev_mps2=np.zeros(3),
+        ref_pos_m=np.zeros((1, 3)),
+        ref_state=np.array([[1.0, 0.0, 0.0]]),
+        ref_state_rate=np.zeros((1, 3)),
+        ref_wind_mps=np.zeros((1, 3)),
+        ref_input_mps2=np.zeros((1, 3)),
+        own_wind_mps=np.zeros(3),
+        wind_difference_rate_mps2=np.zeros(3),
+        ts_s=0.1,
+        limits=limits,
+    )
+    weights = CostWeights(np.ones(6), np.ones(6), np.ones(3), np.ones(3))
+    gains = np.ones((1, 1))
+    rollout(problem, predict(problem, 1), weights, gains, gains)
+    _warmed_up = True

@@ -111,9 +111,7 @@ def condense(problem: TrackingProblem, weights: CostWeights, horizon: int) -> Co
             np.full(horizon, -lim.gamma_max_rad - g0),
         ]
     )
-    sense = np.concatenate(
-        [np.full(2 * n_u, _HARD), np.full(2 * horizon, _SOFT)]
-    ).astype(np.int32)
+    sense = np.concatenate([np.full(2 * n_u, _HARD), np.full(2 * horizon, _SOFT)]).astype(np.int32)
     return CondensedQp(
         H=0.5 * (H + H.T), f=f, constant=constant, A=A, lower=lower, upper=upper, sense=sense
     )

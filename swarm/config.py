@@ -823,7 +823,7 @@ def apply_overrides(
         s = msgspec.structs.replace(s, seed=seed)
     if agents is not None and agents != s.n_agents:
         if agents < 1:
-            raise _fail(source, "formation.offsets_m", f"needs at least 1 UAV, got {agents}")
+            raise _fail(source, "agents (--agents)", f"needs at least 1 UAV, got {agents}")
         _ge(source, "seed", s.seed, 0)
         s = _generate(agents, s, s.seed)
     if steps is not None:

@@ -49,4 +49,5 @@ def direction(chi_rad: ArrayLike, gamma_rad: ArrayLike) -> FloatArray:
 def circular_mean(angles_rad: ArrayLike, axis: int = 0) -> FloatArray:
     """Mean direction of angles along ``axis``, rad (atan2 of the mean sine and cosine)."""
     a = np.asarray(angles_rad, dtype=np.float64)
-    return np.arctan2(np.sin(a).mean(axis=axis), np.cos(a).mean(axis=axis))
+    result: FloatArray = np.arctan2(np.sin(a).mean(axis=axis), np.cos(a).mean(axis=axis))
+    return result

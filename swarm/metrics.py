@@ -30,12 +30,14 @@ def formation_errors(
     positions_m (K+1, N, 3), reference_m (K+1, 3), offsets_m (N, 3).
     """
     leader = positions_m[:, :1, :]
-    err = np.linalg.norm(positions_m - leader - offsets_m[None, :, :], axis=-1)
+    err: FloatArray = np.linalg.norm(positions_m - leader - offsets_m[None, :, :], axis=-1)
     err[:, 0] = np.linalg.norm(positions_m[:, 0, :] - reference_m, axis=-1)
     return err
 
 
-def settling_time(errors: FloatArray, ts_s: float, threshold_m: float = SETTLING_THRESHOLD_M) -> float | None:
+def settling_time(
+    errors: FloatArray, ts_s: float, threshold_m: float = SETTLING_THRESHOLD_M
+) -> float | None:
     """First time after which every error stays below ``threshold_m``; None if never."""
     above = np.flatnonzero((errors >= threshold_m).any(axis=1))
     if above.size == 0:
@@ -107,7 +109,9 @@ class RunCollector:
 
     def attach(self, bus: Bus, run_id: str) -> None:
         self._subs.append(bus.subscribe(keys.truth(run_id), self._on_truth))
-        self._subs.append(bus.subscribe(f"{keys.run_prefix(run_id)}/agent/*/telemetry", self._on_telemetry))
+        self._subs.append(
+            bus.subscribe(f"{keys.run_prefix(run_id)}/agent/*/telemetry", self._on_telemetry)
+        )
 
     def _on_truth(self, key: str, payload: bytes) -> None:
         try:

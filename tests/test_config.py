@@ -529,7 +529,7 @@ def test_apply_overrides_agents_generates_a_formation() -> None:
         ({"steps": 0}, "time.steps"),
         ({"seed": -1}, "seed"),
         ({"controller": "pid"}, "controller.kind"),
-        ({"agents": 0}, "formation.offsets_m"),
+        ({"agents": 0}, "agents (--agents)"),
         ({"agents": 3, "seed": -2}, "seed"),
     ],
 )
