@@ -45,7 +45,7 @@ def settling_time(
     last = int(above[-1])
     if last == errors.shape[0] - 1:
         return None
-    return (last + 1) * ts_s
+    return round((last + 1) * ts_s, 9)  # k * Ts without float noise (4.8, not 4.800000000000001)
 
 
 def min_separation(positions_m: FloatArray) -> float:
