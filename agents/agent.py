@@ -7,6 +7,7 @@ telemetry that explains it. The process loop (agents/node.py) feeds it messages 
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +17,7 @@ from agents.estimation import NeighbourEstimator
 from agents.prediction import TrackingProblem
 from swarm.config import Scenario, sensing_targets
 from swarm.frames import FloatArray, circular_mean, direction, wrap_angle
-from swarm.messages import Sensors
+from swarm.messages import Plan, Sensors
 from world.sensors import reconstruct_position
 
 
@@ -47,6 +48,8 @@ class AgentLogic:
         self._index = agent - 1
         self._scenario = scenario
         self._targets = [t + 1 for t in sensing_targets(scenario)[self._index]]
+        self.targets: tuple[int, ...] = tuple(self._targets)
+        """1-based ids of the UAVs this agent observes."""
         self._offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
         self._limits = input_limits(scenario.vehicle)
         est = scenario.estimator
@@ -72,8 +75,28 @@ class AgentLogic:
             return rotated
         return d
 
-    def step(self, sensors: Sensors) -> AgentOutput:
-        """Process one sensor bundle (paper Steps 2-3) and return the input to apply."""
+    def _plan_inputs(self, plan: Plan | None, step: int, held: FloatArray) -> FloatArray:
+        """u_j over the horizon from neighbour j's plan made at an earlier step.
+
+        A plan made at step s < k is shifted by k - s and its last input held; without a
+        usable plan the estimated input is held over the whole horizon.
+        """
+        horizon = self._scenario.controller.dmpc.horizon
+        if plan is None or plan.step >= step or not plan.inputs_mps2:
+            return np.tile(held, (horizon, 1))
+        inputs = np.asarray(plan.inputs_mps2, dtype=np.float64)[step - plan.step :]
+        if inputs.shape[0] == 0:
+            inputs = np.asarray(plan.inputs_mps2[-1:], dtype=np.float64)
+        pad = np.repeat(inputs[-1:], max(horizon - inputs.shape[0], 0), axis=0)
+        result: FloatArray = np.concatenate([inputs, pad])[:horizon]
+        return result
+
+    def step(self, sensors: Sensors, plans: Mapping[int, Plan] | None = None) -> AgentOutput:
+        """Process one sensor bundle (paper Steps 2-3) and return the input to apply.
+
+        ``plans``: the latest plan of each sensing neighbour (communication mode); only plans
+        made before this step are used, so the result does not depend on message timing.
+        """
         started = time.perf_counter()
         nav = sensors.nav
         own_pos = np.asarray(nav.pos_m, dtype=np.float64)
@@ -93,6 +116,7 @@ class AgentLogic:
                 self._estimator.update(m.target, np.asarray(pos), m.t_s, own_wind)
 
         refs_pos, refs_state, refs_rate, refs_wind, refs_input = [], [], [], [], []
+        plan_inputs: list[FloatArray] = []
         if self.is_leader and sensors.reference is not None:
             ref = sensors.reference
             refs_pos.append(np.asarray(ref.pos_m))
@@ -117,6 +141,10 @@ class AgentLogic:
                 refs_rate.append(est.state_rate)
                 refs_wind.append(own_wind)
                 refs_input.append(est.input_mps2)
+                if plans:
+                    plan_inputs.append(
+                        self._plan_inputs(plans.get(target), sensors.step, est.input_mps2)
+                    )
 
         if not refs_pos:
             # No reference at all: hold the last input (documented fallback).
@@ -136,6 +164,7 @@ class AgentLogic:
             wind_difference_rate_mps2=wind_difference_rate,
             ts_s=self._scenario.time.ts_s,
             limits=self._limits,
+            ref_input_plan_mps2=np.stack(plan_inputs, axis=1) if plan_inputs else None,
         )
         result = self.controller.solve(problem)
         self._u_prev = result.u_mps2.copy()

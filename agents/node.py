@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import queue
+from collections import deque
 
 from agents.agent import AgentLogic
 from swarm import keys
@@ -39,9 +40,15 @@ class AgentNode:
         self._last_step = -1
         self.rejected = 0
         self.processed = 0
-        self._sub = bus.subscribe(keys.sensors(run_id, agent), self._on_sensors)
+        # The last few plans of each neighbour: a step-k solve uses the newest made before k,
+        # whichever order plans and sensors arrive in.
+        self._plans: dict[int, deque[Plan]] = {}
+        self._subs = [bus.subscribe(keys.sensors(run_id, agent), self._on_message)]
+        if self._communication:
+            for target in self.logic.targets:
+                self._subs.append(bus.subscribe(keys.plan(run_id, target), self._on_message))
 
-    def _on_sensors(self, key: str, payload: bytes) -> None:
+    def _on_message(self, key: str, payload: bytes) -> None:
         self._inbox.put((key, payload))
 
     def spin_once(self, timeout_s: float | None = None) -> int:
@@ -58,6 +65,9 @@ class AgentNode:
             handled += 1
 
     def _handle(self, key: str, payload: bytes) -> None:
+        if key.endswith("/plan"):
+            self._handle_plan(key, payload)
+            return
         try:
             sensors = decode(payload, Sensors)
         except MessageError as exc:
@@ -70,7 +80,12 @@ class AgentNode:
             self._reject(key, f"stale bundle for step {sensors.step}", step=sensors.step)
             return
         self._last_step = sensors.step
-        out = self.logic.step(sensors)
+        usable = {}
+        for target, history in self._plans.items():
+            earlier = [p for p in history if p.step < sensors.step]
+            if earlier:
+                usable[target] = earlier[-1]
+        out = self.logic.step(sensors, usable)
         self.processed += 1
         step = sensors.step
         self._pub.send(
@@ -112,6 +127,21 @@ class AgentNode:
             ),
         )
 
+    def _handle_plan(self, key: str, payload: bytes) -> None:
+        try:
+            plan = decode(payload, Plan)
+        except MessageError as exc:
+            self._reject(key, str(exc), step=self._last_step)
+            return
+        if plan.agent != keys.agent_of(key):
+            self._reject(key, f"plan of agent {plan.agent} on another agent's key", step=plan.step)
+            return
+        history = self._plans.setdefault(plan.agent, deque(maxlen=3))
+        if history and plan.step <= history[-1].step:
+            self._reject(key, f"stale plan for step {plan.step}", step=plan.step)
+            return
+        history.append(plan)
+
     def _reject(self, key: str, reason: str, *, step: int) -> None:
         self.rejected += 1
         _log.warning("%s rejected message on %s: %s", self.name, key, reason)
@@ -129,4 +159,5 @@ class AgentNode:
         )
 
     def close(self) -> None:
-        self._sub.close()
+        for sub in self._subs:
+            sub.close()

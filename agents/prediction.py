@@ -63,6 +63,19 @@ class TrackingProblem:
     wind_difference_rate_mps2: FloatArray  # (3,) d/dt (w_ref - w)
     ts_s: float
     limits: InputLimits
+    ref_input_plan_mps2: FloatArray | None = None
+    """(N, n, 3) u_j along the horizon from the neighbours' published plans (communication
+    mode); None: each u_j is held constant at ``ref_input_mps2`` over the horizon."""
+
+    def reference_inputs(self, horizon: int) -> FloatArray:
+        """u_j(l) for l = 0..N-1, shape (N, n, 3)."""
+        plan = self.ref_input_plan_mps2
+        if plan is not None and plan.shape[0] >= horizon:
+            return np.ascontiguousarray(plan[:horizon], dtype=np.float64)
+        return np.ascontiguousarray(
+            np.broadcast_to(self.ref_input_mps2, (horizon, *self.ref_input_mps2.shape)),
+            dtype=np.float64,
+        )
 
     @property
     def wind_difference_mps(self) -> FloatArray:
@@ -78,7 +91,7 @@ class Prediction:
     ref_each: FloatArray  # (N+1, n, 6) every reference along the horizon
     ref_mean: FloatArray  # (N+1, 6) their mean (headings averaged on the circle)
     rate_mean: FloatArray  # (3,) mean s_ref_dot, the law's feed-forward
-    u_ref_each: FloatArray  # (n, 3) neighbour inputs u_j (u_ref for the leader)
+    u_ref_each: FloatArray  # (N, n, 3) neighbour inputs u_j(l) (u_ref for the leader)
     wind_difference: FloatArray  # (3,) dw
     wind_difference_rate: FloatArray  # (3,) dw_dot
     own_wind: FloatArray  # (3,)
@@ -105,7 +118,7 @@ def predict(problem: TrackingProblem, horizon: int) -> Prediction:
         ref_each=each,
         ref_mean=mean,
         rate_mean=problem.ref_state_rate.mean(axis=0),
-        u_ref_each=np.ascontiguousarray(problem.ref_input_mps2, dtype=np.float64),
+        u_ref_each=problem.reference_inputs(horizon),
         wind_difference=problem.wind_difference_mps,
         wind_difference_rate=np.ascontiguousarray(problem.wind_difference_rate_mps2),
         own_wind=np.ascontiguousarray(problem.own_wind_mps, dtype=np.float64),
@@ -251,12 +264,14 @@ def _rollout_kernel(
             u[1] = D[1] * (rate[1] + a * e[4]) + (D[1] * D[1] + b) * q1 + t1
             u[2] = D[2] * (rate[2] + a * e[5]) + (D[2] * D[2] + b) * q2 + t2
             for k in range(3):
+                # Rate window, then the amplitude box (the box wins when they do not meet),
+                # exactly as world.dynamics.saturate_input.
                 lo = max(up[k] - da_max[k], -a_max[k])
                 hi = min(up[k] + da_max[k], a_max[k])
-                u[k] = min(max(u[k], lo), hi)
+                u[k] = min(max(min(max(u[k], lo), hi), -a_max[k]), a_max[k])
                 inputs_out[i, step, k] = u[k]
                 for j in range(n_refs):
-                    d = u[k] - u_j[j, k]
+                    d = u[k] - u_j[step, j, k]
                     c += r_w[k] * d * d
                 if step > 0:
                     d = u[k] - up[k]

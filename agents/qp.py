@@ -75,7 +75,8 @@ def condense(problem: TrackingProblem, weights: CostWeights, horizon: int) -> Co
         H += 2.0 * n_refs * Gw @ G[step]
         f += 2.0 * Gw @ free[step].sum(axis=0)
     R = np.tile(weights.r_diag, horizon)
-    u_ref = np.tile(problem.ref_input_mps2, (1, horizon))  # (n, 3N)
+    # u_j over the horizon as (n, 3N), matching U = [u(0); ...; u(N-1)].
+    u_ref = problem.reference_inputs(horizon).transpose(1, 0, 2).reshape(n_refs, 3 * horizon)
     H += 2.0 * n_refs * np.diag(R)
     f -= 2.0 * (R * u_ref.sum(axis=0))
     constant += float(np.sum(R * u_ref * u_ref))

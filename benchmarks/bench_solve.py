@@ -149,16 +149,14 @@ def run(*, quick: bool, warmup: int, passes: int) -> dict[str, Any]:
             print(f"run_sim {name} {kind}", file=sys.stderr)
             agent_step.append(agent_step_times(name, kind, steps=steps))
     dmpc_steps = [row for row in agent_step if row["controller"] == "dmpc"]
-    worst_step = {
-        q: max(row[f"{q}_ms"] for row in dmpc_steps) for q in ("p50", "p99")
-    }
+    worst_step = {f"{q}_ms": max(row[f"{q}_ms"] for row in dmpc_steps) for q in ("p50", "p99")}
     checks = {
         "solve_p50_le_1ms": solve["dmpc"]["p50_ms"] <= TARGETS_MS["p50"],
         "solve_p99_le_3ms": solve["dmpc"]["p99_ms"] <= TARGETS_MS["p99"],
         "solve_p50_le_aim_0.5ms": solve["dmpc"]["p50_ms"] <= AIM_P50_MS,
-        "agent_step_p50_le_1ms": worst_step["p50"] <= TARGETS_MS["p50"],
-        "agent_step_p99_le_3ms": worst_step["p99"] <= TARGETS_MS["p99"],
-        "agent_step_p50_le_aim_0.5ms": worst_step["p50"] <= AIM_P50_MS,
+        "agent_step_p50_le_1ms": worst_step["p50_ms"] <= TARGETS_MS["p50"],
+        "agent_step_p99_le_3ms": worst_step["p99_ms"] <= TARGETS_MS["p99"],
+        "agent_step_p50_le_aim_0.5ms": worst_step["p50_ms"] <= AIM_P50_MS,
         "all_max_within_ts": max(
             [s["max_ms"] for s in solve.values()] + [row["max_ms"] for row in agent_step]
         )
@@ -175,6 +173,7 @@ def run(*, quick: bool, warmup: int, passes: int) -> dict[str, Any]:
         "solve_by_scenario": by_scenario,
         "dmpc_replay_identical": replay["dmpc"],
         "agent_step": agent_step,
+        "dmpc_agent_step_worst": worst_step,
         "targets": {
             "dmpc_p50_ms": TARGETS_MS["p50"],
             "dmpc_p99_ms": TARGETS_MS["p99"],
@@ -192,7 +191,9 @@ def _print_table(out: dict[str, Any]) -> None:
         f" fresh controllers per agent, median of {out['passes']} passes,"
         f" {out['warmup']} warm-up solves"
     )
-    print(f"{'controller':<13} {'scenario':<15} {'n':>5} {'p50':>8} {'p99':>8} {'max':>8} {'mean':>8}")
+    print(
+        f"{'controller':<13} {'scenario':<15} {'n':>5} {'p50':>8} {'p99':>8} {'max':>8} {'mean':>8}"
+    )
     rows: list[tuple[str, str, dict[str, Any]]] = []
     for kind in CONTROLLERS:
         rows.append((kind, "all", out["solve"][kind]))
@@ -208,7 +209,8 @@ def _print_table(out: dict[str, Any]) -> None:
     )
     print()
     print("AgentLogic.step (estimation + solve) per agent-step, ms, from swarm.sim.run_sim")
-    print(f"{'scenario':<15} {'controller':<13} {'n':>5} {'p50':>8} {'p99':>8} {'max':>8} {'wall s':>7}")
+    head = f"{'scenario':<15} {'controller':<13} {'n':>5} {'p50':>8} {'p99':>8} {'max':>8}"
+    print(f"{head} {'wall s':>7}")
     for row in out["agent_step"]:
         print(
             f"{row['scenario']:<15} {row['controller']:<13} {row['n']:>5} {row['p50_ms']:8.3f}"
@@ -216,19 +218,23 @@ def _print_table(out: dict[str, Any]) -> None:
         )
     print()
     t, c = out["targets"], out["checks"]
+    solve, step = out["solve"]["dmpc"], out["dmpc_agent_step_worst"]
 
     def verdict(ok: bool) -> str:
         return "ok" if ok else "MISSED"
 
-    print(
-        f"targets, ACO DMPC per agent-step: p50 <= {t['dmpc_p50_ms']:g} ms"
-        f" (solve {verdict(c['solve_p50_le_1ms'])}, agent step {verdict(c['agent_step_p50_le_1ms'])}),"
-        f" p99 <= {t['dmpc_p99_ms']:g} ms"
-        f" (solve {verdict(c['solve_p99_le_3ms'])}, agent step {verdict(c['agent_step_p99_le_3ms'])}),"
-        f" aim p50 <= {t['dmpc_aim_p50_ms']:g} ms"
-        f" (solve {verdict(c['solve_p50_le_aim_0.5ms'])},"
-        f" agent step {verdict(c['agent_step_p50_le_aim_0.5ms'])})"
-    )
+    print("targets, ACO DMPC per agent-step (agent step: the worse of the run_sim scenarios)")
+    print(f"{'target':<20} {'solve ms':>9} {'':<6} {'agent step ms':>13}")
+    for prefix, q, limit, key in (
+        ("", "p50", t["dmpc_p50_ms"], "p50_le_1ms"),
+        ("", "p99", t["dmpc_p99_ms"], "p99_le_3ms"),
+        ("aim: ", "p50", t["dmpc_aim_p50_ms"], "p50_le_aim_0.5ms"),
+    ):
+        label = f"{prefix}{q} <= {limit:g} ms"
+        print(
+            f"{label:<20} {solve[f'{q}_ms']:9.3f} {verdict(c[f'solve_{key}']):<6}"
+            f" {step[f'{q}_ms']:13.3f} {verdict(c[f'agent_step_{key}'])}"
+        )
     print(
         f"budget: the paper's Ts = {t['ts_budget_ms']:g} ms; every max above is within it:"
         f" {verdict(c['all_max_within_ts'])}"

@@ -22,7 +22,7 @@ from typing import TypeVar
 import numpy as np
 
 from agents.agent import AgentLogic
-from agents.controllers import ControlResult, Controller
+from agents.controllers import Controller, ControlResult
 from agents.prediction import TrackingProblem
 from swarm import config as cfg
 from swarm.frames import FloatArray
@@ -151,6 +151,7 @@ def record(
     All steps are always run (the closed loop, and the ACO's warm start, depend on every step);
     ``max_per_scenario`` then keeps a deterministic sample of each scenario's instances.
     ``steps`` overrides the scenarios' step count. ``progress`` reports each scenario on stderr.
+    Instances are ordered by scenario (as named), then step, then agent.
     """
     recorded: list[RecordedProblem] = []
     for name in scenario_names:

@@ -41,11 +41,7 @@ def _matrix_law(
     B21 = np.diag([1.0, 1.0 / (s[0] * math.cos(s[2])), 1.0 / s[0]])
     e1, e2 = e[:3], e[3:]
     bracket = (
-        rate
-        + (k1 + k2) * e2
-        + J.T @ e1
-        + k1 * k2 * J_inv @ e1
-        + J_inv @ ((k1 + k2) * dw + dw_dot)
+        rate + (k1 + k2) * e2 + J.T @ e1 + k1 * k2 * J_inv @ e1 + J_inv @ ((k1 + k2) * dw + dw_dot)
     )
     result: np.ndarray = np.linalg.inv(B21) @ bracket
     return result
@@ -54,8 +50,8 @@ def _matrix_law(
 def _law(
     e: np.ndarray,
     s: np.ndarray,
-    k1: float,
-    k2: float,
+    k1: float | np.ndarray,
+    k2: float | np.ndarray,
     rate: np.ndarray,
     dw: np.ndarray,
     dw_dot: np.ndarray,
@@ -103,7 +99,9 @@ def test_law_equals_matrix_formula(
 
 
 def test_law_is_zero_on_the_reference() -> None:
-    u = _law(np.zeros(6), np.array([6.0, 0.4, 0.1]), 0.5, 8.0, np.zeros(3), np.zeros(3), np.zeros(3))
+    u = _law(
+        np.zeros(6), np.array([6.0, 0.4, 0.1]), 0.5, 8.0, np.zeros(3), np.zeros(3), np.zeros(3)
+    )
     np.testing.assert_array_equal(u, 0.0)
 
 
@@ -142,10 +140,10 @@ def test_closed_loop_eigenvalues_have_negative_real_parts() -> None:
 
 
 def test_closed_loop_matrix_analytic_modes_level_flight() -> None:
-    # Level east flight: J = diag(1, v, v); each channel lambda^2 + (k1+k2) lambda + k1 k2 + sigma^2.
+    # Level east flight: J = diag(1, v, v); per channel lambda^2 + (k1+k2) lambda + k1 k2 + s^2.
     v, k1, k2 = 6.0, 0.5, 8.0
     M = closed_loop_matrix(jacobian(np.array([v, 0.0, 0.0])), k1, k2)
-    expected = []
+    expected: list[complex] = []
     for sigma in (1.0, v, v):
         expected.extend(np.roots([1.0, k1 + k2, k1 * k2 + sigma * sigma]))
     got = np.sort_complex(np.linalg.eigvals(M))
@@ -217,7 +215,7 @@ def test_law_broadcasts_over_a_batch_of_gains() -> None:
     rate, dw, dw_dot = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
     k1 = rng.uniform(0.1, 10.0, 7)
     k2 = rng.uniform(0.1, 10.0, 7)
-    batch = _law(e, s, k1, k2, rate, dw, dw_dot)  # type: ignore[arg-type]
+    batch = _law(e, s, k1, k2, rate, dw, dw_dot)
     assert batch.shape == (7, 3)
     for i in range(7):
         np.testing.assert_allclose(batch[i], _law(e, s, k1[i], k2[i], rate, dw, dw_dot), rtol=1e-14)
@@ -231,7 +229,7 @@ def test_law_broadcasts_over_a_batch_of_errors_and_states() -> None:
     rate, dw, dw_dot = rng.normal(size=(m, 3)), rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
     k1 = rng.uniform(0.1, 10.0, m)
     k2 = rng.uniform(0.1, 10.0, m)
-    batch = _law(e, s, k1, k2, rate, dw, dw_dot)  # type: ignore[arg-type]
+    batch = _law(e, s, k1, k2, rate, dw, dw_dot)
     assert batch.shape == (m, 3)
     for i in range(m):
         expected = _matrix_law(e[i], s[i], k1[i], k2[i], rate[i], dw[i], dw_dot[i], V_MIN)

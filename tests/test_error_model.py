@@ -25,7 +25,7 @@ period = st.floats(0.01, 1.0)
 
 
 def _air_velocity(s: np.ndarray) -> np.ndarray:
-    v, chi, gamma = s
+    v, chi, gamma = (float(c) for c in s)
     return v * np.array(
         [math.cos(gamma) * math.cos(chi), math.cos(gamma) * math.sin(chi), math.sin(gamma)]
     )

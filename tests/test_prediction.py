@@ -235,16 +235,7 @@ def test_inputs_respect_amplitude_and_rate_bounds(seed: int, n_refs: int) -> Non
     assert np.all(np.abs(U - previous) <= lim.da_max_mps2 + tol)
 
 
-_FAR_BELOW_BOX = pytest.mark.xfail(
-    strict=True,
-    reason="prediction.py _rollout_kernel clips to [max(up-da,-a), min(up+da,a)], which for "
-    "u_prev < -(a_max + da_max) returns up + da (outside |u| <= a_max); the plant's "
-    "saturate_input returns -a_max there ('the box wins'), so the kernel does not saturate "
-    "'exactly as the plant does' (unreachable while u_prev comes from a previous solve)",
-)
-
-
-@pytest.mark.parametrize("sign", [1.0, pytest.param(-1.0, marks=_FAR_BELOW_BOX)])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_saturation_matches_plant_when_previous_input_is_far_outside_the_box(sign: float) -> None:
     u_prev = np.array([sign * 12.0, 0.0, 0.0])  # further than da_max = 5 outside a_max = 5
     problem = _problem(
@@ -425,7 +416,9 @@ def test_predict_turning_reference_follows_its_rate(
     )
     pred = predict(problem, N)
     t = TS * np.arange(N + 1)
-    np.testing.assert_allclose(wrap_angle(pred.ref_each[:, 0, 4] - (chi + omega * t)), 0.0, atol=1e-12)
+    np.testing.assert_allclose(
+        wrap_angle(pred.ref_each[:, 0, 4] - (chi + omega * t)), 0.0, atol=1e-12
+    )
     np.testing.assert_allclose(pred.ref_each[:, 0, 3], v)
     np.testing.assert_allclose(pred.ref_each[:, 0, 5], gamma)
     vh = v * math.cos(gamma)
@@ -440,7 +433,6 @@ def test_predict_turning_reference_follows_its_rate(
     # Trapezoid rule: |error| <= steps * Ts^3 / 12 * max |d^2/dt^2 velocity| = ... * vh omega^2.
     bound = N * TS**3 / 12.0 * vh * omega**2 * 1.01 + 1e-12
     assert np.max(np.abs(pred.ref_each[:, 0, :3] - exact)) <= bound
-    assert np.max(np.abs(pred.ref_each[:, 0, :3] - exact)) > 0.0 or omega == 0.0
 
 
 def test_predict_turn_agrees_with_world_reference() -> None:

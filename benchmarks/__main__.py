@@ -1,0 +1,68 @@
+"""Run every benchmark in turn: world step, controller solve time, ACO optimality gap.
+
+``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
+each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
+benchmark's own JSON object. Progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+from benchmarks import bench_aco_gap, bench_solve, bench_world
+
+Main = Callable[[list[str] | None], None]
+
+
+def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
+    """(name, main, argv) of each benchmark."""
+    return [
+        ("bench_world", bench_world.main, ["--reps", "50", "--warmup", "5"] if quick else []),
+        ("bench_solve", bench_solve.main, ["--quick"] if quick else []),
+        ("bench_aco_gap", bench_aco_gap.main, ["--quick"] if quick else []),
+    ]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks", description=(__doc__ or "").splitlines()[0]
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quick", action="store_true", help="the short version of each")
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    results: list[dict[str, Any]] = []
+    seconds: dict[str, float] = {}
+    for i, (name, bench_main, bench_argv) in enumerate(_plan(args.quick)):
+        print(f"running {name} {' '.join(bench_argv)}".rstrip(), file=sys.stderr)
+        t0 = time.perf_counter()
+        if args.json:
+            captured = io.StringIO()
+            with contextlib.redirect_stdout(captured):
+                bench_main([*bench_argv, "--json"])
+            results.append(json.loads(captured.getvalue()))
+        else:
+            if i:
+                print()
+            print(f"== {name} ==")
+            bench_main(bench_argv)
+        seconds[name] = time.perf_counter() - t0
+    total = time.perf_counter() - started
+    if args.json:
+        out = {"quick": args.quick, "benchmarks": results, "seconds": seconds, "total_s": total}
+        print(json.dumps(out, allow_nan=False))
+        return
+    print()
+    times = ", ".join(f"{name} {s:.1f} s" for name, s in seconds.items())
+    print(f"all benchmarks: {total:.1f} s ({times})")
+
+
+if __name__ == "__main__":
+    main()

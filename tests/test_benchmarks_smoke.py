@@ -1,0 +1,112 @@
+"""Smoke test of the benchmarks: each main runs in its quick mode and emits sane JSON.
+
+Not a performance test (no timing is asserted); it checks that the benchmarks run, that their
+JSON has the keys the reports rely on with finite numbers, and that the recorded problem
+instances come from the same closed loop as ``swarm sim``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from swarm.sim import run_sim
+
+# benchmarks/ is not an installed package (pyproject's packages.find lists swarm, agents and
+# world), so it is importable only from the repository root: put the root on the path, as
+# ``python -m pytest`` from there would.
+_ROOT = str(Path(__file__).resolve().parents[1])
+if _ROOT not in sys.path:
+    sys.path.insert(0, _ROOT)
+
+from benchmarks import __main__ as run_all  # noqa: E402
+from benchmarks import bench_aco_gap, bench_solve, bench_world  # noqa: E402
+from benchmarks.problems import fly, record, scenario_for  # noqa: E402
+
+
+def _numbers(obj: Any, path: str = "$") -> list[tuple[str, float]]:
+    """Every number in a JSON value, with its path (booleans are not numbers here)."""
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return []
+    if isinstance(obj, int | float):
+        return [(path, float(obj))]
+    if isinstance(obj, dict):
+        return [n for k, v in obj.items() for n in _numbers(v, f"{path}.{k}")]
+    if isinstance(obj, list):
+        return [n for i, v in enumerate(obj) for n in _numbers(v, f"{path}[{i}]")]
+    raise TypeError(f"{path}: unexpected {type(obj).__name__}")
+
+
+def _run_json(main: Callable[[list[str] | None], None], argv: list[str], capsys: Any) -> Any:
+    capsys.readouterr()
+    main([*argv, "--json"])
+    out = json.loads(capsys.readouterr().out)
+    bad = [(p, v) for p, v in _numbers(out) if not math.isfinite(v)]
+    assert not bad, bad
+    return out
+
+
+def test_fly_is_the_loop_of_run_sim(tmp_path: Path) -> None:
+    scenario = scenario_for("paper-straight", controller="dmpc", steps=8)
+    states = fly(scenario)
+    assert np.array_equal(states, run_sim(scenario, out=tmp_path / "run.mcap").states)
+
+
+def test_record_keeps_every_problem_and_samples_deterministically() -> None:
+    every = record(["paper-straight"], steps=5)
+    assert [(r.step, r.agent) for r in every] == [(k, i) for k in range(5) for i in range(1, 5)]
+    few = record(["paper-straight"], steps=5, max_per_scenario=7)
+    again = record(["paper-straight"], steps=5, max_per_scenario=7)
+    assert [(r.step, r.agent) for r in few] == [(r.step, r.agent) for r in again]
+    assert len(few) == 7
+    keys = [(r.step, r.agent) for r in few]
+    assert keys == sorted(keys)
+
+
+def test_bench_world_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run_json(bench_world.main, ["--reps", "10", "--warmup", "2"], capsys)
+    assert {"benchmark", "results"} <= out.keys()
+    assert all({"n", "p50_ms", "p99_ms", "max_ms"} <= row.keys() for row in out["results"])
+
+
+def test_bench_solve_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run_json(bench_solve.main, ["--quick"], capsys)
+    assert {"solve", "solve_by_scenario", "agent_step", "targets", "checks"} <= out.keys()
+    assert set(out["solve"]) == set(bench_solve.CONTROLLERS)
+    for stats in out["solve"].values():
+        assert stats["n"] == out["problems"] > 0
+        assert 0.0 < stats["p50_ms"] <= stats["p99_ms"] <= stats["max_ms"]
+    # The fresh DMPC controllers replay the recorded closed loop exactly.
+    assert out["dmpc_replay_identical"] == out["problems"]
+    rows = {(r["scenario"], r["controller"]) for r in out["agent_step"]}
+    assert rows == {(s, c) for s in bench_solve.SIM_SCENARIOS for c in bench_solve.CONTROLLERS}
+    assert all(isinstance(v, bool) for v in out["checks"].values())
+
+
+def test_bench_aco_gap_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run_json(bench_aco_gap.main, ["--quick", "--grid", "20", "--starts", "2"], capsys)
+    assert {"gap", "qp", "reference", "model_mismatch", "checks", "note"} <= out.keys()
+    assert out["instances"] > 0
+    assert out["aco_cost_reproduced"] == out["instances"]
+    for key in ("closed_loop", "cold", "fixed_gains"):
+        gap = out["gap"][key]
+        assert {"within_5pct", "median", "p90", "max", "beat_reference"} <= gap.keys()
+        assert 0.0 <= gap["within_5pct"] <= 1.0
+    for key in ("closed_loop", "cold", "reference_gains", "fixed_gains"):
+        ratio = out["qp"][key]
+        assert {"median", "p90", "below_qp", "below_qp_feasible"} <= ratio.keys()
+        # Below the QP optimum only by leaving the QP's feasible set.
+        assert ratio["below_qp_feasible"] == 0
+
+
+def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run_json(run_all.main, ["--quick"], capsys)
+    names = [b["benchmark"] for b in out["benchmarks"]]
+    assert names == ["world_step", "controller_solve", "aco_gap"]
