@@ -73,11 +73,13 @@ def minimise(
     order = np.argsort(costs, kind="stable")[:K]
     archive, archive_cost = initial[order], costs[order]
     evaluations = initial.shape[0]
-    probabilities = rank_weights(archive.shape[0], settings.q)
+    # Roulette selection by rank weight: inverse CDF of uniform draws (rng.choice with p= does
+    # the same with more per-call overhead).
+    cumulative = np.cumsum(rank_weights(archive.shape[0], settings.q))
     for _ in range(settings.iterations):
         k = archive.shape[0]
         spread = np.abs(archive[:, None, :] - archive[None, :, :]).sum(axis=1) / max(k - 1, 1)
-        chosen = rng.choice(k, size=settings.ants, p=probabilities)
+        chosen = np.minimum(np.searchsorted(cumulative, rng.random(settings.ants)), k - 1)
         ants = archive[chosen] + settings.xi * spread[chosen] * rng.standard_normal(
             (settings.ants, d)
         )

@@ -168,8 +168,8 @@ class AgentLogic:
         )
         result = self.controller.solve(problem)
         self._u_prev = result.u_mps2.copy()
+        solve_ms = (time.perf_counter() - started) * 1e3  # estimation + control, not telemetry
         error = self._mean_error(problem)
-        solve_ms = (time.perf_counter() - started) * 1e3
         return AgentOutput(result.u_mps2, result, error, len(refs_pos), solve_ms)
 
     @staticmethod

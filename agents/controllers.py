@@ -140,7 +140,11 @@ class DmpcController:
                 best["plan"] = result.inputs_mps2[i]
             return result.cost
 
-        seeds = np.stack([self._previous, self._fixed])
+        seeds = (
+            self._fixed[None, :]
+            if np.array_equal(self._previous, self._fixed)
+            else np.stack([self._previous, self._fixed])
+        )
         found = minimise(
             batch_cost,
             lower=self._lower,

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -17,18 +16,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+# benchmarks/ is not an installed package; pytest's pythonpath (pyproject) puts the repository
+# root on sys.path.
+from benchmarks import __main__ as run_all
+from benchmarks import bench_aco_gap, bench_solve, bench_world
+from benchmarks.problems import fly, record, scenario_for
 from swarm.sim import run_sim
-
-# benchmarks/ is not an installed package (pyproject's packages.find lists swarm, agents and
-# world), so it is importable only from the repository root: put the root on the path, as
-# ``python -m pytest`` from there would.
-_ROOT = str(Path(__file__).resolve().parents[1])
-if _ROOT not in sys.path:
-    sys.path.insert(0, _ROOT)
-
-from benchmarks import __main__ as run_all  # noqa: E402
-from benchmarks import bench_aco_gap, bench_solve, bench_world  # noqa: E402
-from benchmarks.problems import fly, record, scenario_for  # noqa: E402
 
 
 def _numbers(obj: Any, path: str = "$") -> list[tuple[str, float]]:
