@@ -71,10 +71,14 @@ def resolve_scenario(
     steps: int | None,
     agents: int | None,
 ) -> cfg.Scenario:
-    """Load, override and validate a scenario; exit 2 naming the field on any problem."""
+    """Load (a built-in, a TOML file, or a resolved .json from `swarm validate`), override and
+    validate a scenario; exit 2 naming the field on any problem."""
     source = scenario or cfg.DEFAULT_SCENARIO
     try:
-        loaded = cfg.load_scenario(scenario)
+        if scenario is not None and scenario.endswith(".json") and Path(scenario).is_file():
+            loaded = cfg.from_json(Path(scenario).read_bytes(), source=scenario)
+        else:
+            loaded = cfg.load_scenario(scenario)
         return cfg.apply_overrides(
             loaded, source=source, steps=steps, seed=seed, controller=controller, agents=agents
         )
@@ -189,6 +193,284 @@ def validate(
         scenario, controller=controller, seed=seed, steps=steps, agents=agents
     )
     sys.stdout.write(json.dumps(json.loads(cfg.to_json(resolved)), indent=2) + "\n")
+
+
+RunIdOpt = Annotated[str, typer.Option("--run-id", help="Run id shared by every process of a run.")]
+ConnectOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--connect", help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447 (repeatable)."
+    ),
+]
+ListenOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--listen", help="zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)."
+    ),
+]
+
+
+def _setup_logging() -> None:
+    import logging
+
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s %(process)d %(name)s %(levelname)s: %(message)s"
+    )
+
+
+def _zenoh(mode: str, connect: list[str] | None, listen: list[str] | None) -> Any:
+    from swarm.zenoh_bus import ZenohOptions
+
+    if mode not in ("peer", "client", "router"):
+        raise _fail(f"--mode: one of peer, client, router, got {mode!r}")
+    return ZenohOptions(mode=mode, connect=tuple(connect or ()), listen=tuple(listen or ()))  # type: ignore[arg-type]
+
+
+@app.command()
+def world(
+    scenario: ScenarioArg = None,
+    run_id: RunIdOpt = "run",
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "router",
+    time_mode: Annotated[str, typer.Option("--time", help="lockstep or realtime.")] = "lockstep",
+    speed: Annotated[float, typer.Option("--speed", help="Realtime speed factor.")] = 1.0,
+    startup_timeout: Annotated[
+        float, typer.Option("--startup-timeout", help="s to wait for every agent and the recorder.")
+    ] = 30.0,
+    step_timeout: Annotated[
+        float,
+        typer.Option("--step-timeout", help="Lockstep: s to wait for a live agent's command."),
+    ] = 10.0,
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+) -> None:
+    """The world process: truth, wind, sensors, the clock (waits for every agent and the recorder)."""
+    from swarm.runtime import StopFlag, WorldSettings, run_world
+
+    resolved = resolve_scenario(
+        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+    )
+    if time_mode not in ("lockstep", "realtime"):
+        raise _fail(f"--time: lockstep or realtime, got {time_mode!r}")
+    if speed <= 0:
+        raise _fail(f"--speed: must be > 0, got {speed}")
+    _setup_logging()
+    stop = StopFlag()
+    stop.install()
+    settings = WorldSettings(
+        time_mode=time_mode,
+        speed=speed,
+        startup_timeout_s=startup_timeout,
+        step_timeout_s=step_timeout,
+    )
+    raise typer.Exit(
+        run_world(
+            resolved,
+            run_id=run_id,
+            options=_zenoh(mode, connect, listen),
+            settings=settings,
+            stop=stop,
+        )
+    )
+
+
+@app.command()
+def agent(
+    scenario: ScenarioArg = None,
+    ids: Annotated[
+        list[int], typer.Option("--id", help="UAV id(s) this process runs (repeatable).")
+    ] = [1],  # noqa: B006
+    run_id: RunIdOpt = "run",
+    connect: ConnectOpt = None,
+    listen: ListenOpt = None,
+    mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+) -> None:
+    """An agent process: estimator and controller of one UAV (or several, each its own participant)."""
+    from swarm.runtime import StopFlag, run_agents
+
+    resolved = resolve_scenario(
+        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+    )
+    bad = [i for i in ids if not 1 <= i <= resolved.n_agents]
+    if bad:
+        raise _fail(f"--id: {bad} not in 1..{resolved.n_agents}")
+    _setup_logging()
+    stop = StopFlag()
+    stop.install()
+    raise typer.Exit(
+        run_agents(
+            resolved, run_id=run_id, agents=ids, options=_zenoh(mode, connect, listen), stop=stop
+        )
+    )
+
+
+@app.command()
+def record(
+    scenario: ScenarioArg = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="MCAP file to write.")] = Path(
+        "runs/run.mcap"
+    ),
+    run_id: RunIdOpt = "run",
+    connect: ConnectOpt = None,
+    listen: ListenOpt = None,
+    mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+) -> None:
+    """The recorder process: every key of the run into one MCAP file, finalised on exit."""
+    from swarm.runtime import StopFlag, run_recorder
+    from swarm.sim import run_metadata
+
+    resolved = resolve_scenario(
+        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+    )
+    _setup_logging()
+    stop = StopFlag()
+    stop.install()
+    code = run_recorder(
+        resolved,
+        run_id=run_id,
+        out=out,
+        options=_zenoh(mode, connect, listen),
+        stop=stop,
+        metadata=run_metadata(resolved, mode="distributed"),
+    )
+    raise typer.Exit(code)
+
+
+@app.command()
+def router(
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+) -> None:
+    """A zenoh router for runs that span machines (others connect to it)."""
+    import threading
+
+    from swarm.runtime import StopFlag
+    from swarm.zenoh_bus import ZenohBus, ZenohOptions
+
+    stop = StopFlag()
+    stop.install()
+    with ZenohBus(
+        ZenohOptions(
+            mode="router",
+            listen=tuple(listen or ("tcp/0.0.0.0:7447",)),
+            connect=tuple(connect or ()),
+        )
+    ):
+        err_console.print(
+            f"router listening on {', '.join(listen or ['tcp/0.0.0.0:7447'])}; Ctrl-C to stop"
+        )
+        threading.Event().wait() if False else stop.event.wait()
+
+
+@app.command()
+def run(
+    scenario: ScenarioArg = None,
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+    out: OutOpt = None,
+    as_json: JsonOpt = False,
+    time_mode: Annotated[
+        str, typer.Option("--time", help="lockstep (deterministic) or realtime.")
+    ] = "lockstep",
+    speed: Annotated[float, typer.Option("--speed", help="Realtime speed factor.")] = 1.0,
+    agents_per_process: Annotated[
+        int,
+        typer.Option(
+            "--agents-per-process",
+            help="Pack several agents (each its own zenoh participant) into one process.",
+        ),
+    ] = 1,
+    startup_timeout: Annotated[
+        float, typer.Option("--startup-timeout", help="s for every process to come up.")
+    ] = 30.0,
+) -> None:
+    """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
+    import signal
+    import threading
+
+    from swarm.launcher import RunOptions, run_distributed
+
+    resolved = resolve_scenario(
+        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+    )
+    if time_mode not in ("lockstep", "realtime"):
+        raise _fail(f"--time: lockstep or realtime, got {time_mode!r}")
+    if speed <= 0:
+        raise _fail(f"--speed: must be > 0, got {speed}")
+    if agents_per_process < 1:
+        raise _fail(f"--agents-per-process: must be >= 1, got {agents_per_process}")
+    path = (
+        out
+        or Path("runs") / f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}-run.mcap"
+    )
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    def on_event(event: Any) -> None:
+        if event.kind in (
+            "agent_lost",
+            "agent_joined",
+            "startup_failed",
+            "command_timeout",
+            "interrupted",
+        ):
+            err_console.print(
+                f"[yellow]event[/] step {event.step}: {event.kind}: {event.detail}", highlight=False
+            )
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        disable=not err_console.is_terminal,
+        transient=True,
+    ) as bar:
+        task = bar.add_task(
+            f"{resolved.name} ({resolved.controller.kind}, {resolved.n_agents} agents)",
+            total=resolved.time.steps,
+        )
+        result = run_distributed(
+            resolved,
+            out=path,
+            options=RunOptions(
+                time_mode=time_mode,
+                speed=speed,
+                agents_per_process=agents_per_process,
+                startup_timeout_s=startup_timeout,
+            ),
+            progress=lambda done, _total: bar.update(task, completed=done + 1),
+            on_event=on_event,
+            stop=stop,
+        )
+    if as_json:
+        sys.stdout.write(json.dumps(result.summary) + "\n")
+    else:
+        _print_summary(result.summary)
+        if result.summary.get("degraded"):
+            err_console.print(
+                f"[yellow]degraded:[/] agents lost during the run: {result.summary['lost_agents']}"
+            )
+    raise typer.Exit(result.exit_code)
 
 
 def main() -> None:

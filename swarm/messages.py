@@ -30,7 +30,9 @@ class Clock(Message, frozen=True, kw_only=True):
     """``world/clock``: the world announces step k (and the end of the run)."""
 
     t_s: float
-    state: Literal["starting", "running", "done", "failed"]
+    state: Literal["starting", "running", "done", "failed", "interrupted"]
+    wall_s: float = 0.0
+    """Wall-clock seconds since the world's first step (monotonic), to measure pacing."""
 
 
 class Truth(Message, frozen=True, kw_only=True):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 
 import msgspec
 import numpy as np
@@ -30,15 +31,23 @@ _log = logging.getLogger(__name__)
 class WorldNode:
     """Owns a :class:`WorldModel` and speaks for it on the bus."""
 
-    def __init__(self, bus: Bus, *, run_id: str, scenario: Scenario) -> None:
+    def __init__(
+        self, bus: Bus, *, run_id: str, scenario: Scenario, late_commands: bool = False
+    ) -> None:
         self.model = WorldModel(scenario)
         self.run_id = run_id
         self.n_agents = scenario.n_agents
+        self.late_commands = late_commands
+        """Realtime mode: a command for an earlier step is applied when it arrives."""
         self._pub = Publisher(bus, WORLD)
         self._cond = threading.Condition()
         self._commands: dict[int, np.ndarray] = {}
+        self._command_steps: dict[int, int] = {}
+        self.live: set[int] = set(range(1, self.n_agents + 1))
+        """Agents whose commands the world waits for (the runtime removes crashed ones)."""
         self.rejected = 0
         self.missing_commands = 0
+        self._started: float | None = None
         self._sub = bus.subscribe(keys.commands(run_id), self._on_command)
 
     # -- inbound --------------------------------------------------------------------------
@@ -53,12 +62,13 @@ class WorldNode:
             step = self.model.step
             if agent != cmd.agent or not 1 <= cmd.agent <= self.n_agents:
                 reason = f"command for agent {cmd.agent} on key of agent {agent}"
-            elif cmd.step != step:
+            elif cmd.step > step or (cmd.step < step and not self.late_commands):
                 reason = f"command for step {cmd.step} while the world is at step {step}"
-            elif cmd.agent in self._commands:
-                reason = f"second command from agent {cmd.agent} for step {step}"
+            elif cmd.step <= self._command_steps.get(cmd.agent, -1):
+                reason = f"second command from agent {cmd.agent} for step {cmd.step}"
             else:
                 self._commands[cmd.agent] = np.asarray(cmd.u_mps2, dtype=np.float64)
+                self._command_steps[cmd.agent] = cmd.step
                 self._cond.notify_all()
                 return
         self._reject(key, reason)
@@ -84,6 +94,9 @@ class WorldNode:
         )
 
     def _publish_clock(self, state: str) -> None:
+        now = time.monotonic()
+        if self._started is None:
+            self._started = now
         self._pub.send(
             keys.clock(self.run_id),
             Clock(
@@ -92,6 +105,7 @@ class WorldNode:
                 seq=self._pub.next_seq(),
                 t_s=self.model.t_s,
                 state=state,  # type: ignore[arg-type]
+                wall_s=now - self._started,
             ),
         )
 
@@ -115,38 +129,48 @@ class WorldNode:
 
     def publish_step(self) -> None:
         """Announce the current step: clock, truth, then each agent's sensors."""
-        with self._cond:
-            self._commands.clear()
+        if not self.late_commands:
+            with self._cond:
+                self._commands.clear()
         self._publish_clock("running")
         self._publish_truth()
         for bundle in self.model.sensor_bundles():
             stamped = msgspec.structs.replace(bundle, seq=self._pub.next_seq())
             self._pub.send(keys.sensors(self.run_id, bundle.agent), stamped)
 
-    def commands_complete(self, agents: set[int] | None = None) -> bool:
-        """True when every agent in ``agents`` (default all) has answered the current step."""
-        wanted = agents if agents is not None else set(range(1, self.n_agents + 1))
-        with self._cond:
-            return wanted.issubset(self._commands)
+    def wait_for_commands(self, timeout_s: float) -> bool:
+        """Block until every live agent has answered the current step, or the timeout.
 
-    def wait_for_commands(self, timeout_s: float, agents: set[int] | None = None) -> bool:
-        """Block until :meth:`commands_complete` or the timeout; True if complete."""
-        wanted = agents if agents is not None else set(range(1, self.n_agents + 1))
+        :meth:`set_live` wakes the wait, so a crashed agent does not hold the world up.
+        """
         with self._cond:
-            return self._cond.wait_for(lambda: wanted.issubset(self._commands), timeout_s)
+            return self._cond.wait_for(lambda: self.live.issubset(self._commands), timeout_s)
 
-    def advance(self) -> None:
-        """Integrate to the next step with the commands received (missing ones: hold last)."""
+    def set_live(self, agent: int, alive: bool) -> None:
+        """Mark an agent alive or lost (from liveliness) and wake a waiting step."""
+        with self._cond:
+            if alive:
+                self.live.add(agent)
+            else:
+                self.live.discard(agent)
+            self._cond.notify_all()
+
+    def advance(self) -> list[int]:
+        """Integrate to the next step with the commands received; returns the agents whose
+        command was missing (policy: their UAV holds its last applied input)."""
         with self._cond:
             u = self.model.u_applied.copy()
+            missing = []
             for agent in range(1, self.n_agents + 1):
                 cmd = self._commands.get(agent)
                 if cmd is None:
-                    self.missing_commands += 1
+                    missing.append(agent)
                 else:
                     u[agent - 1] = cmd
+            self.missing_commands += len(missing)
             self.model.advance(u)
             self._commands.clear()
+        return missing
 
     def finish(self, state: str = "done") -> None:
         """Publish the final truth (step K) and the end of the run."""

@@ -1,0 +1,355 @@
+"""``swarm run``: launch recorder, world and agents as processes, supervise them, summarise.
+
+Children are started in their own session (a terminal's Ctrl-C reaches the launcher only, which
+then stops them in order) and with PR_SET_PDEATHSIG, so a launcher that is itself killed takes
+its children with it: no orphans. Stopping a child is SIGINT, then SIGTERM, then SIGKILL, all
+children in parallel, within :data:`STOP_BUDGET_S` in all.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm import config as cfg
+from swarm import keys
+from swarm.messages import Clock, Event, MessageError, Telemetry, Truth, decode
+from swarm.metrics import compute_metrics
+from swarm.recorder import read_recording
+from swarm.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from swarm.zenoh_bus import ZenohBus, ZenohOptions
+
+STOP_BUDGET_S = 5.0
+_PR_SET_PDEATHSIG = 1
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that is free now (the kernel's choice, so concurrent runs do not collide)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGTERM when the launcher dies (Linux)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+@dataclass
+class Child:
+    role: str
+    argv: list[str]
+    process: subprocess.Popen[bytes]
+    log_path: Path
+    reported: bool = False
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+
+def stop_children(children: list[Child], budget_s: float = STOP_BUDGET_S) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL every child still running, within ``budget_s``."""
+    steps = (
+        (signal.SIGINT, 0.5 * budget_s),
+        (signal.SIGTERM, 0.3 * budget_s),
+        (signal.SIGKILL, 0.0),
+    )
+    for sig, wait_s in steps:
+        running = [c for c in children if c.process.poll() is None]
+        if not running:
+            return
+        for child in running:
+            try:
+                child.process.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline and any(c.process.poll() is None for c in running):
+            time.sleep(0.02)
+    for child in children:
+        try:
+            child.process.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    time_mode: str = "lockstep"
+    speed: float = 1.0
+    agents_per_process: int = 1
+    startup_timeout_s: float = 30.0
+    step_timeout_s: float = 10.0
+    run_id: str | None = None
+    host: str = "127.0.0.1"
+
+
+@dataclass
+class RunResult:
+    summary: dict[str, Any]
+    exit_code: int
+    events: list[Event] = field(default_factory=list)
+
+
+def _child_argv(
+    command: str, config_path: Path, run_id: str, endpoint: str, *extra: str
+) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "cli",
+        command,
+        str(config_path),
+        "--run-id",
+        run_id,
+        *extra,
+        *(["--listen", endpoint] if command == "world" else ["--connect", endpoint]),
+    ]
+
+
+def _spawn(role: str, argv: list[str], log_dir: Path) -> Child:
+    log_path = log_dir / f"{role.replace('/', '-')}.log"
+    log = open(log_path, "wb")  # noqa: SIM115 - handed to the child, closed when it ends
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    process = subprocess.Popen(
+        argv,
+        stdin=subprocess.DEVNULL,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        preexec_fn=_die_with_parent,  # noqa: PLW1509 - only prctl, async-signal-safe enough
+        env=env,
+    )
+    log.close()
+    return Child(role=role, argv=argv, process=process, log_path=log_path)
+
+
+Progress = Callable[[int, int], None]
+
+
+def run_distributed(
+    scenario: cfg.Scenario,
+    *,
+    out: Path,
+    options: RunOptions,
+    progress: Progress | None = None,
+    on_event: Callable[[Event], None] | None = None,
+    stop: threading.Event | None = None,
+) -> RunResult:
+    """Launch a whole run as processes over zenoh on this machine and return its summary."""
+    launched = time.perf_counter()
+    run_id = options.run_id or f"run-{uuid.uuid4().hex[:10]}"
+    endpoint = f"tcp/{options.host}:{free_port(options.host)}"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f"swarm-{run_id}-"))
+    config_path = work / "scenario.json"
+    config_path.write_bytes(cfg.to_json(scenario))
+    stop = stop or threading.Event()
+
+    children: list[Child] = []
+    events: list[Event] = []
+    final_state = ["unknown"]
+
+    def on_clock(_key: str, payload: bytes) -> None:
+        try:
+            clock = decode(payload, Clock)
+        except MessageError:
+            return
+        if progress is not None and clock.state == "running":
+            progress(clock.step, scenario.time.steps)
+        if clock.state in ("done", "failed", "interrupted"):
+            final_state[0] = clock.state
+
+    def on_events(_key: str, payload: bytes) -> None:
+        try:
+            event = decode(payload, Event)
+        except MessageError:
+            return
+        events.append(event)
+        if on_event is not None:
+            on_event(event)
+
+    exit_code = EXIT_OK
+    launched_ns = time.time_ns()
+    observer: ZenohBus | None = None
+    try:
+        world_child = _spawn(
+            "world",
+            _child_argv(
+                "world",
+                config_path,
+                run_id,
+                endpoint,
+                "--time",
+                options.time_mode,
+                "--speed",
+                repr(options.speed),
+                "--startup-timeout",
+                repr(options.startup_timeout_s),
+                "--step-timeout",
+                repr(options.step_timeout_s),
+            ),
+            work,
+        )
+        children.append(world_child)
+        recorder = _spawn(
+            "recorder", _child_argv("record", config_path, run_id, endpoint, "--out", str(out)), work
+        )
+        children.append(recorder)
+        ids = list(range(1, scenario.n_agents + 1))
+        per = max(options.agents_per_process, 1)
+        for start in range(0, len(ids), per):
+            group = ids[start : start + per]
+            id_args = [a for i in group for a in ("--id", str(i))]
+            role = f"agent-{group[0]}" if len(group) == 1 else f"agents-{group[0]}-{group[-1]}"
+            children.append(
+                _spawn(role, _child_argv("agent", config_path, run_id, endpoint, *id_args), work)
+            )
+        # The observer (progress, events) connects once the world listens; it is not part of
+        # the run's bookkeeping, which comes from the recording alone.
+        observer = ZenohBus(
+            ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=options.startup_timeout_s)
+        )
+        observer.subscribe(keys.clock(run_id), on_clock)
+        observer.subscribe(keys.events(run_id), on_events)
+        while world_child.process.poll() is None:
+            if stop.is_set():
+                exit_code = EXIT_INTERRUPTED
+                stop_children([world_child])
+                break
+            for child in children:
+                if child is not world_child and child.process.poll() is not None and not child.reported:
+                    child.reported = True
+                    if child.role == "recorder":
+                        exit_code = EXIT_FAILED
+                        stop_children([world_child])
+            time.sleep(0.02)
+        world_code = world_child.process.wait()
+        if exit_code == EXIT_OK:
+            exit_code = {0: EXIT_OK, EXIT_DEGRADED: EXIT_DEGRADED, EXIT_INTERRUPTED: EXIT_INTERRUPTED}.get(
+                world_code, EXIT_FAILED
+            )
+        try:
+            recorder.process.wait(timeout=15.0)
+        except subprocess.TimeoutExpired:
+            stop_children([recorder])
+    finally:
+        stop_children(children)
+        if observer is not None:
+            observer.close()
+    wall = time.perf_counter() - launched
+    summary = summarise(scenario, out=out, wall_time_s=wall, launched_ns=launched_ns)
+    summary["exit"] = {"code": exit_code, "final_state": final_state[0], "logs": str(work)}
+    summary["exit"]["processes"] = {child.role: child.process.returncode for child in children}
+    if exit_code == EXIT_OK and summary["degraded"]:
+        exit_code = EXIT_DEGRADED
+        summary["exit"]["code"] = exit_code
+    return RunResult(summary=summary, exit_code=exit_code, events=events)
+
+
+def count_sequences(messages: list[tuple[str, int, Any]]) -> tuple[int, int, int]:
+    """(published, lost, duplicated) from the per-publisher sequence numbers of a recording."""
+    seqs: dict[str, list[int]] = {}
+    for _key, _t, message in messages:
+        if message.publisher == "recorder":
+            continue
+        seqs.setdefault(message.publisher, []).append(message.seq)
+    published = lost = duplicated = 0
+    for values in seqs.values():
+        unique = set(values)
+        expected = max(unique) + 1
+        published += expected
+        lost += expected - len(unique)
+        duplicated += len(values) - len(unique)
+    return published, lost, duplicated
+
+
+def summarise(
+    scenario: cfg.Scenario,
+    *,
+    out: Path,
+    wall_time_s: float,
+    launched_ns: int,
+) -> dict[str, Any]:
+    """The run summary, computed from the recording alone (plus the launcher's timings)."""
+    rec = read_recording(out)
+    clocks = [(t, m) for _k, t, m in rec.messages if isinstance(m, Clock)]
+    running = [t for t, m in clocks if m.state == "running"]
+    ended = [t for t, m in clocks if m.state in ("done", "failed", "interrupted")]
+    startup_s = (running[0] - launched_ns) / 1e9 if running else None
+    stepping_s = (ended[-1] - running[0]) / 1e9 if running and ended else None
+    truth = sorted((m for k, _t, m in rec.messages if isinstance(m, Truth)), key=lambda m: m.step)
+    solve = [m.solve_ms for _k, _t, m in rec.messages if isinstance(m, Telemetry)]
+    recorded_events = [m for _k, _t, m in rec.messages if isinstance(m, Event)]
+    steps_done = max(len(truth) - 1, 0)
+    if truth:
+        positions = np.array([m.states for m in truth], dtype=np.float64)[:, :, :3]
+        reference = np.array([m.reference_pos_m for m in truth], dtype=np.float64)
+        inputs = np.array([m.inputs_mps2 for m in truth[1:]], dtype=np.float64).reshape(
+            -1, scenario.n_agents, 3
+        )
+        metrics = compute_metrics(
+            positions_m=positions,
+            reference_m=reference,
+            inputs_mps2=inputs,
+            offsets_m=np.asarray(scenario.formation.offsets_m, dtype=np.float64),
+            ts_s=scenario.time.ts_s,
+            solve_ms=solve,
+        )
+    else:
+        metrics = {}
+    published, lost, duplicated = count_sequences(rec.messages)
+    lost_agents = sorted(
+        {int(e.source.split("/")[-2]) for e in recorded_events if e.kind == "agent_lost"}
+    )
+    return {
+        "scenario": scenario.name,
+        "controller": scenario.controller.kind,
+        "agents": scenario.n_agents,
+        "steps": steps_done,
+        "seed": scenario.seed,
+        "dt": scenario.time.ts_s,
+        "mcap": str(out),
+        "wall_time_s": wall_time_s,
+        "steps_per_s": steps_done / stepping_s if stepping_s else None,
+        "startup_s": startup_s,
+        "metrics": metrics,
+        "messages": {
+            "published": published,
+            "recorded": len(rec.messages),
+            "lost": lost,
+            "duplicated": duplicated,
+        },
+        "degraded": bool(lost_agents),
+        "lost_agents": lost_agents,
+        "events": {
+            kind: sum(1 for e in recorded_events if e.kind == kind)
+            for kind in sorted({e.kind for e in recorded_events})
+        },
+        "status": rec.metadata.get("run_end", {}).get("status", "unfinished"),
+    }
+
+
+def summary_json(summary: dict[str, Any]) -> str:
+    return json.dumps(summary)

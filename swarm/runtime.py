@@ -1,0 +1,266 @@
+"""The distributed runtime's processes: world, agents and recorder, each over its own zenoh session.
+
+Each ``run_*`` function is the body of one CLI command (``swarm world``, ``swarm agent``,
+``swarm record``); it blocks until the run ends and returns the process exit code. They reuse the
+nodes of the in-process runner unchanged (world/node.py, agents/node.py, swarm/recorder.py); what
+is added here is presence (liveliness tokens), the lockstep barrier over the network, the
+realtime clock, and clean shutdown on SIGINT/SIGTERM.
+
+Presence keys: ``swarm/<run>/agent/<i>/alive``, ``swarm/<run>/recorder/alive``,
+``swarm/<run>/world/alive``.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+from agents.node import AgentNode
+from swarm import config as cfg
+from swarm import keys
+from swarm.messages import Clock, MessageError, decode
+from swarm.recorder import Recorder
+from swarm.zenoh_bus import ZenohBus, ZenohOptions
+from world.node import WorldNode
+
+_log = logging.getLogger(__name__)
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_DEGRADED = 3
+EXIT_STARTUP = 4
+EXIT_INTERRUPTED = 130
+
+FINAL_STATES = ("done", "failed", "interrupted")
+
+
+def recorder_alive_key(run_id: str) -> str:
+    return f"{keys.run_prefix(run_id)}/recorder/alive"
+
+
+def world_alive_key(run_id: str) -> str:
+    return f"{keys.run_prefix(run_id)}/world/alive"
+
+
+def agents_alive_expr(run_id: str) -> str:
+    return f"{keys.run_prefix(run_id)}/agent/*/alive"
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the process loops poll it and shut down cleanly."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal: int | None = None
+
+    def install(self) -> None:
+        def handler(signum: int, _frame: FrameType | None) -> None:
+            self.signal = signum
+            self.event.set()
+
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+    @property
+    def is_set(self) -> bool:
+        return self.event.is_set()
+
+
+@dataclass(frozen=True)
+class WorldSettings:
+    time_mode: str = "lockstep"  # or "realtime"
+    speed: float = 1.0
+    startup_timeout_s: float = 30.0
+    step_timeout_s: float = 10.0
+    """Lockstep: how long to wait for a live agent's command before holding its input."""
+
+
+def run_world(
+    scenario: cfg.Scenario,
+    *,
+    run_id: str,
+    options: ZenohOptions,
+    settings: WorldSettings,
+    stop: StopFlag,
+) -> int:
+    """The world process: wait for every agent and the recorder, then run the steps."""
+    with ZenohBus(options) as bus:
+        realtime = settings.time_mode == "realtime"
+        world = WorldNode(bus, run_id=run_id, scenario=scenario, late_commands=realtime)
+        n = scenario.n_agents
+        present: set[int] = set()
+        recorder_up = threading.Event()
+        lost: list[int] = []
+        started = threading.Event()
+        lock = threading.Lock()
+
+        def on_agent(key: str, alive: bool) -> None:
+            agent = keys.agent_of(key.removesuffix("/alive") + "/cmd")
+            if agent is None or not 1 <= agent <= n:
+                return
+            with lock:
+                if alive:
+                    present.add(agent)
+                else:
+                    present.discard(agent)
+                    if started.is_set():
+                        lost.append(agent)
+            if started.is_set():
+                world.set_live(agent, alive)
+                if not alive:
+                    world.event("agent_lost", f"agent {agent} left the run", source=key)
+                else:
+                    world.event("agent_joined", f"agent {agent} joined the run", source=key)
+
+        bus.watch_alive(agents_alive_expr(run_id), on_agent)
+        bus.watch_alive(
+            recorder_alive_key(run_id), lambda _k, up: recorder_up.set() if up else None
+        )
+        bus.declare_alive(world_alive_key(run_id))
+
+        deadline = time.monotonic() + settings.startup_timeout_s
+        while not stop.is_set:
+            with lock:
+                ready = len(present) == n
+            if ready and recorder_up.is_set():
+                break
+            if time.monotonic() > deadline:
+                with lock:
+                    missing = sorted(set(range(1, n + 1)) - present)
+                _log.error(
+                    "startup timeout: agents missing %s, recorder %s",
+                    missing,
+                    "up" if recorder_up.is_set() else "missing",
+                )
+                world.event("startup_failed", f"agents missing: {missing}")
+                world.finish("failed")
+                return EXIT_STARTUP
+            time.sleep(0.01)
+        if stop.is_set:
+            world.finish("interrupted")
+            return EXIT_INTERRUPTED
+        started.set()
+
+        period = scenario.time.ts_s / settings.speed
+        t0 = time.monotonic()
+        for k in range(scenario.time.steps):
+            if stop.is_set:
+                world.event("interrupted", f"signal {stop.signal}")
+                world.finish("interrupted")
+                return EXIT_INTERRUPTED
+            world.publish_step()
+            if realtime:
+                remaining = t0 + (k + 1) * period - time.monotonic()
+                stop.event.wait(max(remaining, 0.0))
+            elif not world.wait_for_commands(settings.step_timeout_s):
+                world.event("command_timeout", f"step {k}: waited {settings.step_timeout_s} s")
+            missing = world.advance()
+            if missing and not realtime:
+                world.event("command_missing", f"step {k}: agents {missing} hold their input")
+        world.finish("done")
+        return EXIT_DEGRADED if lost else EXIT_OK
+
+
+def _clock_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> None:
+    def on_clock(_key: str, payload: bytes) -> None:
+        try:
+            clock = decode(payload, Clock)
+        except MessageError:
+            return
+        if clock.state in FINAL_STATES:
+            done.set()
+
+    bus.subscribe(keys.clock(run_id), on_clock)
+
+
+def run_agents(
+    scenario: cfg.Scenario,
+    *,
+    run_id: str,
+    agents: Sequence[int],
+    options: ZenohOptions,
+    stop: StopFlag,
+) -> int:
+    """One process hosting one or more agents, each its own zenoh participant and thread."""
+    done = threading.Event()
+    buses: list[ZenohBus] = []
+    threads: list[threading.Thread] = []
+    try:
+        for agent in agents:
+            bus = ZenohBus(options)
+            buses.append(bus)
+            node = AgentNode(bus, run_id=run_id, scenario=scenario, agent=agent)
+            if len(buses) == 1:
+                _clock_watcher(bus, run_id, done)
+            bus.declare_alive(keys.alive(run_id, agent))
+
+            def loop(node: AgentNode = node) -> None:
+                while not (done.is_set() or stop.is_set):
+                    node.spin_once(timeout_s=0.05)
+
+            thread = threading.Thread(target=loop, name=f"agent-{agent}", daemon=True)
+            thread.start()
+            threads.append(thread)
+        while not (done.is_set() or stop.is_set):
+            done.wait(0.1)
+        for thread in threads:
+            thread.join(timeout=2.0)
+    finally:
+        for bus in buses:
+            bus.close()
+    return EXIT_INTERRUPTED if stop.is_set and not done.is_set() else EXIT_OK
+
+
+def run_recorder(
+    scenario: cfg.Scenario,
+    *,
+    run_id: str,
+    out: Path,
+    options: ZenohOptions,
+    stop: StopFlag,
+    metadata: dict[str, str],
+    quiet_s: float = 0.5,
+    drain_limit_s: float = 10.0,
+) -> int:
+    """Record ``swarm/<run>/**`` until the world's final clock, then drain and finalise."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    done = threading.Event()
+    last_message = [time.monotonic()]
+    with ZenohBus(options) as bus, open(out, "wb") as stream:
+        recorder = Recorder(
+            stream,
+            run_id=run_id,
+            config_json=cfg.to_json(scenario),
+            metadata=metadata,
+            log_time_ns=time.time_ns,
+        )
+        status = "ok"
+        try:
+
+            def on_any(key: str, payload: bytes) -> None:
+                last_message[0] = time.monotonic()
+                recorder.on_message(key, payload)
+
+            bus.subscribe(keys.all_keys(run_id), on_any)
+            _clock_watcher(bus, run_id, done)
+            bus.declare_alive(recorder_alive_key(run_id))
+            while not (done.is_set() or stop.is_set):
+                done.wait(0.1)
+            if stop.is_set and not done.is_set():
+                status = "interrupted"
+            # Drain: agents' last telemetry can trail the world's final clock.
+            drain_end = time.monotonic() + drain_limit_s
+            while time.monotonic() < drain_end and time.monotonic() - last_message[0] < quiet_s:
+                time.sleep(0.05)
+        except BaseException as exc:
+            recorder.close(status="failed", error=f"{type(exc).__name__}: {exc}")
+            raise
+        finally:
+            recorder.close(status=status)
+    return EXIT_INTERRUPTED if status == "interrupted" else EXIT_OK
