@@ -247,7 +247,8 @@ def world(
     steps: StepsOpt = None,
     agents: AgentsOpt = None,
 ) -> None:
-    """The world process: truth, wind, sensors, the clock (waits for every agent and the recorder)."""
+    """The world process: truth, wind, sensors and the clock; waits for every agent and the
+    recorder before step 0."""
     from swarm.runtime import StopFlag, WorldSettings, run_world
 
     resolved = resolve_scenario(
@@ -292,7 +293,8 @@ def agent(
     steps: StepsOpt = None,
     agents: AgentsOpt = None,
 ) -> None:
-    """An agent process: estimator and controller of one UAV (or several, each its own participant)."""
+    """An agent process: estimator and controller of one UAV (or several, each its own zenoh
+    participant)."""
     from swarm.runtime import StopFlag, run_agents
 
     resolved = resolve_scenario(
@@ -353,8 +355,6 @@ def router(
     connect: ConnectOpt = None,
 ) -> None:
     """A zenoh router for runs that span machines (others connect to it)."""
-    import threading
-
     from swarm.runtime import StopFlag
     from swarm.zenoh_bus import ZenohBus, ZenohOptions
 
@@ -370,7 +370,7 @@ def router(
         err_console.print(
             f"router listening on {', '.join(listen or ['tcp/0.0.0.0:7447'])}; Ctrl-C to stop"
         )
-        threading.Event().wait() if False else stop.event.wait()
+        stop.event.wait()
 
 
 @app.command()
@@ -396,6 +396,9 @@ def run(
     startup_timeout: Annotated[
         float, typer.Option("--startup-timeout", help="s for every process to come up.")
     ] = 30.0,
+    run_id: Annotated[
+        str | None, typer.Option("--run-id", help="Run id (default: a fresh one).")
+    ] = None,
 ) -> None:
     """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
     import signal
@@ -457,6 +460,7 @@ def run(
                 speed=speed,
                 agents_per_process=agents_per_process,
                 startup_timeout_s=startup_timeout,
+                run_id=run_id,
             ),
             progress=lambda done, _total: bar.update(task, completed=done + 1),
             on_event=on_event,

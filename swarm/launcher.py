@@ -8,6 +8,7 @@ children in parallel, within :data:`STOP_BUDGET_S` in all.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import json
 import os
@@ -80,18 +81,14 @@ def stop_children(children: list[Child], budget_s: float = STOP_BUDGET_S) -> Non
         if not running:
             return
         for child in running:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 child.process.send_signal(sig)
-            except ProcessLookupError:
-                pass
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline and any(c.process.poll() is None for c in running):
             time.sleep(0.02)
     for child in children:
-        try:
+        with contextlib.suppress(subprocess.TimeoutExpired):
             child.process.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:
-            pass
 
 
 @dataclass(frozen=True)
@@ -138,7 +135,7 @@ def _spawn(role: str, argv: list[str], log_dir: Path) -> Child:
         stdout=log,
         stderr=subprocess.STDOUT,
         start_new_session=True,
-        preexec_fn=_die_with_parent,  # noqa: PLW1509 - only prctl, async-signal-safe enough
+        preexec_fn=_die_with_parent,  # only prctl(2): safe between fork and exec
         env=env,
     )
     log.close()
@@ -156,6 +153,7 @@ def run_distributed(
     progress: Progress | None = None,
     on_event: Callable[[Event], None] | None = None,
     stop: threading.Event | None = None,
+    on_spawned: Callable[[list[Child]], None] | None = None,
 ) -> RunResult:
     """Launch a whole run as processes over zenoh on this machine and return its summary."""
     launched = time.perf_counter()
@@ -214,7 +212,9 @@ def run_distributed(
         )
         children.append(world_child)
         recorder = _spawn(
-            "recorder", _child_argv("record", config_path, run_id, endpoint, "--out", str(out)), work
+            "recorder",
+            _child_argv("record", config_path, run_id, endpoint, "--out", str(out)),
+            work,
         )
         children.append(recorder)
         ids = list(range(1, scenario.n_agents + 1))
@@ -226,10 +226,14 @@ def run_distributed(
             children.append(
                 _spawn(role, _child_argv("agent", config_path, run_id, endpoint, *id_args), work)
             )
+        if on_spawned is not None:
+            on_spawned(list(children))
         # The observer (progress, events) connects once the world listens; it is not part of
         # the run's bookkeeping, which comes from the recording alone.
         observer = ZenohBus(
-            ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=options.startup_timeout_s)
+            ZenohOptions(
+                mode="client", connect=(endpoint,), connect_timeout_s=options.startup_timeout_s
+            )
         )
         observer.subscribe(keys.clock(run_id), on_clock)
         observer.subscribe(keys.events(run_id), on_events)
@@ -239,7 +243,11 @@ def run_distributed(
                 stop_children([world_child])
                 break
             for child in children:
-                if child is not world_child and child.process.poll() is not None and not child.reported:
+                if (
+                    child is not world_child
+                    and child.process.poll() is not None
+                    and not child.reported
+                ):
                     child.reported = True
                     if child.role == "recorder":
                         exit_code = EXIT_FAILED
@@ -247,9 +255,11 @@ def run_distributed(
             time.sleep(0.02)
         world_code = world_child.process.wait()
         if exit_code == EXIT_OK:
-            exit_code = {0: EXIT_OK, EXIT_DEGRADED: EXIT_DEGRADED, EXIT_INTERRUPTED: EXIT_INTERRUPTED}.get(
-                world_code, EXIT_FAILED
-            )
+            exit_code = {
+                0: EXIT_OK,
+                EXIT_DEGRADED: EXIT_DEGRADED,
+                EXIT_INTERRUPTED: EXIT_INTERRUPTED,
+            }.get(world_code, EXIT_FAILED)
         try:
             recorder.process.wait(timeout=15.0)
         except subprocess.TimeoutExpired:

@@ -167,16 +167,21 @@ def run_world(
         return EXIT_DEGRADED if lost else EXIT_OK
 
 
-def _clock_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> None:
+def _clock_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> list[str]:
+    """Set ``done`` at the world's final clock; the returned list receives its state."""
+    final: list[str] = []
+
     def on_clock(_key: str, payload: bytes) -> None:
         try:
             clock = decode(payload, Clock)
         except MessageError:
             return
         if clock.state in FINAL_STATES:
+            final.append(clock.state)
             done.set()
 
     bus.subscribe(keys.clock(run_id), on_clock)
+    return final
 
 
 def run_agents(
@@ -248,12 +253,14 @@ def run_recorder(
                 recorder.on_message(key, payload)
 
             bus.subscribe(keys.all_keys(run_id), on_any)
-            _clock_watcher(bus, run_id, done)
+            final = _clock_watcher(bus, run_id, done)
             bus.declare_alive(recorder_alive_key(run_id))
             while not (done.is_set() or stop.is_set):
                 done.wait(0.1)
             if stop.is_set and not done.is_set():
                 status = "interrupted"
+            elif final and final[0] != "done":
+                status = final[0]
             # Drain: agents' last telemetry can trail the world's final clock.
             drain_end = time.monotonic() + drain_limit_s
             while time.monotonic() < drain_end and time.monotonic() - last_message[0] < quiet_s:

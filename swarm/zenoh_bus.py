@@ -53,7 +53,9 @@ class ZenohOptions:
         conf.insert_json5("listen/endpoints", json.dumps(listen))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.connect:
-            timeout_ms = -1 if self.connect_timeout_s is None else int(self.connect_timeout_s * 1000)
+            timeout_ms = (
+                -1 if self.connect_timeout_s is None else int(self.connect_timeout_s * 1000)
+            )
             conf.insert_json5("connect/timeout_ms", str(timeout_ms))
             conf.insert_json5("connect/exit_on_failure", "true")
             # Retry often: the world may come up a moment after the others (zenoh's default
@@ -169,7 +171,7 @@ class ZenohBus:
                 pub.undeclare()
             except Exception:
                 _log.debug("publisher undeclare failed", exc_info=True)
-        self._session.close()
+        self._session.close()  # type: ignore[no-untyped-call]
 
     def __enter__(self) -> ZenohBus:
         return self
