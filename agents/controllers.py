@@ -164,6 +164,22 @@ class DmpcController:
         )
 
 
+class NullController:
+    """Zero input, no solve: the same messages as a real controller with the work removed.
+
+    Used to measure the runtime's own cost (the no-work floor of the throughput benchmark).
+    """
+
+    name = "none"
+
+    def __init__(self, *, horizon: int) -> None:
+        self._horizon = horizon
+
+    def solve(self, problem: TrackingProblem) -> ControlResult:
+        plan = np.zeros((self._horizon, 3))
+        return ControlResult(u_mps2=plan[0].copy(), cost=0.0, gains=np.zeros((0, 2)), plan_mps2=plan)
+
+
 def make_controller(config: ControllerConfig, *, rng: np.random.Generator) -> Controller:
     """The controller named by ``config.kind``, configured from the scenario."""
     weights = cost_weights(config.dmpc)
@@ -174,6 +190,8 @@ def make_controller(config: ControllerConfig, *, rng: np.random.Generator) -> Co
         )
     if config.kind == "dmpc":
         return DmpcController(config=config.dmpc, fixed_gains=gains, weights=weights, rng=rng)
+    if config.kind == "none":
+        return NullController(horizon=config.dmpc.horizon)
     from agents.qp import QpController
 
     return QpController(horizon=config.dmpc.horizon, weights=weights)

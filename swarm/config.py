@@ -242,8 +242,9 @@ class DmpcConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class ControllerConfig(_Cfg, frozen=True, kw_only=True):
-    kind: Literal["dmpc", "backstepping", "qp"] = "dmpc"
-    """'dmpc': Algorithm II; 'backstepping': Algorithm I; 'qp': the exact-QP reference solver."""
+    kind: Literal["dmpc", "backstepping", "qp", "none"] = "dmpc"
+    """'dmpc': Algorithm II; 'backstepping': Algorithm I; 'qp': the exact-QP reference solver;
+    'none': zero input without solving (the runtime's no-work floor, for benchmarks)."""
     backstepping: BacksteppingConfig = msgspec.field(default_factory=BacksteppingConfig)
     dmpc: DmpcConfig = msgspec.field(default_factory=DmpcConfig)
     communication: bool = False
