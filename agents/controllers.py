@@ -177,7 +177,9 @@ class NullController:
 
     def solve(self, problem: TrackingProblem) -> ControlResult:
         plan = np.zeros((self._horizon, 3))
-        return ControlResult(u_mps2=plan[0].copy(), cost=0.0, gains=np.zeros((0, 2)), plan_mps2=plan)
+        return ControlResult(
+            u_mps2=plan[0].copy(), cost=0.0, gains=np.zeros((0, 2)), plan_mps2=plan
+        )
 
 
 def make_controller(config: ControllerConfig, *, rng: np.random.Generator) -> Controller:

@@ -335,7 +335,12 @@ def test_validate_normalises_ints_to_floats() -> None:
         ("seed = 0", "seed = true", "seed", "expected int, got bool"),
         ("[5.0, -5.0, 0.0],   # 3", "[5.0, -5.0],  # 3", "formation.offsets_m[2]", "length 3"),
         ("[4, 2], [4, 3]]", '[4, 2], [4, "3"]]', "formation.sensing[3][1]", "expected int"),
-        ('kind = "dmpc"', 'kind = "pid"', "controller.kind", "'backstepping', 'dmpc', 'none', 'qp'"),
+        (
+            'kind = "dmpc"',
+            'kind = "pid"',
+            "controller.kind",
+            "'backstepping', 'dmpc', 'none', 'qp'",
+        ),
         ('kind = "paper"', 'kind = "storm"', "wind.components[0].kind", "'paper', 'constant'"),
         ('frame = "inertial"', 'frame = "body"', "formation.frame", "'heading', 'inertial'"),
         ('kind = "paper"', "", "wind.components[0].kind", "missing"),
