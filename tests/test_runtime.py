@@ -261,3 +261,40 @@ def test_ctrl_c_stops_every_process_and_finalises_the_recording(tmp_path: Path) 
     rec = read_recording(out)
     assert rec.metadata["run_end"]["status"] == "interrupted"
     assert rec.config_json is not None
+
+
+def test_a_killed_launcher_leaves_no_orphans(tmp_path: Path) -> None:
+    out = tmp_path / "orphans.mcap"
+    run_id = f"orphan{os.getpid()}"
+    launcher = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cli",
+            "run",
+            "--steps",
+            "100000",
+            "-o",
+            str(out),
+            "--run-id",
+            run_id,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (out.exists() and out.stat().st_size > 20_000):
+            time.sleep(0.1)
+        assert len(_pids_of_run(run_id)) >= 6
+        launcher.kill()  # SIGKILL: no chance to clean up; the children must notice by themselves
+        launcher.wait(timeout=5)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and _pids_of_run(run_id):
+            time.sleep(0.1)
+        assert _pids_of_run(run_id) == []
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    # The recorder got SIGTERM from the kernel and still finalised its file.
+    assert read_recording(out).metadata["run_end"]["status"] == "interrupted"
