@@ -114,6 +114,15 @@ def _print_summary(summary: dict[str, Any]) -> None:
         ("wall time", f"{summary['wall_time_s']:.2f} s"),
         ("recording", summary["mcap"]),
     ]
+    if "steps_per_s" in summary:  # swarm run
+        msgs = summary["messages"]
+        sps, startup = summary["steps_per_s"], summary["startup_s"]
+        rows[-2:-2] = [
+            ("lost / duplicated", f"{msgs['lost']} / {msgs['duplicated']}"),
+            ("steps per second", "-" if sps is None else f"{sps:.1f}"),
+            ("startup (launch to step 0)", "-" if startup is None else f"{startup:.2f} s"),
+            ("agents lost", ", ".join(map(str, summary["lost_agents"])) or "none"),
+        ]
     for name, value in rows:
         table.add_row(name, value)
     out_console.print(table)
