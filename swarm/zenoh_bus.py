@@ -2,12 +2,10 @@
 
 Sessions are context managers. Multicast scouting is always off: peers find each other only
 through the endpoints they are given (``--connect``/``--listen``) and zenoh's gossip over those
-links. Publishers are declared once per key and reused. Quality of service per kind of message
-(docs/decisions.md): everything a lockstep run needs to be exact (clock, truth, sensors, commands,
-plans, events) is reliable with congestion control BLOCK, so a slow recorder slows the run
-rather than losing data; telemetry is reliable too but may DROP under congestion, since losing a
-telemetry sample never changes the trajectory. Liveliness tokens give presence; a crashed
-process shows as the deletion of its token.
+links. Publishers are declared once per key and reused. Quality of service (docs/decisions.md):
+every message is reliable with congestion control BLOCK, so a slow recorder slows the run rather
+than losing data - the recording must hold everything that was published. Liveliness tokens give
+presence; a crashed process shows as the deletion of its token.
 """
 
 from __future__ import annotations
@@ -67,10 +65,6 @@ class ZenohOptions:
         return conf
 
 
-def _is_droppable(key: str) -> bool:
-    return key.endswith("/telemetry")
-
-
 class _ZenohSubscription:
     def __init__(self, handle: Any) -> None:
         self._handle = handle
@@ -108,11 +102,7 @@ class ZenohBus:
             if pub is None:
                 pub = self._session.declare_publisher(
                     key,
-                    congestion_control=(
-                        zenoh.CongestionControl.DROP
-                        if _is_droppable(key)
-                        else zenoh.CongestionControl.BLOCK
-                    ),
+                    congestion_control=zenoh.CongestionControl.BLOCK,
                     reliability=zenoh.Reliability.RELIABLE,
                 )
                 self._publishers[key] = pub

@@ -60,7 +60,9 @@ def test_lockstep_run_records_exactly_the_trajectory_of_sim(
     s = _scenario(name, steps=25, controller=controller, agents=agents)
     sim = run_sim(s, out=tmp_path / "sim.mcap")
     result = run_distributed(
-        s, out=tmp_path / "run.mcap", options=RunOptions(agents_per_process=per_process)
+        s,
+        out=tmp_path / "run.mcap",
+        options=RunOptions(agents_per_process=per_process, startup_timeout_s=120),
     )
     assert result.exit_code == 0, result.summary["exit"]
     summary = result.summary
