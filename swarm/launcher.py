@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import json
+import logging
 import os
 import signal
 import socket
@@ -32,8 +33,10 @@ from swarm import keys
 from swarm.messages import Clock, Event, MessageError, Telemetry, Truth, decode
 from swarm.metrics import compute_metrics
 from swarm.recorder import read_recording
-from swarm.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from swarm.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_STARTUP
 from swarm.zenoh_bus import ZenohBus, ZenohOptions
+
+_log = logging.getLogger(__name__)
 
 STOP_BUDGET_S = 5.0
 _PR_SET_PDEATHSIG = 1
@@ -230,13 +233,19 @@ def run_distributed(
             on_spawned(list(children))
         # The observer (progress, events) connects once the world listens; it is not part of
         # the run's bookkeeping, which comes from the recording alone.
-        observer = ZenohBus(
-            ZenohOptions(
-                mode="client", connect=(endpoint,), connect_timeout_s=options.startup_timeout_s
+        try:
+            observer = ZenohBus(
+                ZenohOptions(
+                    mode="client",
+                    connect=(endpoint,),
+                    connect_timeout_s=max(options.startup_timeout_s, 30.0),
+                )
             )
-        )
-        observer.subscribe(keys.clock(run_id), on_clock)
-        observer.subscribe(keys.events(run_id), on_events)
+            observer.subscribe(keys.clock(run_id), on_clock)
+            observer.subscribe(keys.events(run_id), on_events)
+        except Exception as exc:  # zenoh.ZError: the world never listened
+            _log.error("cannot reach the world at %s: %s", endpoint, exc)
+            observer = None
         while world_child.process.poll() is None:
             if stop.is_set():
                 exit_code = EXIT_INTERRUPTED
@@ -255,11 +264,8 @@ def run_distributed(
             time.sleep(0.02)
         world_code = world_child.process.wait()
         if exit_code == EXIT_OK:
-            exit_code = {
-                0: EXIT_OK,
-                EXIT_DEGRADED: EXIT_DEGRADED,
-                EXIT_INTERRUPTED: EXIT_INTERRUPTED,
-            }.get(world_code, EXIT_FAILED)
+            known = (EXIT_OK, EXIT_DEGRADED, EXIT_INTERRUPTED, EXIT_STARTUP)
+            exit_code = world_code if world_code in known else EXIT_FAILED
         try:
             recorder.process.wait(timeout=15.0)
         except subprocess.TimeoutExpired:
@@ -303,7 +309,27 @@ def summarise(
     launched_ns: int,
 ) -> dict[str, Any]:
     """The run summary, computed from the recording alone (plus the launcher's timings)."""
-    rec = read_recording(out)
+    try:
+        rec = read_recording(out)
+    except Exception as exc:  # missing or unreadable: say so, with what the launcher knows
+        return {
+            "scenario": scenario.name,
+            "controller": scenario.controller.kind,
+            "agents": scenario.n_agents,
+            "steps": 0,
+            "seed": scenario.seed,
+            "dt": scenario.time.ts_s,
+            "mcap": str(out),
+            "wall_time_s": wall_time_s,
+            "steps_per_s": None,
+            "startup_s": None,
+            "metrics": {},
+            "messages": {"published": 0, "recorded": 0, "lost": 0, "duplicated": 0},
+            "degraded": False,
+            "lost_agents": [],
+            "events": {},
+            "status": f"no recording ({type(exc).__name__}: {exc})",
+        }
     clocks = [(t, m) for _k, t, m in rec.messages if isinstance(m, Clock)]
     running = [t for t, m in clocks if m.state == "running"]
     ended = [t for t, m in clocks if m.state in ("done", "failed", "interrupted")]

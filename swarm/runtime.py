@@ -105,12 +105,16 @@ def run_world(
             if agent is None or not 1 <= agent <= n:
                 return
             with lock:
+                duplicate = alive and agent in present
                 if alive:
                     present.add(agent)
                 else:
                     present.discard(agent)
                     if started.is_set():
                         lost.append(agent)
+            if duplicate:
+                world.event("duplicate_agent", f"a second process claims agent {agent}", source=key)
+                return
             if started.is_set():
                 world.set_live(agent, alive)
                 if not alive:

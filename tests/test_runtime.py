@@ -300,3 +300,28 @@ def test_a_killed_launcher_leaves_no_orphans(tmp_path: Path) -> None:
             launcher.kill()
     # The recorder got SIGTERM from the kernel and still finalised its file.
     assert read_recording(out).metadata["run_end"]["status"] == "interrupted"
+
+
+def test_a_process_that_never_comes_up_fails_the_start_within_the_timeout(tmp_path: Path) -> None:
+    from swarm.launcher import free_port
+
+    started = time.monotonic()
+    world = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cli",
+            "world",
+            "--run-id",
+            "lonely",
+            "--startup-timeout",
+            "1",
+            "--listen",
+            f"tcp/127.0.0.1:{free_port()}",
+        ],
+        capture_output=True,
+        timeout=60,
+    )
+    assert world.returncode == 4
+    assert b"startup timeout: agents missing [1, 2, 3, 4], recorder missing" in world.stderr
+    assert time.monotonic() - started < 30

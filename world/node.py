@@ -43,6 +43,7 @@ class WorldNode:
         self._cond = threading.Condition()
         self._commands: dict[int, np.ndarray] = {}
         self._command_steps: dict[int, int] = {}
+        self._command_seqs: dict[int, int] = {}
         self.live: set[int] = set(range(1, self.n_agents + 1))
         """Agents whose commands the world waits for (the runtime removes crashed ones)."""
         self.rejected = 0
@@ -66,9 +67,14 @@ class WorldNode:
                 reason = f"command for step {cmd.step} while the world is at step {step}"
             elif cmd.step <= self._command_steps.get(cmd.agent, -1):
                 reason = f"second command from agent {cmd.agent} for step {cmd.step}"
+            elif cmd.seq <= self._command_seqs.get(cmd.agent, -1):
+                # Sequence numbers of a publisher only grow: a repeat or a lower one is a
+                # replay or a second process claiming the same agent id.
+                reason = f"command from agent {cmd.agent} with seq {cmd.seq} out of order"
             else:
                 self._commands[cmd.agent] = np.asarray(cmd.u_mps2, dtype=np.float64)
                 self._command_steps[cmd.agent] = cmd.step
+                self._command_seqs[cmd.agent] = cmd.seq
                 self._cond.notify_all()
                 return
         self._reject(key, reason)
