@@ -1,4 +1,4 @@
-"""Run every benchmark in turn: world step, controller solve time, ACO optimality gap.
+"""Run every benchmark in turn: world step, controller solve, ACO gap, distributed runtime.
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from benchmarks import bench_aco_gap, bench_solve, bench_world
+from benchmarks import bench_aco_gap, bench_runtime, bench_solve, bench_world
 
 Main = Callable[[list[str] | None], None]
 
@@ -27,6 +27,7 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_world", bench_world.main, ["--reps", "50", "--warmup", "5"] if quick else []),
         ("bench_solve", bench_solve.main, ["--quick"] if quick else []),
         ("bench_aco_gap", bench_aco_gap.main, ["--quick"] if quick else []),
+        ("bench_runtime", bench_runtime.main, ["--quick"] if quick else []),
     ]
 
 

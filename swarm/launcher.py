@@ -193,7 +193,8 @@ def run_distributed(
 
     exit_code = EXIT_OK
     launched_ns = time.time_ns()
-    observer: ZenohBus | None = None
+    observers: list[ZenohBus] = []
+    observer_thread: threading.Thread | None = None
     try:
         world_child = _spawn(
             "world",
@@ -231,21 +232,27 @@ def run_distributed(
             )
         if on_spawned is not None:
             on_spawned(list(children))
-        # The observer (progress, events) connects once the world listens; it is not part of
-        # the run's bookkeeping, which comes from the recording alone.
-        try:
-            observer = ZenohBus(
-                ZenohOptions(
-                    mode="client",
-                    connect=(endpoint,),
-                    connect_timeout_s=max(options.startup_timeout_s, 30.0),
+        # The observer (progress, events) connects once the world listens, in the background so
+        # that the supervision loop below stays responsive; it is not part of the run's
+        # bookkeeping, which comes from the recording alone.
+        def observe() -> None:
+            try:
+                bus = ZenohBus(
+                    ZenohOptions(
+                        mode="client",
+                        connect=(endpoint,),
+                        connect_timeout_s=max(options.startup_timeout_s, 30.0),
+                    )
                 )
-            )
-            observer.subscribe(keys.clock(run_id), on_clock)
-            observer.subscribe(keys.events(run_id), on_events)
-        except Exception as exc:  # zenoh.ZError: the world never listened
-            _log.error("cannot reach the world at %s: %s", endpoint, exc)
-            observer = None
+            except Exception as exc:  # zenoh.ZError: the world never listened
+                _log.warning("no progress: cannot reach the world at %s: %s", endpoint, exc)
+                return
+            bus.subscribe(keys.clock(run_id), on_clock)
+            bus.subscribe(keys.events(run_id), on_events)
+            observers.append(bus)
+
+        observer_thread = threading.Thread(target=observe, name="observer", daemon=True)
+        observer_thread.start()
         while world_child.process.poll() is None:
             if stop.is_set():
                 exit_code = EXIT_INTERRUPTED
@@ -272,8 +279,10 @@ def run_distributed(
             stop_children([recorder])
     finally:
         stop_children(children)
-        if observer is not None:
-            observer.close()
+        if observer_thread is not None:
+            observer_thread.join(timeout=1.0)
+        for bus in observers:
+            bus.close()
     wall = time.perf_counter() - launched
     summary = summarise(scenario, out=out, wall_time_s=wall, launched_ns=launched_ns)
     summary["exit"] = {"code": exit_code, "final_state": final_state[0], "logs": str(work)}

@@ -19,7 +19,7 @@ import pytest
 # benchmarks/ is not an installed package; pytest's pythonpath (pyproject) puts the repository
 # root on sys.path.
 from benchmarks import __main__ as run_all
-from benchmarks import bench_aco_gap, bench_solve, bench_world
+from benchmarks import bench_aco_gap, bench_runtime, bench_solve, bench_world
 from benchmarks.problems import fly, record, scenario_for
 from swarm.sim import run_sim
 
@@ -99,7 +99,26 @@ def test_bench_aco_gap_quick(capsys: pytest.CaptureFixture[str]) -> None:
         assert ratio["below_qp_feasible"] == 0
 
 
+@pytest.mark.integration
+def test_bench_runtime_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    # Real processes over zenoh; tiny sizes: N = 2 and 4 (4 also packed 2 per process).
+    argv = ["--quick", "--sizes", "2", "4", "--pack", "2", "--steps", "10"]
+    out = _run_json(bench_runtime.main, [*argv, "--realtime-steps", "5"], capsys)
+    assert {"runs", "breakdown", "realtime", "targets", "checks"} <= out.keys()
+    configs = [(r["config"], r["controller"]) for r in out["runs"]]
+    assert configs == [(c, k) for c in ("N=2", "N=4", "N=4 x2/proc") for k in ("dmpc", "none")]
+    for r in out["runs"]:
+        assert r["exit_code"] == 0
+        assert r["steps"] == 10
+        assert r["steps_per_s"] > 0 and r["startup_s"] > 0
+        assert r["messages"]["recorded"] > 0
+    assert [b["config"] for b in out["breakdown"]] == ["N=2", "N=4", "N=4 x2/proc"]
+    assert all(b["step_ms"] > 0 and b["floor_step_ms"] > 0 for b in out["breakdown"])
+    assert out["realtime"]["periods"] == 4
+    assert all(isinstance(v, bool) for v in out["checks"].values())
+
+
 def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     out = _run_json(run_all.main, ["--quick"], capsys)
     names = [b["benchmark"] for b in out["benchmarks"]]
-    assert names == ["world_step", "controller_solve", "aco_gap"]
+    assert names == ["world_step", "controller_solve", "aco_gap", "runtime"]
