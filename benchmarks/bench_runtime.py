@@ -146,6 +146,8 @@ class ExitWatch:
 
     def __init__(self) -> None:
         self.exited: dict[str, float] = {}
+        self.world_exit_ns: int | None = None
+        """Wall clock (time.time_ns, as the recorder's log times) of the world's exit."""
         self._children: list[Child] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="exit-watch", daemon=True)
@@ -154,20 +156,26 @@ class ExitWatch:
         self._children = children
         self._thread.start()
 
+    def _poll(self) -> None:
+        # poll() answers None while the launcher's own wait() holds the child's lock: a child
+        # may be seen a little late, never early.
+        for child in self._children:
+            if child.role not in self.exited and child.process.poll() is not None:
+                self.exited[child.role] = time.monotonic()
+                if child.role == "world":
+                    self.world_exit_ns = time.time_ns()
+
     def _loop(self) -> None:
-        while not self._stop.is_set():
-            for child in self._children:
-                if child.role not in self.exited and child.process.poll() is not None:
-                    self.exited[child.role] = time.monotonic()
-            if len(self.exited) == len(self._children):
-                return
+        while not self._stop.is_set() and len(self.exited) < len(self._children):
+            self._poll()
             self._stop.wait(0.01)
 
-    def shutdown(self) -> dict[str, float | None]:
+    def shutdown(self) -> dict[str, Any]:
         """Exit times after the world's: the recorder's and the last agent process's, s."""
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join()
+        self._poll()
         world = self.exited.get("world")
         if world is None:
             return {"recorder_after_world_s": None, "last_agent_after_world_s": None}
@@ -176,6 +184,7 @@ class ExitWatch:
         return {
             "recorder_after_world_s": recorder - world if recorder is not None else None,
             "last_agent_after_world_s": max(agents) - world if agents else None,
+            "world_exit_ns": self.world_exit_ns,
         }
 
 
@@ -286,6 +295,15 @@ def _row(
     signalled = sorted(role for role, code in processes.items() if code is not None and code < 0)
     failed = sorted(role for role, code in processes.items() if code is None or code > 0)
     shutdown = summary.get("shutdown", {})
+    final_clock_ns = [
+        t for _k, t, m in messages if isinstance(m, Clock) and m.state in ("done", "failed")
+    ]
+    world_exit_ns = shutdown.get("world_exit_ns")
+    world_exit_s = (
+        (world_exit_ns - final_clock_ns[-1]) / 1e9
+        if world_exit_ns is not None and final_clock_ns
+        else None
+    )
     clean = (
         exit_code == 0 and counts["lost"] == 0 and counts["duplicated"] == 0 and steps_done == steps
     )
@@ -315,6 +333,7 @@ def _row(
         "recorder_exit": processes.get("recorder"),
         "signalled_at_stop": signalled,
         "failed_processes": failed,
+        "world_exit_after_final_clock_s": world_exit_s,
         "recorder_after_world_s": shutdown.get("recorder_after_world_s"),
         "last_agent_after_world_s": shutdown.get("last_agent_after_world_s"),
         "clean": clean,
@@ -654,10 +673,10 @@ def run(
 # -- the table ------------------------------------------------------------------------------
 
 
-def _f(value: float | None, spec: str, width: int) -> str:
+def _f(value: float | None, spec: str, width: int, sign: str = "") -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return f"{'-':>{width}}"
-    return f"{value:{width}{spec}}"
+    return f"{value:{sign}{width}{spec}}"
 
 
 def _verdict(ok: bool) -> str:
@@ -700,13 +719,21 @@ def _print_table(out: dict[str, Any]) -> None:
         )
     print("(s: startup = launch to step 0, stop = wall - startup - stepping; solve: ms)")
     print()
-    print("shutdown: exit after the world's, s (the launcher signals whoever is left once the")
-    print("recorder is done; a recorder done before the world exits fails the run)")
-    print(f"{'config':<15} {'ctrl':<5} {'recorder':>8} {'last agent proc':>15}  signalled")
+    print(
+        "shutdown, s: the world's exit after its final clock was recorded; the recorder's and"
+        " the last agent\nprocess's exit after the world's (the launcher signals whoever is"
+        " left once the recorder is done;\na recorder done before the world exits fails the run)"
+    )
+    print(
+        f"{'config':<15} {'ctrl':<5} {'world':>6} {'recorder':>8} {'last agent proc':>15}"
+        "  signalled"
+    )
     for r in out["runs"]:
         print(
-            f"{r['config']:<15} {r['controller']:<5} {_f(r['recorder_after_world_s'], '+.2f', 8)}"
-            f" {_f(r['last_agent_after_world_s'], '+.2f', 15)}"
+            f"{r['config']:<15} {r['controller']:<5}"
+            f" {_f(r['world_exit_after_final_clock_s'], '.2f', 6, '+')}"
+            f" {_f(r['recorder_after_world_s'], '.2f', 8, '+')}"
+            f" {_f(r['last_agent_after_world_s'], '.2f', 15, '+')}"
             f"  {len(r['signalled_at_stop'])}/{r['processes']}"
         )
     for r in out["runs"]:
