@@ -232,7 +232,13 @@ def _zenoh(mode: str, connect: list[str] | None, listen: list[str] | None) -> An
 
     if mode not in ("peer", "client", "router"):
         raise _fail(f"--mode: one of peer, client, router, got {mode!r}")
-    return ZenohOptions(mode=mode, connect=tuple(connect or ()), listen=tuple(listen or ()))  # type: ignore[arg-type]
+    # A bounded first connection, so a process whose world never appears exits on its own.
+    return ZenohOptions(
+        mode=mode,  # type: ignore[arg-type]
+        connect=tuple(connect or ()),
+        listen=tuple(listen or ()),
+        connect_timeout_s=120.0,
+    )
 
 
 @app.command()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import threading
 from collections import deque
 
 from agents.agent import AgentLogic
@@ -29,7 +30,12 @@ def _vec3(a: FloatArray) -> tuple[float, float, float]:
 class AgentNode:
     """Agent ``agent`` (1-based) of run ``run_id``."""
 
-    def __init__(self, bus: Bus, *, run_id: str, scenario: Scenario, agent: int) -> None:
+    def __init__(
+        self, bus: Bus, *, run_id: str, scenario: Scenario, agent: int, inline: bool = False
+    ) -> None:
+        """``inline``: handle each message in the subscription callback itself (the zenoh
+        runtime: one thread hand-off less per step); otherwise queue it for :meth:`spin_once`
+        (the in-process runner, which must not react inside the world's publish)."""
         self.logic = AgentLogic(scenario, agent)
         self.agent = agent
         self.run_id = run_id
@@ -37,6 +43,8 @@ class AgentNode:
         self._communication = scenario.controller.communication
         self._pub = Publisher(bus, self.name)
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._inline = inline
+        self._inline_lock = threading.Lock()
         self._last_step = -1
         self.rejected = 0
         self.processed = 0
@@ -49,7 +57,11 @@ class AgentNode:
                 self._subs.append(bus.subscribe(keys.plan(run_id, target), self._on_message))
 
     def _on_message(self, key: str, payload: bytes) -> None:
-        self._inbox.put((key, payload))
+        if self._inline:
+            with self._inline_lock:  # sensors and plans may arrive on different threads
+                self._handle(key, payload)
+        else:
+            self._inbox.put((key, payload))
 
     def spin_once(self, timeout_s: float | None = None) -> int:
         """Handle every queued bundle (waiting up to ``timeout_s`` for the first); returns count."""

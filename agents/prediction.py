@@ -181,7 +181,7 @@ def rollout(
     return Rollout(cost=cost, inputs_mps2=inputs)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # packed agents solve in parallel threads
 def _rollout_kernel(
     own: FloatArray,
     u_prev0: FloatArray,

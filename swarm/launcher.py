@@ -13,6 +13,7 @@ import ctypes
 import json
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -103,6 +104,8 @@ class RunOptions:
     step_timeout_s: float = 10.0
     run_id: str | None = None
     host: str = "127.0.0.1"
+    keep_logs: bool = False
+    """Keep the per-process logs of a clean run (those of any other run are always kept)."""
 
 
 @dataclass
@@ -232,6 +235,7 @@ def run_distributed(
             )
         if on_spawned is not None:
             on_spawned(list(children))
+
         # The observer (progress, events) connects once the world listens, in the background so
         # that the supervision loop below stays responsive; it is not part of the run's
         # bookkeeping, which comes from the recording alone.
@@ -265,7 +269,9 @@ def run_distributed(
                     and not child.reported
                 ):
                     child.reported = True
-                    if child.role == "recorder":
+                    # A recorder that ends cleanly has seen the final clock (the world may
+                    # take a moment longer to exit); one that crashed fails the run.
+                    if child.role == "recorder" and child.process.returncode != 0:
                         exit_code = EXIT_FAILED
                         stop_children([world_child])
             time.sleep(0.02)
@@ -277,6 +283,10 @@ def run_distributed(
             recorder.process.wait(timeout=15.0)
         except subprocess.TimeoutExpired:
             stop_children([recorder])
+        # Agents leave by themselves at the final clock: give them a moment before signalling.
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and any(c.process.poll() is None for c in children):
+            time.sleep(0.05)
     finally:
         stop_children(children)
         if observer_thread is not None:
@@ -287,6 +297,9 @@ def run_distributed(
     summary = summarise(scenario, out=out, wall_time_s=wall, launched_ns=launched_ns)
     summary["exit"] = {"code": exit_code, "final_state": final_state[0], "logs": str(work)}
     summary["exit"]["processes"] = {child.role: child.process.returncode for child in children}
+    if exit_code == EXIT_OK and not options.keep_logs:
+        shutil.rmtree(work, ignore_errors=True)
+        summary["exit"]["logs"] = None
     if exit_code == EXIT_OK and summary["degraded"]:
         exit_code = EXIT_DEGRADED
         summary["exit"]["code"] = exit_code

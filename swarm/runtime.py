@@ -100,10 +100,12 @@ def run_world(
         started = threading.Event()
         lock = threading.Lock()
 
+        finished = threading.Event()
+
         def on_agent(key: str, alive: bool) -> None:
             agent = keys.agent_of(key.removesuffix("/alive") + "/cmd")
-            if agent is None or not 1 <= agent <= n:
-                return
+            if agent is None or not 1 <= agent <= n or finished.is_set():
+                return  # after the final clock, agents leave as they should
             with lock:
                 duplicate = alive and agent in present
                 if alive:
@@ -143,10 +145,12 @@ def run_world(
                     "up" if recorder_up.is_set() else "missing",
                 )
                 world.event("startup_failed", f"agents missing: {missing}")
+                finished.set()
                 world.finish("failed")
                 return EXIT_STARTUP
             time.sleep(0.01)
         if stop.is_set:
+            finished.set()
             world.finish("interrupted")
             return EXIT_INTERRUPTED
         started.set()
@@ -156,6 +160,7 @@ def run_world(
         for k in range(scenario.time.steps):
             if stop.is_set:
                 world.event("interrupted", f"signal {stop.signal}")
+                finished.set()
                 world.finish("interrupted")
                 return EXIT_INTERRUPTED
             world.publish_step()
@@ -167,6 +172,8 @@ def run_world(
             missing = world.advance()
             if missing and not realtime:
                 world.event("command_missing", f"step {k}: agents {missing} hold their input")
+        with lock:
+            finished.set()
         world.finish("done")
         return EXIT_DEGRADED if lost else EXIT_OK
 
@@ -199,27 +206,17 @@ def run_agents(
     """One process hosting one or more agents, each its own zenoh participant and thread."""
     done = threading.Event()
     buses: list[ZenohBus] = []
-    threads: list[threading.Thread] = []
     try:
         for agent in agents:
             bus = ZenohBus(options)
             buses.append(bus)
-            node = AgentNode(bus, run_id=run_id, scenario=scenario, agent=agent)
+            # Inline: each agent works in its own session's callback thread.
+            AgentNode(bus, run_id=run_id, scenario=scenario, agent=agent, inline=True)
             if len(buses) == 1:
                 _clock_watcher(bus, run_id, done)
             bus.declare_alive(keys.alive(run_id, agent))
-
-            def loop(node: AgentNode = node) -> None:
-                while not (done.is_set() or stop.is_set):
-                    node.spin_once(timeout_s=0.05)
-
-            thread = threading.Thread(target=loop, name=f"agent-{agent}", daemon=True)
-            thread.start()
-            threads.append(thread)
         while not (done.is_set() or stop.is_set):
             done.wait(0.1)
-        for thread in threads:
-            thread.join(timeout=2.0)
     finally:
         for bus in buses:
             bus.close()
