@@ -279,9 +279,14 @@ def run_distributed(
         if exit_code == EXIT_OK:
             known = (EXIT_OK, EXIT_DEGRADED, EXIT_INTERRUPTED, EXIT_STARTUP)
             exit_code = world_code if world_code in known else EXIT_FAILED
-        try:
-            recorder.process.wait(timeout=15.0)
-        except subprocess.TimeoutExpired:
+        # The recorder finishes by itself once it has written the final clock and drained the
+        # rest (it may lag behind a busy run); a Ctrl-C meanwhile cuts the drain short.
+        deadline = time.monotonic() + 90.0
+        while recorder.process.poll() is None and time.monotonic() < deadline:
+            if stop.is_set():
+                break
+            time.sleep(0.05)
+        if recorder.process.poll() is None:
             stop_children([recorder])
         # Agents leave by themselves at the final clock: give them a moment before signalling.
         deadline = time.monotonic() + 5.0
@@ -300,6 +305,9 @@ def run_distributed(
     if exit_code == EXIT_OK and not options.keep_logs:
         shutil.rmtree(work, ignore_errors=True)
         summary["exit"]["logs"] = None
+    if exit_code == EXIT_OK and not summary.get("complete", False):
+        exit_code = EXIT_FAILED  # the recording lacks the world's final clock: its tail is lost
+        summary["exit"]["code"] = exit_code
     if exit_code == EXIT_OK and summary["degraded"]:
         exit_code = EXIT_DEGRADED
         summary["exit"]["code"] = exit_code
@@ -400,6 +408,7 @@ def summarise(
             "duplicated": duplicated,
         },
         "degraded": bool(lost_agents),
+        "complete": bool(ended),
         "lost_agents": lost_agents,
         "events": {
             kind: sum(1 for e in recorded_events if e.kind == kind)

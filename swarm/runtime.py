@@ -232,12 +232,20 @@ def run_recorder(
     stop: StopFlag,
     metadata: dict[str, str],
     quiet_s: float = 0.5,
-    drain_limit_s: float = 10.0,
+    drain_limit_s: float = 60.0,
 ) -> int:
-    """Record ``swarm/<run>/**`` until the world's final clock, then drain and finalise."""
+    """Record ``swarm/<run>/**`` until the world's final clock, then drain and finalise.
+
+    "Final clock" means the one this recorder has *written*: the world publishes in order, so
+    once its final clock is in the file every earlier world message is too, however far the
+    recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
+    ``quiet_s`` without messages, at most ``drain_limit_s``).
+    """
     out.parent.mkdir(parents=True, exist_ok=True)
     done = threading.Event()
     last_message = [time.monotonic()]
+    final: list[str] = []
+    clock_key = keys.clock(run_id)
     with ZenohBus(options) as bus, open(out, "wb") as stream:
         recorder = Recorder(
             stream,
@@ -252,9 +260,16 @@ def run_recorder(
             def on_any(key: str, payload: bytes) -> None:
                 last_message[0] = time.monotonic()
                 recorder.on_message(key, payload)
+                if key == clock_key:
+                    try:
+                        clock = decode(payload, Clock)
+                    except MessageError:
+                        return
+                    if clock.state in FINAL_STATES:
+                        final.append(clock.state)
+                        done.set()
 
             bus.subscribe(keys.all_keys(run_id), on_any)
-            final = _clock_watcher(bus, run_id, done)
             bus.declare_alive(recorder_alive_key(run_id))
             while not (done.is_set() or stop.is_set):
                 done.wait(0.1)
@@ -264,7 +279,11 @@ def run_recorder(
                 status = final[0]
             # Drain: agents' last telemetry can trail the world's final clock.
             drain_end = time.monotonic() + drain_limit_s
-            while time.monotonic() < drain_end and time.monotonic() - last_message[0] < quiet_s:
+            while (
+                time.monotonic() < drain_end
+                and time.monotonic() - last_message[0] < quiet_s
+                and not stop.is_set  # a signal during the drain: finalise now
+            ):
                 time.sleep(0.05)
         except BaseException as exc:
             recorder.close(status="failed", error=f"{type(exc).__name__}: {exc}")
