@@ -128,6 +128,19 @@ def _print_summary(summary: dict[str, Any]) -> None:
     out_console.print(table)
 
 
+def _progress_bar() -> Progress:
+    """A progress bar on stderr, shown only on a terminal (stdout stays clean for --json)."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        disable=not err_console.is_terminal,
+        transient=True,
+    )
+
+
 @app.command()
 def sim(
     scenario: ScenarioArg = None,
@@ -147,16 +160,7 @@ def sim(
     path = (
         out or Path("runs") / f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}.mcap"
     )
-    show_progress = err_console.is_terminal
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=not show_progress,
-        transient=True,
-    ) as bar:
+    with _progress_bar() as bar:
         task = bar.add_task(
             f"{resolved.name} ({resolved.controller.kind})", total=resolved.time.steps
         )
@@ -454,15 +458,7 @@ def run(
                 f"[yellow]event[/] step {event.step}: {event.kind}: {event.detail}", highlight=False
             )
 
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=not err_console.is_terminal,
-        transient=True,
-    ) as bar:
+    with _progress_bar() as bar:
         task = bar.add_task(
             f"{resolved.name} ({resolved.controller.kind}, {resolved.n_agents} agents)",
             total=resolved.time.steps,

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import json
 import logging
 import os
 import shutil
@@ -416,7 +415,3 @@ def summarise(
         },
         "status": rec.metadata.get("run_end", {}).get("status", "unfinished"),
     }
-
-
-def summary_json(summary: dict[str, Any]) -> str:
-    return json.dumps(summary)
