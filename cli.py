@@ -355,7 +355,7 @@ def record(
         scenario, controller=controller, seed=seed, steps=steps, agents=agents
     )
     _setup_logging()
-    stop = StopFlag()
+    stop = StopFlag(grace_s=4.0)  # time to finalise the file
     stop.install()
     code = run_recorder(
         resolved,

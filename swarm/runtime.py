@@ -13,6 +13,7 @@ Presence keys: ``swarm/<run>/agent/<i>/alive``, ``swarm/<run>/recorder/alive``,
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import threading
 import time
@@ -53,14 +54,30 @@ def agents_alive_expr(run_id: str) -> str:
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM; the process loops poll it and shut down cleanly."""
+    """Set by SIGINT/SIGTERM; the process loops poll it and shut down cleanly.
 
-    def __init__(self) -> None:
+    A process that has not finished shutting down ``grace_s`` after the first signal (a call
+    blocked in the transport, a peer that vanished mid-send) exits anyway: whoever sent the signal
+    must be able to count on it.
+    """
+
+    def __init__(self, grace_s: float = 3.0) -> None:
         self.event = threading.Event()
         self.signal: int | None = None
+        self.grace_s = grace_s
 
     def install(self) -> None:
+        def force_exit() -> None:
+            _log.error(
+                "still running %.1f s after signal %s: exiting now", self.grace_s, self.signal
+            )
+            os._exit(EXIT_INTERRUPTED)
+
         def handler(signum: int, _frame: FrameType | None) -> None:
+            if not self.event.is_set():
+                timer = threading.Timer(self.grace_s, force_exit)
+                timer.daemon = True
+                timer.start()
             self.signal = signum
             self.event.set()
 
