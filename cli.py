@@ -406,12 +406,14 @@ def run(
     ] = "lockstep",
     speed: Annotated[float, typer.Option("--speed", help="Realtime speed factor.")] = 1.0,
     agents_per_process: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--agents-per-process",
-            help="Pack several agents (each its own zenoh participant) into one process.",
+            help="Agents per process, each still its own zenoh participant. Default: one per "
+            "process up to 8 agents, then packed into at most 8 processes.",
+            show_default=False,
         ),
-    ] = 1,
+    ] = None,
     startup_timeout: Annotated[
         float, typer.Option("--startup-timeout", help="s for every process to come up.")
     ] = 30.0,
@@ -432,7 +434,7 @@ def run(
         raise _fail(f"--time: lockstep or realtime, got {time_mode!r}")
     if speed <= 0:
         raise _fail(f"--speed: must be > 0, got {speed}")
-    if agents_per_process < 1:
+    if agents_per_process is not None and agents_per_process < 1:
         raise _fail(f"--agents-per-process: must be >= 1, got {agents_per_process}")
     path = (
         out

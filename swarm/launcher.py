@@ -94,11 +94,25 @@ def stop_children(children: list[Child], budget_s: float = STOP_BUDGET_S) -> Non
             child.process.wait(timeout=1.0)
 
 
+MAX_AGENT_PROCESSES = 8
+
+
+def default_agents_per_process(n_agents: int) -> int:
+    """One process per agent up to 8 agents, then packed so that there are at most 8.
+
+    Each Python agent process costs ~0.7 s of CPU to start and its share of scheduling on every
+    step. At N = 64 on this 2-core machine: 64 processes start in 33 s and run 18 steps/s, 16
+    processes 8.7 s and 25 steps/s, 8 processes 3.6 s and 29 steps/s (docs/benchmarks.md).
+    """
+    return max(1, -(-n_agents // MAX_AGENT_PROCESSES))
+
+
 @dataclass(frozen=True)
 class RunOptions:
     time_mode: str = "lockstep"
     speed: float = 1.0
-    agents_per_process: int = 1
+    agents_per_process: int | None = None
+    """Agents per agent process (each still its own zenoh participant); None: automatic."""
     startup_timeout_s: float = 30.0
     step_timeout_s: float = 10.0
     run_id: str | None = None
@@ -224,7 +238,7 @@ def run_distributed(
         )
         children.append(recorder)
         ids = list(range(1, scenario.n_agents + 1))
-        per = max(options.agents_per_process, 1)
+        per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
         for start in range(0, len(ids), per):
             group = ids[start : start + per]
             id_args = [a for i in group for a in ("--id", str(i))]
