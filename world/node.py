@@ -134,15 +134,16 @@ class WorldNode:
         )
 
     def publish_step(self) -> None:
-        """Announce the current step: clock, truth, then each agent's sensors."""
+        """Announce the current step: each agent's sensors first (they are on the critical
+        path of the step), then the clock and the truth."""
         if not self.late_commands:
             with self._cond:
                 self._commands.clear()
-        self._publish_clock("running")
-        self._publish_truth()
         for bundle in self.model.sensor_bundles():
             stamped = msgspec.structs.replace(bundle, seq=self._pub.next_seq())
             self._pub.send(keys.sensors(self.run_id, bundle.agent), stamped)
+        self._publish_clock("running")
+        self._publish_truth()
 
     def wait_for_commands(self, timeout_s: float) -> bool:
         """Block until every live agent has answered the current step, or the timeout.
