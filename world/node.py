@@ -1,6 +1,6 @@
 """The world process loop against a Bus (ARCHITECTURE.md: world, Time).
 
-Per step k: publish the clock, the truth and every agent's sensors; collect the agents' step-k
+Per step k: publish every agent's sensors, the clock and the truth; collect the agents' step-k
 commands; integrate to k+1. The node is written against :class:`swarm.bus.Bus` only, so the
 in-process runner (``swarm sim``) and the zenoh world process drive the same code.
 
