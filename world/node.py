@@ -99,8 +99,10 @@ class WorldNode:
             ),
         )
 
-    def _publish_clock(self, state: str) -> None:
-        now = time.monotonic()
+    def _publish_clock(self, state: str, stamp: float | None = None) -> None:
+        """``stamp``: the monotonic time the step began (default now); ``wall_s`` counts from the
+        beginning of the first step."""
+        now = time.monotonic() if stamp is None else stamp
         if self._started is None:
             self._started = now
         self._pub.send(
@@ -136,13 +138,14 @@ class WorldNode:
     def publish_step(self) -> None:
         """Announce the current step: each agent's sensors first (they are on the critical
         path of the step), then the clock and the truth."""
+        began = time.monotonic()
         if not self.late_commands:
             with self._cond:
                 self._commands.clear()
         for bundle in self.model.sensor_bundles():
             stamped = msgspec.structs.replace(bundle, seq=self._pub.next_seq())
             self._pub.send(keys.sensors(self.run_id, bundle.agent), stamped)
-        self._publish_clock("running")
+        self._publish_clock("running", stamp=began)
         self._publish_truth()
 
     def wait_for_commands(self, timeout_s: float) -> bool:
