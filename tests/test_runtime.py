@@ -224,30 +224,26 @@ def _pids_of_run(run_id: str) -> list[int]:
     return pids
 
 
+def _long_run(out: Path, run_id: str, *, stdout: int) -> subprocess.Popen[bytes]:
+    """`swarm run` of a run too long to finish during the test, as a user would start it."""
+    argv = [sys.executable, "-m", "cli", "run", "--steps", "100000", "-o", str(out)]
+    argv += ["--run-id", run_id] + (["--json"] if stdout == subprocess.PIPE else [])
+    return subprocess.Popen(argv, stdout=stdout, stderr=subprocess.DEVNULL)
+
+
+def _wait_until_recording(out: Path, timeout_s: float = 60.0) -> None:
+    """Until the run has started (its recording has grown past its header)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not (out.exists() and out.stat().st_size > 20_000):
+        time.sleep(0.1)
+
+
 def test_ctrl_c_stops_every_process_and_finalises_the_recording(tmp_path: Path) -> None:
     out = tmp_path / "int.mcap"
     run_id = f"ctrlc{os.getpid()}"
-    launcher = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "cli",
-            "run",
-            "--steps",
-            "100000",
-            "-o",
-            str(out),
-            "--json",
-            "--run-id",
-            run_id,
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
+    launcher = _long_run(out, run_id, stdout=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (out.exists() and out.stat().st_size > 20_000):
-            time.sleep(0.1)
+        _wait_until_recording(out)
         assert out.exists(), "the run never started"
         children = [p for p in _pids_of_run(run_id) if p != launcher.pid]
         assert len(children) >= 6
@@ -268,26 +264,9 @@ def test_ctrl_c_stops_every_process_and_finalises_the_recording(tmp_path: Path) 
 def test_a_killed_launcher_leaves_no_orphans(tmp_path: Path) -> None:
     out = tmp_path / "orphans.mcap"
     run_id = f"orphan{os.getpid()}"
-    launcher = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "cli",
-            "run",
-            "--steps",
-            "100000",
-            "-o",
-            str(out),
-            "--run-id",
-            run_id,
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    launcher = _long_run(out, run_id, stdout=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (out.exists() and out.stat().st_size > 20_000):
-            time.sleep(0.1)
+        _wait_until_recording(out)
         assert len(_pids_of_run(run_id)) >= 6
         launcher.kill()  # SIGKILL: no chance to clean up; the children must notice by themselves
         launcher.wait(timeout=5)
