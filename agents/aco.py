@@ -22,12 +22,14 @@ BatchCost = Callable[[FloatArray], FloatArray]
 
 @dataclass(frozen=True)
 class AcoSettings:
-    ants: int = 16
-    archive: int = 8
-    iterations: int = 2
-    q: float = 0.3
-    xi: float = 0.85
-    initial: int = 24
+    """ACO_R parameters (the DMPC's come from swarm.config.DmpcConfig, their one source)."""
+
+    ants: int
+    archive: int
+    iterations: int
+    q: float
+    xi: float
+    initial: int
     """Size of the first batch (seeds plus uniform draws), of which the best ``archive`` stay."""
 
 

@@ -47,8 +47,7 @@ class AgentLogic:
         self.agent = agent
         self._index = agent - 1
         self._scenario = scenario
-        self._targets = [t + 1 for t in sensing_targets(scenario)[self._index]]
-        self.targets: tuple[int, ...] = tuple(self._targets)
+        self.targets: tuple[int, ...] = tuple(t + 1 for t in sensing_targets(scenario)[self._index])
         """1-based ids of the UAVs this agent observes."""
         self._offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
         self._limits = input_limits(scenario.vehicle)
@@ -109,7 +108,7 @@ class AgentLogic:
         self._wind_prev = (sensors.t_s, own_wind)
 
         for m in sensors.vision:
-            if m.target in self._targets:
+            if m.target in self.targets:
                 pos = reconstruct_position(
                     own_pos, nav.chi_rad, nav.gamma_rad, m.range_m, m.azimuth_rad, m.elevation_rad
                 )
@@ -127,7 +126,7 @@ class AgentLogic:
             wind_difference_rate = -wind_rate
         else:
             wind_difference_rate = np.zeros(3)  # uniform wind moves neighbour and self alike
-            for target in self._targets:
+            for target in self.targets:
                 est = self._estimator.estimate(
                     target,
                     sensors.t_s,

@@ -22,7 +22,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -125,7 +125,6 @@ class RunOptions:
 class RunResult:
     summary: dict[str, Any]
     exit_code: int
-    events: list[Event] = field(default_factory=list)
 
 
 def _child_argv(
@@ -185,7 +184,6 @@ def run_distributed(
     stop = stop or threading.Event()
 
     children: list[Child] = []
-    events: list[Event] = []
     final_state = ["unknown"]
 
     def on_clock(_key: str, payload: bytes) -> None:
@@ -203,7 +201,6 @@ def run_distributed(
             event = decode(payload, Event)
         except MessageError:
             return
-        events.append(event)
         if on_event is not None:
             on_event(event)
 
@@ -324,7 +321,7 @@ def run_distributed(
     if exit_code == EXIT_OK and summary["degraded"]:
         exit_code = EXIT_DEGRADED
         summary["exit"]["code"] = exit_code
-    return RunResult(summary=summary, exit_code=exit_code, events=events)
+    return RunResult(summary=summary, exit_code=exit_code)
 
 
 def count_sequences(messages: list[tuple[str, int, Any]]) -> tuple[int, int, int]:

@@ -103,7 +103,6 @@ class RunCollector:
     n_agents: int
     truth: dict[int, Truth] = field(default_factory=dict)
     solve_ms: list[float] = field(default_factory=list)
-    telemetry_count: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _subs: list[Subscription] = field(default_factory=list)
 
@@ -128,7 +127,6 @@ class RunCollector:
             return
         with self._lock:
             self.solve_ms.append(msg.solve_ms)
-            self.telemetry_count += 1
 
     def close(self) -> None:
         for sub in self._subs:

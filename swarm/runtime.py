@@ -195,9 +195,8 @@ def run_world(
         return EXIT_DEGRADED if lost else EXIT_OK
 
 
-def _clock_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> list[str]:
-    """Set ``done`` at the world's final clock; the returned list receives its state."""
-    final: list[str] = []
+def _clock_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> None:
+    """Set ``done`` at the world's final clock."""
 
     def on_clock(_key: str, payload: bytes) -> None:
         try:
@@ -205,11 +204,9 @@ def _clock_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> list[st
         except MessageError:
             return
         if clock.state in FINAL_STATES:
-            final.append(clock.state)
             done.set()
 
     bus.subscribe(keys.clock(run_id), on_clock)
-    return final
 
 
 def run_agents(

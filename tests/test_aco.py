@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from hypothesis.extra.numpy import arrays
 
 from agents.aco import AcoSettings, minimise, rank_weights
 
+SMALL = AcoSettings(ants=16, archive=8, iterations=2, q=0.3, xi=0.85, initial=24)
 THOROUGH = AcoSettings(ants=40, archive=20, iterations=120, q=0.2, xi=0.85, initial=60)
 
 
@@ -128,7 +130,7 @@ def test_never_worse_than_best_seed_and_within_bounds(
         result: np.ndarray = base(x) + np.sin(3.0 * x).sum(axis=1)  # multimodal
         return result
 
-    settings_ = AcoSettings(ants=6, archive=4, iterations=3, initial=5)
+    settings_ = replace(SMALL, ants=6, archive=4, iterations=3, initial=5)
     result = minimise(
         cost,
         lower=lower,
@@ -157,7 +159,7 @@ def test_seed_at_the_optimum_is_returned() -> None:
         lower=np.full(2, -1.0),
         upper=np.full(2, 1.0),
         seeds=np.stack([np.zeros(2), c]),
-        settings=AcoSettings(),
+        settings=SMALL,
         rng=np.random.default_rng(3),
     )
     np.testing.assert_array_equal(result.best, c)
@@ -178,7 +180,7 @@ def _run(seed: int) -> tuple[np.ndarray, float, list[np.ndarray]]:
         lower=np.full(2, -2.0),
         upper=np.full(2, 2.0),
         seeds=np.array([[1.5, -1.5]]),
-        settings=AcoSettings(iterations=5),
+        settings=replace(SMALL, iterations=5),
         rng=np.random.default_rng(seed),
     )
     return result.best, result.best_cost, calls
@@ -219,7 +221,7 @@ def test_more_search_is_never_worse() -> None:
             lower=np.full(2, -2.0),
             upper=np.full(2, 2.0),
             seeds=np.zeros((1, 2)),
-            settings=AcoSettings(iterations=it),
+            settings=replace(SMALL, iterations=it),
             rng=np.random.default_rng(11),
         ).best_cost
         for it in (0, 1, 2, 5, 20)

@@ -12,7 +12,7 @@ import numpy as np
 from swarm.config import Scenario, sensing_targets
 from swarm.frames import FloatArray
 from swarm.messages import Navigation, ReferenceSample, Sensors, VisionMeasurement
-from world.dynamics import PlantLimits, ground_velocity, saturate_input, step_rk4
+from world.dynamics import PlantLimits, saturate_input, step_rk4
 from world.reference import ReferenceTrajectory
 from world.sensors import navigation, vision
 from world.wind import WindField, build_wind
@@ -135,9 +135,6 @@ class WorldModel:
         )
         self.u_applied = u
         self.step += 1
-
-    def ground_velocity(self) -> FloatArray:
-        return ground_velocity(self.x, self.wind_now())
 
 
 def _vec3(a: FloatArray) -> tuple[float, float, float]:
