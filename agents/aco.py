@@ -4,7 +4,13 @@ An archive of K solutions sorted by cost; rank weights w_l ~ exp(-(l-1)^2 / (2 q
 ant picks an archive member by weight and samples every coordinate from a Gaussian centred on it
 with sigma = xi * (mean distance from that member to the others, per coordinate); the best K of
 archive and ants survive. All ants of an iteration are evaluated in one call of the batched cost
-function. Randomness comes only from the passed-in generator, so a seeded run replays exactly.
+function.
+
+Randomness comes only from the passed-in generator, and all of it is drawn before the search
+(:func:`draw`, in a fixed order), so a seeded run replays exactly and the two drivers of the
+same steps - :func:`minimise` for any batched cost, and the compiled gain search of Algorithm II
+(agents/gain_search.py) - agree bit for bit. The steps themselves (:func:`sample_ants`,
+:func:`keep_best`) are compiled functions shared by both.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from swarm.frames import FloatArray
@@ -40,12 +47,82 @@ class AcoResult:
     evaluations: int
 
 
+@dataclass(frozen=True)
+class AcoDraws:
+    """Every random number one search uses, drawn up front."""
+
+    uniform: FloatArray  # (n, d) the first batch's candidates beside the seeds
+    selection: FloatArray  # (iterations, ants) U(0, 1), the roulette's draws
+    normal: FloatArray  # (iterations, ants, d) N(0, 1), the Gaussian kernel's draws
+
+
 def rank_weights(archive: int, q: float) -> FloatArray:
     """Selection probabilities of the archive ranks 1..K (normalised Gaussian kernel weights)."""
     ranks = np.arange(archive, dtype=np.float64)
     w = np.exp(-(ranks**2) / (2.0 * q * q * archive * archive))
     result: FloatArray = w / w.sum()
     return result
+
+
+def draw(
+    settings: AcoSettings,
+    *,
+    lower: FloatArray,
+    upper: FloatArray,
+    seeds: int,
+    rng: np.random.Generator,
+) -> AcoDraws:
+    """The random numbers of one search with ``seeds`` warm starts, in the order the search
+    consumes them: the first batch, then per iteration the roulette and the kernel draws (so a
+    search with fewer iterations sees a prefix of the same sequence)."""
+    d = lower.shape[0]
+    n_random = max(max(settings.initial, settings.archive) - seeds, 0)
+    uniform = rng.uniform(lower, upper, size=(n_random, d))
+    selection = np.empty((settings.iterations, settings.ants))
+    normal = np.empty((settings.iterations, settings.ants, d))
+    for t in range(settings.iterations):
+        selection[t] = rng.random(settings.ants)
+        normal[t] = rng.standard_normal((settings.ants, d))
+    return AcoDraws(uniform=uniform, selection=selection, normal=normal)
+
+
+@numba.njit(cache=True, nogil=True)
+def keep_best(
+    pool: FloatArray, pool_cost: FloatArray, archive: int
+) -> tuple[FloatArray, FloatArray]:
+    """The ``archive`` best rows of ``pool`` by cost, best first; ties keep pool order."""
+    order = np.argsort(pool_cost, kind="mergesort")[:archive]
+    return pool[order], pool_cost[order]
+
+
+@numba.njit(cache=True, nogil=True)
+def sample_ants(
+    archive: FloatArray,
+    cumulative: FloatArray,
+    selection: FloatArray,
+    normal: FloatArray,
+    xi: float,
+    lower: FloatArray,
+    upper: FloatArray,
+) -> FloatArray:
+    """One iteration's ants (ants, d): roulette by rank weight (``cumulative`` = the running sum
+    of :func:`rank_weights`, inverted at the uniform ``selection`` draws), then a Gaussian per
+    coordinate around the chosen member with sigma = xi * its mean distance to the others,
+    clipped to the box."""
+    k, d = archive.shape
+    spread = np.zeros((k, d))
+    for a in range(k):
+        for b in range(k):
+            for c in range(d):
+                spread[a, c] += abs(archive[a, c] - archive[b, c])
+    spread /= max(k - 1, 1)
+    ants = np.empty((selection.shape[0], d))
+    for i in range(selection.shape[0]):
+        chosen = min(np.searchsorted(cumulative, selection[i]), k - 1)
+        for c in range(d):
+            x = archive[chosen, c] + xi * spread[chosen, c] * normal[i, c]
+            ants[i, c] = min(max(x, lower[c]), upper[c])
+    return ants
 
 
 def minimise(
@@ -67,31 +144,21 @@ def minimise(
     buy more search per millisecond than many narrow iterations.
     """
     K = settings.archive
-    d = lower.shape[0]
     seeds = np.clip(np.atleast_2d(seeds), lower, upper)
-    n_random = max(max(settings.initial, K) - seeds.shape[0], 0)
-    initial = np.concatenate([seeds, rng.uniform(lower, upper, size=(n_random, d))], axis=0)
-    costs = cost(initial)
-    order = np.argsort(costs, kind="stable")[:K]
-    archive, archive_cost = initial[order], costs[order]
+    draws = draw(settings, lower=lower, upper=upper, seeds=seeds.shape[0], rng=rng)
+    initial = np.concatenate([seeds, draws.uniform], axis=0)
+    archive, archive_cost = keep_best(initial, cost(initial), K)
     evaluations = initial.shape[0]
-    # Roulette selection by rank weight: inverse CDF of uniform draws (rng.choice with p= does
-    # the same with more per-call overhead).
     cumulative = np.cumsum(rank_weights(archive.shape[0], settings.q))
-    for _ in range(settings.iterations):
-        k = archive.shape[0]
-        spread = np.abs(archive[:, None, :] - archive[None, :, :]).sum(axis=1) / max(k - 1, 1)
-        chosen = np.minimum(np.searchsorted(cumulative, rng.random(settings.ants)), k - 1)
-        ants = archive[chosen] + settings.xi * spread[chosen] * rng.standard_normal(
-            (settings.ants, d)
+    for t in range(settings.iterations):
+        ants = sample_ants(
+            archive, cumulative, draws.selection[t], draws.normal[t], settings.xi, lower, upper
         )
-        ants = np.clip(ants, lower, upper)
         ant_cost = cost(ants)
         evaluations += settings.ants
-        pool = np.concatenate([archive, ants], axis=0)
-        pool_cost = np.concatenate([archive_cost, ant_cost])
-        order = np.argsort(pool_cost, kind="stable")[:K]
-        archive, archive_cost = pool[order], pool_cost[order]
+        archive, archive_cost = keep_best(
+            np.concatenate((archive, ants)), np.concatenate((archive_cost, ant_cost)), K
+        )
     return AcoResult(
         best=archive[0].copy(), best_cost=float(archive_cost[0]), evaluations=evaluations
     )

@@ -15,7 +15,9 @@ from typing import Protocol
 
 import numpy as np
 
-from agents.aco import AcoSettings, minimise
+from agents import gain_search
+from agents.aco import AcoSettings, draw
+from agents.gain_search import gain_sequences, search_gains
 from agents.prediction import (
     CostWeights,
     InputLimits,
@@ -102,7 +104,7 @@ class DmpcController:
         self._config = config
         self._weights = weights
         self._rng = rng
-        warm_up()
+        gain_search.warm_up()
         self._pairs = config.horizon if config.gains_per_step else 1
         self._fixed = np.tile(np.asarray(fixed_gains, dtype=np.float64), self._pairs)
         self._previous = self._fixed.copy()
@@ -117,50 +119,36 @@ class DmpcController:
             initial=config.initial,
         )
 
-    def _gain_sequences(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(m, 2 pairs) decision vectors -> k1, k2 sequences of shape (m, N)."""
-        horizon = self._config.horizon
-        k1 = x[:, 0::2]
-        k2 = x[:, 1::2]
-        if self._pairs == 1:
-            return np.repeat(k1, horizon, axis=1), np.repeat(k2, horizon, axis=1)
-        return k1, k2
-
     def solve(self, problem: TrackingProblem) -> ControlResult:
-        refs = predict(problem, self._config.horizon)
-        best: dict[str, FloatArray] = {}
-        best_cost = [np.inf]
-
-        def batch_cost(x: FloatArray) -> FloatArray:
-            k1, k2 = self._gain_sequences(x)
-            result = rollout(problem, refs, self._weights, k1, k2)
-            i = int(np.argmin(result.cost))
-            if result.cost[i] < best_cost[0]:
-                best_cost[0] = float(result.cost[i])
-                best["plan"] = result.inputs_mps2[i]
-            return result.cost
-
         seeds = (
             self._fixed[None, :]
             if np.array_equal(self._previous, self._fixed)
             else np.stack([self._previous, self._fixed])
         )
-        found = minimise(
-            batch_cost,
+        found = search_gains(
+            problem,
+            predict(problem, self._config.horizon),
+            self._weights,
+            horizon=self._config.horizon,
+            seeds=seeds,
             lower=self._lower,
             upper=self._upper,
-            seeds=seeds,
             settings=self._settings,
-            rng=self._rng,
+            draws=draw(
+                self._settings,
+                lower=self._lower,
+                upper=self._upper,
+                seeds=seeds.shape[0],
+                rng=self._rng,
+            ),
         )
         self._previous = found.best
-        k1, k2 = self._gain_sequences(found.best[None, :])
-        plan = best["plan"]
+        k1, k2 = gain_sequences(found.best[None, :], self._config.horizon)
         return ControlResult(
-            u_mps2=plan[0].copy(),
+            u_mps2=found.plan_mps2[0].copy(),
             cost=found.best_cost,
             gains=np.stack([k1[0], k2[0]], axis=-1),
-            plan_mps2=plan,
+            plan_mps2=found.plan_mps2,
         )
 
 

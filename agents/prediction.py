@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from swarm.frames import FloatArray, circular_mean
+from swarm.frames import FloatArray
 
 
 @dataclass(frozen=True)
@@ -99,21 +99,18 @@ class Prediction:
 
 def predict(problem: TrackingProblem, horizon: int) -> Prediction:
     """Propagate every reference N steps with its own state rate (trapezoidal positions)."""
-    steps = np.arange(horizon + 1, dtype=np.float64)[:, None, None] * problem.ts_s
-    states = problem.ref_state[None, :, :] + steps * problem.ref_state_rate[None, :, :]
-    v, chi, gamma = states[..., 0], states[..., 1], states[..., 2]
-    cg = np.cos(gamma)
-    ground = np.stack([v * cg * np.cos(chi), v * cg * np.sin(chi), v * np.sin(gamma)], axis=-1)
-    ground += problem.ref_wind_mps[None, :, :]
-    each = np.empty((horizon + 1, states.shape[1], 6))
-    each[:, :, 3:] = states
-    each[0, :, :3] = problem.ref_pos_m
-    each[1:, :, :3] = problem.ref_pos_m + np.cumsum(
-        0.5 * problem.ts_s * (ground[1:] + ground[:-1]), axis=0
-    )
+    n = problem.ref_state.shape[0]
+    each = np.empty((horizon + 1, n, 6))
     mean = np.empty((horizon + 1, 6))
-    mean[:, :4] = each[:, :, :4].mean(axis=1)
-    mean[:, 4:] = circular_mean(each[:, :, 4:], axis=1)
+    _predict_kernel(
+        np.ascontiguousarray(problem.ref_pos_m, dtype=np.float64),
+        np.ascontiguousarray(problem.ref_state, dtype=np.float64),
+        np.ascontiguousarray(problem.ref_state_rate, dtype=np.float64),
+        np.ascontiguousarray(problem.ref_wind_mps, dtype=np.float64),
+        problem.ts_s,
+        each,
+        mean,
+    )
     return Prediction(
         ref_each=each,
         ref_mean=mean,
@@ -123,6 +120,60 @@ def predict(problem: TrackingProblem, horizon: int) -> Prediction:
         wind_difference_rate=np.ascontiguousarray(problem.wind_difference_rate_mps2),
         own_wind=np.ascontiguousarray(problem.own_wind_mps, dtype=np.float64),
     )
+
+
+@numba.njit(cache=True, nogil=True)
+def _predict_kernel(
+    ref_pos: FloatArray,
+    ref_state: FloatArray,
+    ref_rate: FloatArray,
+    ref_wind: FloatArray,
+    ts: float,
+    each_out: FloatArray,
+    mean_out: FloatArray,
+) -> None:
+    """References at l = 0..N (``each_out`` (N+1, n, 6)) and their mean (``mean_out``
+    (N+1, 6); headings and pitches averaged on the circle, atan2 of mean sine and cosine).
+
+    States move with their constant rate, s(l) = s + l Ts s_dot; positions integrate the ground
+    velocity v [cg cc, cg sc, sg] + w with the trapezoidal rule.
+    """
+    steps, n = each_out.shape[0], each_out.shape[1]
+    for j in range(n):
+        acc = np.zeros(3)
+        prev = np.empty(3)
+        for step in range(steps):
+            t = step * ts
+            v = ref_state[j, 0] + t * ref_rate[j, 0]
+            chi = ref_state[j, 1] + t * ref_rate[j, 1]
+            gam = ref_state[j, 2] + t * ref_rate[j, 2]
+            cg = np.cos(gam)
+            ground0 = v * cg * np.cos(chi) + ref_wind[j, 0]
+            ground1 = v * cg * np.sin(chi) + ref_wind[j, 1]
+            ground2 = v * np.sin(gam) + ref_wind[j, 2]
+            if step > 0:
+                acc[0] += 0.5 * ts * (ground0 + prev[0])
+                acc[1] += 0.5 * ts * (ground1 + prev[1])
+                acc[2] += 0.5 * ts * (ground2 + prev[2])
+            prev[0], prev[1], prev[2] = ground0, ground1, ground2
+            for k in range(3):
+                each_out[step, j, k] = ref_pos[j, k] + acc[k]
+            each_out[step, j, 3] = v
+            each_out[step, j, 4] = chi
+            each_out[step, j, 5] = gam
+    for step in range(steps):
+        for k in range(4):
+            total = 0.0
+            for j in range(n):
+                total += each_out[step, j, k]
+            mean_out[step, k] = total / n
+        for k in range(4, 6):
+            sines = 0.0
+            cosines = 0.0
+            for j in range(n):
+                sines += np.sin(each_out[step, j, k])
+                cosines += np.cos(each_out[step, j, k])
+            mean_out[step, k] = np.arctan2(sines / n, cosines / n)
 
 
 @dataclass(frozen=True)
@@ -150,12 +201,34 @@ def rollout(
     Returns the eq. 12 cost of each sequence and its inputs.
     """
     m, horizon = k1.shape
-    lim = problem.limits
     cost = np.empty(m)
     inputs = np.empty((m, horizon, 3))
     _rollout_kernel(
+        np.ascontiguousarray(k1 + k2),
+        np.ascontiguousarray(k1 * k2),
+        cost,
+        inputs,
+        *rollout_constants(problem, prediction, weights),
+    )
+    return Rollout(cost=cost, inputs_mps2=inputs)
+
+
+RolloutConstants = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+    float, float, float, float, FloatArray, FloatArray,
+]  # fmt: skip
+"""The arguments of the rollout kernel that do not depend on the candidate gains."""
+
+
+def rollout_constants(
+    problem: TrackingProblem, prediction: Prediction, weights: CostWeights
+) -> RolloutConstants:
+    """Everything the kernel needs besides the gains, in its argument order."""
+    lim = problem.limits
+    return (
         np.concatenate([problem.own_pos_m, problem.own_state]),
-        problem.u_prev_mps2,
+        np.ascontiguousarray(problem.u_prev_mps2, dtype=np.float64),
         prediction.ref_each,
         prediction.ref_mean,
         prediction.rate_mean,
@@ -163,8 +236,6 @@ def rollout(
         prediction.wind_difference,
         prediction.wind_difference_rate,
         prediction.own_wind,
-        np.ascontiguousarray(k1 + k2),
-        np.ascontiguousarray(k1 * k2),
         weights.p_diag,
         weights.g_diag,
         weights.q_diag,
@@ -175,14 +246,15 @@ def rollout(
         lim.gamma_max_rad,
         lim.a_max_mps2,
         lim.da_max_mps2,
-        cost,
-        inputs,
     )
-    return Rollout(cost=cost, inputs_mps2=inputs)
 
 
 @numba.njit(cache=True, nogil=True)  # packed agents solve in parallel threads
 def _rollout_kernel(
+    gain_sum: FloatArray,
+    gain_product: FloatArray,
+    cost_out: FloatArray,
+    inputs_out: FloatArray,
     own: FloatArray,
     u_prev0: FloatArray,
     ref_each: FloatArray,
@@ -192,8 +264,6 @@ def _rollout_kernel(
     dw: FloatArray,
     dwd: FloatArray,
     wind: FloatArray,
-    gain_sum: FloatArray,
-    gain_product: FloatArray,
     p: FloatArray,
     g: FloatArray,
     q_w: FloatArray,
@@ -204,8 +274,6 @@ def _rollout_kernel(
     gamma_max: float,
     a_max: FloatArray,
     da_max: FloatArray,
-    cost_out: FloatArray,
-    inputs_out: FloatArray,
 ) -> None:
     """The rollout of :func:`rollout` for each ant, compiled (the ACO's hot loop).
 
@@ -290,18 +358,8 @@ def _rollout_kernel(
         cost_out[i] = c
 
 
-_warmed_up = False
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the rollout kernel now, not in the first solve.
-
-    Without it the first control step of a process pays 0.1-2 s of JIT work, which would show
-    up as that step's solve time.
-    """
-    global _warmed_up
-    if _warmed_up:
-        return
+def example_problem() -> TrackingProblem:
+    """A small valid problem (one reference at rest), to compile the kernels with."""
     limits = InputLimits(
         a_max_mps2=np.ones(3),
         da_max_mps2=np.ones(3),
@@ -309,7 +367,7 @@ def warm_up() -> None:
         v_max_mps=2.0,
         gamma_max_rad=0.5,
     )
-    problem = TrackingProblem(
+    return TrackingProblem(
         own_pos_m=np.zeros(3),
         own_state=np.array([1.0, 0.0, 0.0]),
         u_prev_mps2=np.zeros(3),
@@ -323,7 +381,24 @@ def warm_up() -> None:
         ts_s=0.1,
         limits=limits,
     )
-    weights = CostWeights(np.ones(6), np.ones(6), np.ones(3), np.ones(3))
+
+
+EXAMPLE_WEIGHTS = CostWeights(np.ones(6), np.ones(6), np.ones(3), np.ones(3))
+
+
+_warmed_up = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the rollout kernel now, not in the first solve.
+
+    Without it the first control step of a process pays 0.1-2 s of JIT work, which would show
+    up as that step's solve time.
+    """
+    global _warmed_up
+    if _warmed_up:
+        return
+    problem = example_problem()
     gains = np.ones((1, 1))
-    rollout(problem, predict(problem, 1), weights, gains, gains)
+    rollout(problem, predict(problem, 1), EXAMPLE_WEIGHTS, gains, gains)
     _warmed_up = True

@@ -10,36 +10,41 @@ Vectors are plain lists of floats with the unit and frame in the field name; all
 
 from __future__ import annotations
 
-import math
-from typing import Any, Literal, TypeVar
+import sys
+from typing import Annotated, Any, Literal, TypeVar
 
 import msgspec
 
-Vec3 = tuple[float, float, float]
+Finite = Annotated[float, msgspec.Meta(ge=-sys.float_info.max, le=sys.float_info.max)]
+"""A finite float: the decoder rejects an out-of-range literal such as 1e999 (JSON has no NaN
+or Infinity tokens, and msgspec writes a non-finite float as null, which is not a float)."""
+Count = Annotated[int, msgspec.Meta(ge=0)]
+"""A non-negative integer (steps and sequence numbers)."""
+Vec3 = tuple[Finite, Finite, Finite]
 
 
 class Message(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
     """Fields common to every message."""
 
     publisher: str
-    step: int
-    seq: int
+    step: Count
+    seq: Count
 
 
 class Clock(Message, frozen=True, kw_only=True):
     """``world/clock``: the world announces step k (and the end of the run)."""
 
-    t_s: float
+    t_s: Finite
     state: Literal["starting", "running", "done", "failed", "interrupted"]
-    wall_s: float = 0.0
+    wall_s: Finite = 0.0
     """Wall-clock seconds since the world's first step (monotonic), to measure pacing."""
 
 
 class Truth(Message, frozen=True, kw_only=True):
     """``world/truth``: the true state of every UAV at step k, for the recorder."""
 
-    t_s: float
-    states: list[tuple[float, float, float, float, float, float]]
+    t_s: Finite
+    states: list[tuple[Finite, Finite, Finite, Finite, Finite, Finite]]
     """Per UAV [x m, y m, z m, v m/s, chi rad, gamma rad], inertial ENU, index i-1 for UAV i."""
     inputs_mps2: list[Vec3]
     """Input applied over the period that ended at step k (velocity frame), m/s^2."""
@@ -55,19 +60,19 @@ class Navigation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_field
 
     pos_m: Vec3
     ground_velocity_mps: Vec3
-    airspeed_mps: float
-    chi_rad: float
-    gamma_rad: float
+    airspeed_mps: Finite
+    chi_rad: Finite
+    gamma_rad: Finite
 
 
 class VisionMeasurement(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
     """Observer i looking at neighbour ``target`` (1-based id), in the observer's velocity frame."""
 
     target: int
-    range_m: float
-    azimuth_rad: float
-    elevation_rad: float
-    t_s: float
+    range_m: Finite
+    azimuth_rad: Finite
+    elevation_rad: Finite
+    t_s: Finite
     """Time at which the measurement was taken (its age is t_now - t_s)."""
 
 
@@ -87,7 +92,7 @@ class Sensors(Message, frozen=True, kw_only=True):
     """``agent/<i>/sensors``: everything agent i may know at step k."""
 
     agent: int
-    t_s: float
+    t_s: Finite
     nav: Navigation
     vision: list[VisionMeasurement]
     reference: ReferenceSample | None = None
@@ -112,13 +117,13 @@ class Telemetry(Message, frozen=True, kw_only=True):
 
     agent: int
     controller: str
-    solve_ms: float
+    solve_ms: Finite
     """Wall-clock time of estimation + control, ms (a measurement: not deterministic)."""
-    cost: float
+    cost: Finite
     """Predicted cost of the applied plan (eqs. 11-12); NaN-free, 0 for backstepping."""
-    gains: list[float]
+    gains: list[Finite]
     """(k1, k2) per horizon step used (backstepping: the fixed pair)."""
-    error: tuple[float, float, float, float, float, float]
+    error: tuple[Finite, Finite, Finite, Finite, Finite, Finite]
     """e = x_ref - x = [e1 m; e2 (m/s, rad, rad)] against the mean neighbour reference."""
     u_mps2: Vec3
     neighbours_seen: int
@@ -128,7 +133,7 @@ class Telemetry(Message, frozen=True, kw_only=True):
 class Event(Message, frozen=True, kw_only=True):
     """``events``: anything noteworthy: faults, crashes, rejected inputs, warnings."""
 
-    t_s: float
+    t_s: Finite
     kind: str
     detail: str
     source: str = ""
@@ -172,21 +177,7 @@ def decode(payload: bytes, message_type: type[M]) -> M:
         message: M = _decoders[message_type].decode(payload)
     except (msgspec.DecodeError, msgspec.ValidationError) as exc:
         raise MessageError(f"invalid {message_type.__name__}: {exc}") from None
-    if message.step < 0 or message.seq < 0:
-        raise MessageError(f"invalid {message_type.__name__}: negative step or seq")
-    if not _all_finite(msgspec.to_builtins(message)):
-        raise MessageError(f"invalid {message_type.__name__}: non-finite number")
     return message
-
-
-def _all_finite(value: object) -> bool:
-    if isinstance(value, float):
-        return math.isfinite(value)
-    if isinstance(value, dict):
-        return all(_all_finite(v) for v in value.values())
-    if isinstance(value, list | tuple):
-        return all(_all_finite(v) for v in value)
-    return True
 
 
 def json_schema(message_type: type[Message]) -> bytes:

@@ -116,7 +116,9 @@ class ZenohBus:
             except Exception:
                 _log.exception("subscriber of %r raised", key_expr)
 
-        handle = self._session.declare_subscriber(key_expr, on_sample)
+        handle = self._session.declare_subscriber(
+            key_expr, zenoh.handlers.Callback(on_sample, indirect=False)
+        )
         sub = _ZenohSubscription(handle)
         with self._lock:
             self._subscriptions.append(sub)

@@ -6,13 +6,14 @@ each builtin 4-UAV scenario, so they carry the estimator's real references and r
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import msgspec
 import numpy as np
 import pytest
 
+from agents.aco import AcoSettings, draw, minimise
 from agents.controllers import (
     BacksteppingController,
     ControlResult,
@@ -21,7 +22,8 @@ from agents.controllers import (
     input_limits,
     make_controller,
 )
-from agents.prediction import TrackingProblem, predict, rollout
+from agents.gain_search import gain_sequences, search_gains
+from agents.prediction import CostWeights, Prediction, TrackingProblem, predict, rollout
 from agents.qp import QpController
 from swarm.config import Scenario, load_scenario
 from swarm.sim import run_sim
@@ -227,3 +229,73 @@ def test_limits_and_weights_from_config() -> None:
     np.testing.assert_array_equal(w.g_diag, [10, 10, 10, 1, 1, 1])
     np.testing.assert_array_equal(w.q_diag, [0.1, 0.1, 0.1])
     np.testing.assert_array_equal(w.r_diag, [0.1, 0.1, 0.1])
+
+
+def _plan_keeping_cost(
+    problem: TrackingProblem,
+    prediction: Prediction,
+    weights: CostWeights,
+    horizon: int,
+    plans: list[tuple[float, np.ndarray]],
+) -> Callable[[np.ndarray], np.ndarray]:
+    """The rollout's cost of decision vectors; appends each batch's best (cost, plan)."""
+
+    def cost(x: np.ndarray) -> np.ndarray:
+        k1, k2 = gain_sequences(x, horizon)
+        result = rollout(problem, prediction, weights, k1, k2)
+        i = int(np.argmin(result.cost))
+        plans.append((float(result.cost[i]), result.inputs_mps2[i]))
+        return result.cost
+
+    return cost
+
+
+@pytest.mark.parametrize("per_step", [False, True])
+def test_compiled_search_replays_aco_over_rollout(
+    run: tuple[Scenario, Recorded], per_step: bool
+) -> None:
+    """agents/gain_search.py is ACO_R (agents.aco.minimise) over the rollout's cost, bit for bit:
+    the same draws give the same gains, cost and plan."""
+    scenario, recorded = run
+    config = msgspec.structs.replace(scenario.controller.dmpc, gains_per_step=per_step)
+    horizon = config.horizon
+    weights = cost_weights(config)
+    settings = AcoSettings(
+        ants=config.ants,
+        archive=config.archive,
+        iterations=config.iterations,
+        q=config.q,
+        xi=config.xi,
+        initial=config.initial,
+    )
+    d = 2 * horizon if per_step else 2
+    lower, upper = np.full(d, config.gain_min), np.full(d, config.gain_max)
+    seeds = np.stack([np.full(d, 1.0), np.full(d, 30.0)])  # the second is clipped to the box
+    for index, (problem, _) in enumerate(recorded[::5]):
+        prediction = predict(problem, horizon)
+        plans: list[tuple[float, np.ndarray]] = []
+        reference = minimise(
+            _plan_keeping_cost(problem, prediction, weights, horizon, plans),
+            lower=lower,
+            upper=upper,
+            seeds=seeds,
+            settings=settings,
+            rng=np.random.default_rng(index),
+        )
+        found = search_gains(
+            problem,
+            prediction,
+            weights,
+            horizon=horizon,
+            seeds=seeds,
+            lower=lower,
+            upper=upper,
+            settings=settings,
+            draws=draw(
+                settings, lower=lower, upper=upper, seeds=2, rng=np.random.default_rng(index)
+            ),
+        )
+        np.testing.assert_array_equal(found.best, reference.best)
+        assert found.best_cost == reference.best_cost
+        best_plan = min(plans, key=lambda p: p[0])[1]  # first of the lowest: what the kernel keeps
+        np.testing.assert_array_equal(found.plan_mps2, best_plan)

@@ -233,7 +233,7 @@ def test_non_finite_message_does_not_survive_encoding(value: float) -> None:
 
 @pytest.mark.parametrize("field", ["step", "seq"])
 def test_negative_step_or_seq_rejected(field: str) -> None:
-    with pytest.raises(MessageError, match="negative"):
+    with pytest.raises(MessageError, match=r"Expected `int` >= 0"):
         decode(_payload(Clock, **{field: -1}), Clock)
     assert decode(_payload(Clock, **{field: 0}), Clock) is not None
 

@@ -75,7 +75,8 @@ class WorldNode:
                 self._commands[cmd.agent] = np.asarray(cmd.u_mps2, dtype=np.float64)
                 self._command_steps[cmd.agent] = cmd.step
                 self._command_seqs[cmd.agent] = cmd.seq
-                self._cond.notify_all()
+                if self.live.issubset(self._commands):  # wake the barrier once, when complete
+                    self._cond.notify_all()
                 return
         self._reject(key, reason)
 
