@@ -155,6 +155,8 @@ class InMemoryBus:
         self.callback_errors = 0
         """Number of callbacks that raised."""
         self._subs: list[_MemorySubscription] = []
+        self._routes: dict[str, tuple[_MemorySubscription, ...]] = {}
+        """Matching subscriptions per key, in subscription order (cleared when they change)."""
         self._queue: deque[tuple[str, bytes]] = deque()
         self._lock = threading.RLock()
         self._draining = False
@@ -184,9 +186,13 @@ class InMemoryBus:
                 self._draining = False
 
     def _deliver(self, key: str, payload: bytes) -> None:
-        chunks = key.split("/")
-        for sub in tuple(self._subs):
-            if sub.closed or not _match_chunks(sub.pattern, chunks):
+        route = self._routes.get(key)
+        if route is None:
+            chunks = key.split("/")
+            route = tuple(s for s in self._subs if _match_chunks(s.pattern, chunks))
+            self._routes[key] = route
+        for sub in route:
+            if sub.closed:
                 continue
             self.delivered += 1
             try:
@@ -201,6 +207,7 @@ class InMemoryBus:
             if self._closed:
                 raise RuntimeError("subscribe on a closed bus")
             self._subs.append(sub)
+            self._routes.clear()
         return sub
 
     def _remove(self, sub: _MemorySubscription) -> None:
@@ -208,6 +215,7 @@ class InMemoryBus:
             sub.closed = True
             if sub in self._subs:
                 self._subs.remove(sub)
+                self._routes.clear()
 
     def close(self) -> None:
         with self._lock:
@@ -215,6 +223,7 @@ class InMemoryBus:
             for sub in self._subs:
                 sub.closed = True
             self._subs.clear()
+            self._routes.clear()
 
     def __enter__(self) -> InMemoryBus:
         return self
