@@ -58,6 +58,90 @@ JsonOpt = Annotated[
 ]
 
 
+_FAULTS = "Faults"
+DropoutOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--dropout",
+        help="Loss rate of every vision and plan link (Bernoulli; with --burst, in bursts).",
+        rich_help_panel=_FAULTS,
+    ),
+]
+BurstOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--burst",
+        metavar="MEAN_LEN",
+        help="Lose in bursts of this mean length (Gilbert-Elliott) at the --dropout rate.",
+        rich_help_panel=_FAULTS,
+    ),
+]
+LatencyOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--latency", help="Delay of every vision and plan link, s.", rich_help_panel=_FAULTS
+    ),
+]
+JitterOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--jitter",
+        help="Random delay on top of --latency, uniform in +-S s.",
+        rich_help_panel=_FAULTS,
+    ),
+]
+KillOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--kill",
+        metavar="AGENT@T",
+        help="Kill agent AGENT's process (SIGKILL) at T s (repeatable).",
+        rich_help_panel=_FAULTS,
+    ),
+]
+RestartOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--restart",
+        metavar="AGENT@T",
+        help="Start killed agent AGENT again at T s (repeatable).",
+        rich_help_panel=_FAULTS,
+    ),
+]
+FaultOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--fault",
+        metavar="KEY=VALUE",
+        help="Any field of \\[faults], VALUE in TOML: command.loss_p=0.1, "
+        "vision.jitter=\"normal\", 'freeze=[{agent=2, at_s=3.0, duration_s=1.0}]' (repeatable).",
+        rich_help_panel=_FAULTS,
+    ),
+]
+
+
+def fault_options(
+    dropout: float | None,
+    burst: float | None,
+    latency: float | None,
+    jitter: float | None,
+    kill: list[str] | None,
+    restart: list[str] | None,
+    fault: list[str] | None,
+) -> Any:
+    from swarm.faults.options import FaultOptions
+
+    return FaultOptions(
+        dropout=dropout,
+        burst=burst,
+        latency_s=latency,
+        jitter_s=jitter,
+        kill=tuple(kill or ()),
+        restart=tuple(restart or ()),
+        fault=tuple(fault or ()),
+    )
+
+
 def _fail(message: str, code: int = 2) -> typer.Exit:
     err_console.print(f"[bold red]error:[/] {message}", highlight=False)
     return typer.Exit(code)
@@ -70,18 +154,27 @@ def resolve_scenario(
     seed: int | None,
     steps: int | None,
     agents: int | None,
+    faults: Any = None,
 ) -> cfg.Scenario:
     """Load (a built-in, a TOML file, or a resolved .json from `swarm validate`), override and
-    validate a scenario; exit 2 naming the field on any problem."""
+    validate a scenario; exit 2 naming the field on any problem. ``faults``: a
+    :class:`swarm.faults.options.FaultOptions` from the fault shorthands."""
     source = scenario or cfg.DEFAULT_SCENARIO
     try:
         if scenario is not None and scenario.endswith(".json") and Path(scenario).is_file():
             loaded = cfg.from_json(Path(scenario).read_bytes(), source=scenario)
         else:
             loaded = cfg.load_scenario(scenario)
-        return cfg.apply_overrides(
+        resolved = cfg.apply_overrides(
             loaded, source=source, steps=steps, seed=seed, controller=controller, agents=agents
         )
+        if faults is not None:
+            from swarm.faults.options import fault_fields
+
+            fields = fault_fields(faults, resolved, source=source)
+            if fields:
+                resolved = cfg.set_fields(resolved, fields, source=source)
+        return resolved
     except cfg.ScenarioError as exc:
         raise _fail(str(exc)) from None
 
@@ -150,12 +243,24 @@ def sim(
     agents: AgentsOpt = None,
     out: OutOpt = None,
     as_json: JsonOpt = False,
+    dropout: DropoutOpt = None,
+    burst: BurstOpt = None,
+    latency: LatencyOpt = None,
+    jitter: JitterOpt = None,
+    kill: KillOpt = None,
+    restart: RestartOpt = None,
+    fault: FaultOpt = None,
 ) -> None:
     """Run world, agents and recorder in one process (in-memory bus, lockstep)."""
     from swarm.sim import run_sim
 
     resolved = resolve_scenario(
-        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+        scenario,
+        controller=controller,
+        seed=seed,
+        steps=steps,
+        agents=agents,
+        faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
     )
     path = (
         out or Path("runs") / f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}.mcap"
@@ -200,10 +305,22 @@ def validate(
     seed: SeedOpt = None,
     steps: StepsOpt = None,
     agents: AgentsOpt = None,
+    dropout: DropoutOpt = None,
+    burst: BurstOpt = None,
+    latency: LatencyOpt = None,
+    jitter: JitterOpt = None,
+    kill: KillOpt = None,
+    restart: RestartOpt = None,
+    fault: FaultOpt = None,
 ) -> None:
     """Validate a scenario (with overrides) and print the resolved configuration as JSON."""
     resolved = resolve_scenario(
-        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+        scenario,
+        controller=controller,
+        seed=seed,
+        steps=steps,
+        agents=agents,
+        faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
     )
     sys.stdout.write(json.dumps(json.loads(cfg.to_json(resolved)), indent=2) + "\n")
 
@@ -420,6 +537,13 @@ def run(
     run_id: Annotated[
         str | None, typer.Option("--run-id", help="Run id (default: a fresh one).")
     ] = None,
+    dropout: DropoutOpt = None,
+    burst: BurstOpt = None,
+    latency: LatencyOpt = None,
+    jitter: JitterOpt = None,
+    kill: KillOpt = None,
+    restart: RestartOpt = None,
+    fault: FaultOpt = None,
 ) -> None:
     """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
     import signal
@@ -428,7 +552,12 @@ def run(
     from swarm.launcher import RunOptions, run_distributed
 
     resolved = resolve_scenario(
-        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+        scenario,
+        controller=controller,
+        seed=seed,
+        steps=steps,
+        agents=agents,
+        faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
     )
     if time_mode not in ("lockstep", "realtime"):
         raise _fail(f"--time: lockstep or realtime, got {time_mode!r}")

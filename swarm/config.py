@@ -21,7 +21,7 @@ import importlib.resources
 import math
 import re
 import tomllib
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any, Literal
@@ -29,6 +29,8 @@ from typing import Any, Literal
 import msgspec
 import msgspec.inspect
 import numpy as np
+
+from swarm.faults.config import LINK_KINDS, FaultsConfig, LinkFaults
 
 Vec3 = tuple[float, float, float]
 Vec6 = tuple[float, float, float, float, float, float]
@@ -267,6 +269,8 @@ class Scenario(_Cfg, frozen=True, kw_only=True):
     sensors: SensorConfig = msgspec.field(default_factory=SensorConfig)
     estimator: EstimatorConfig = msgspec.field(default_factory=EstimatorConfig)
     controller: ControllerConfig = msgspec.field(default_factory=ControllerConfig)
+    faults: FaultsConfig = msgspec.field(default_factory=FaultsConfig)
+    """Link, process and sensor faults to inject (swarm/faults/config.py); none by default."""
 
     @property
     def n_agents(self) -> int:
@@ -547,8 +551,9 @@ def _check_formation(s: Scenario, source: str) -> None:
     _check_sensing(f.sensing, n, source)
 
 
-def _check_sensing(edges: list[tuple[int, int]], n: int, source: str) -> None:
-    field = "formation.sensing"
+def _check_sensing(
+    edges: list[tuple[int, int]], n: int, source: str, field: str = "formation.sensing"
+) -> None:
     first_seen: dict[tuple[int, int], int] = {}
     targets: list[list[int]] = [[] for _ in range(n + 1)]  # 1-based; index 0 unused
     for k, (obs, tgt) in enumerate(edges):
@@ -710,6 +715,81 @@ def _check_wind(s: Scenario, source: str) -> None:
             _gt(source, f"{p}.duration_s", w.duration_s, 0.0)
 
 
+def _check_link_faults(f: LinkFaults, path: str, source: str) -> None:
+    for name in ("loss_p", "ge_r", "ge_h", "ge_k"):
+        _within(source, f"{path}.{name}", getattr(f, name), 0.0, 1.0, "0, 1")
+    if f.loss == "gilbert_elliott" and f.loss_p > 0.0 and not f.ge_r > 0.0:
+        raise _fail(source, f"{path}.ge_r", "must be > 0 (with r = 0 a burst never ends)")
+    _ge(source, f"{path}.latency_s", f.latency_s, 0.0)
+    _ge(source, f"{path}.jitter_s", f.jitter_s, 0.0)
+
+
+def _check_uav(source: str, field: str, uid: int | None, n: int) -> None:
+    if uid is not None and not 1 <= uid <= n:
+        raise _fail(source, field, f"{uid} is not a UAV id (1..{n})")
+
+
+def _check_window(source: str, path: str, start: float, end: float, start_name: str) -> None:
+    _ge(source, f"{path}.{start_name}", start, 0.0)
+    if not end > start:
+        raise _fail(source, f"{path}.end_s", f"must be > {start_name} ({start}), got {end}")
+
+
+def _check_faults(s: Scenario, source: str) -> None:
+    f = s.faults
+    n = s.n_agents
+    duration = s.time.steps * s.time.ts_s
+    for kind in LINK_KINDS:
+        _check_link_faults(getattr(f, kind), f"faults.{kind}", source)
+    for k, o in enumerate(f.link):
+        p = f"faults.link[{k}]"
+        _check_link_faults(o, p, source)
+        _check_uav(source, f"{p}.source", o.source, n)
+        _check_uav(source, f"{p}.target", o.target, n)
+        if o.kind == "command" and o.source != o.target:
+            raise _fail(source, f"{p}.target", "a command link goes from an agent to its own UAV")
+        if o.kind != "command" and o.source == o.target:
+            raise _fail(source, f"{p}.target", f"a {o.kind} link joins two different UAVs")
+    for k, d in enumerate(f.link_down):
+        p = f"faults.link_down[{k}]"
+        _check_uav(source, f"{p}.source", d.source, n)
+        _check_uav(source, f"{p}.target", d.target, n)
+        _check_window(source, p, d.start_s, d.end_s, "start_s")
+    for k, t in enumerate(f.topology):
+        p = f"faults.topology[{k}]"
+        _within(source, f"{p}.at_s", t.at_s, 0.0, duration, "0, end of run")
+        _check_sensing(list(t.sensing), n, source, f"{p}.sensing")
+    for k, c in enumerate(f.crash):
+        p = f"faults.crash[{k}]"
+        _check_uav(source, f"{p}.agent", c.agent, n)
+        _within(source, f"{p}.at_s", c.at_s, 0.0, duration, "0, end of run")
+        if c.restart_s is not None and not c.restart_s > c.at_s:
+            raise _fail(source, f"{p}.restart_s", f"must be > at_s ({c.at_s}), got {c.restart_s}")
+    crashed = [c.agent for c in f.crash]
+    if len(set(crashed)) != len(crashed):
+        raise _fail(source, "faults.crash", "at most one crash per agent")
+    for k, z in enumerate(f.freeze):
+        p = f"faults.freeze[{k}]"
+        _check_uav(source, f"{p}.agent", z.agent, n)
+        _within(source, f"{p}.at_s", z.at_s, 0.0, duration, "0, end of run")
+        _gt(source, f"{p}.duration_s", z.duration_s, 0.0)
+        if z.agent in crashed:
+            raise _fail(source, f"{p}.agent", f"agent {z.agent} also crashes: one process fault")
+    frozen = [z.agent for z in f.freeze]
+    if len(set(frozen)) != len(frozen):
+        raise _fail(source, "faults.freeze", "at most one freeze per agent")
+    for k, e in enumerate(f.sensor):
+        p = f"faults.sensor[{k}]"
+        _check_uav(source, f"{p}.agent", e.agent, n)
+        _check_window(source, p, e.start_s, e.end_s, "start_s")
+        if e.kind == "noise":
+            _each_ge(source, f"{p}.value", e.value, 0.0)
+    for k, g in enumerate(f.gust):
+        p = f"faults.gust[{k}]"
+        _ge(source, f"{p}.start_s", g.start_s, 0.0)
+        _gt(source, f"{p}.duration_s", g.duration_s, 0.0)
+
+
 def validate(scenario: Scenario, *, source: str) -> Scenario:
     """Check a scenario in full; raise :class:`ScenarioError` on the first problem.
 
@@ -730,6 +810,7 @@ def validate(scenario: Scenario, *, source: str) -> Scenario:
     _check_sensors(s, source)
     _check_reference_and_initial(s, source)
     _check_wind(s, source)
+    _check_faults(s, source)
     return s
 
 
@@ -812,8 +893,11 @@ def apply_overrides(
     seed: int | None = None,
     controller: str | None = None,
     agents: int | None = None,
+    fields: Mapping[str, object] | None = None,
 ) -> Scenario:
     """Apply CLI-style overrides and re-validate; ``source`` names the scenario in errors.
+
+    ``fields``: any other settings by dotted path (:func:`set_fields`), applied last.
 
     ``agents`` different from the scenario's N replaces the formation, its sensing graph and
     the initial positions by :func:`generated_scenario`'s (with the overridden seed); the
@@ -833,7 +917,83 @@ def apply_overrides(
         s = msgspec.structs.replace(
             s, controller=msgspec.structs.replace(s.controller, kind=controller)
         )
+    if fields:
+        return set_fields(s, fields, source=source)
     return validate(s, source=source)
+
+
+def parse_value(text: str) -> object:
+    """A command-line value: a TOML value if it parses as one (``0.3``, ``true``, ``[1, 2]``,
+    ``{ agent = 3, at_s = 5.0 }``), else the text itself (``kalman``)."""
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def split_values(text: str) -> list[str]:
+    """``0,0.1,[1, 2]`` -> ``["0", "0.1", "[1, 2]"]``: commas outside brackets and braces."""
+    parts: list[str] = []
+    depth = 0
+    current = ""
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        if ch == "," and depth == 0:
+            parts.append(current.strip())
+            current = ""
+        else:
+            current += ch
+    parts.append(current.strip())
+    return parts
+
+
+def _set_path(data: Any, path: str, value: object, source: str) -> None:
+    segments = [
+        (m["name"], m["index"]) for m in _PATH_SEGMENT.finditer("." + path if path else path)
+    ]
+    if (
+        not segments
+        or "".join(f".{n}" if n is not None else f"[{i}]" for n, i in segments) != "." + path
+    ):
+        raise _fail(source, path or "<field>", "not a field path (e.g. faults.vision.loss_p)")
+    node = data
+    walked = ""
+    for depth, (name, index) in enumerate(segments):
+        last = depth == len(segments) - 1
+        if name is not None:
+            walked = _join(walked, name)
+            if not isinstance(node, dict):
+                raise _fail(source, walked, "not a table: cannot set a field inside it")
+            if last:
+                node[name] = value
+            elif name not in node or node[name] is None:
+                raise _fail(source, walked, _unknown_field_reason(walked.rpartition(".")[0], name))
+            else:
+                node = node[name]
+        else:
+            walked = f"{walked}[{index}]"
+            if not isinstance(node, list) or int(index) >= len(node):
+                raise _fail(source, walked, "no such list item")
+            if last:
+                node[int(index)] = value
+            else:
+                node = node[int(index)]
+
+
+def set_fields(scenario: Scenario, fields: Mapping[str, object], *, source: str) -> Scenario:
+    """Set fields by dotted path (``faults.vision.loss_p``, ``wind.components[0].kind``) and
+    re-validate; an unknown path or a bad value raises :class:`ScenarioError` naming it."""
+    data = msgspec.to_builtins(scenario, enc_hook=_numpy_scalar)
+    for path, value in fields.items():
+        _set_path(data, path, value, source)
+    try:
+        updated = msgspec.convert(data, Scenario, strict=True)
+    except msgspec.ValidationError as exc:
+        raise _from_validation_error(exc, source) from None
+    return validate(updated, source=source)
 
 
 def sensing_targets(scenario: Scenario) -> list[list[int]]:
