@@ -20,6 +20,9 @@ from swarm.frames import FloatArray, circular_mean, direction, wrap_angle
 from swarm.messages import Plan, Sensors
 from world.sensors import reconstruct_position
 
+POSE_HISTORY = 100
+"""Own poses kept for late measurements: 10 s at Ts = 0.1 s."""
+
 
 def agent_rng(seed: int, agent: int) -> np.random.Generator:
     """The generator of agent ``agent`` (1-based), derived from the run seed."""
@@ -60,6 +63,12 @@ class AgentLogic:
         self.controller = make_controller(scenario.controller, rng=agent_rng(scenario.seed, agent))
         self._u_prev = np.zeros(3)
         self._wind_prev: tuple[float, FloatArray] | None = None
+        self._poses: dict[float, tuple[FloatArray, float, float]] = {}
+        """Own (position, chi, gamma) by bundle time, oldest first (late measurements)."""
+
+    def _nearest_pose(self, t_s: float) -> tuple[FloatArray, float, float]:
+        """The recorded pose closest in time to ``t_s`` (a measurement between bundles)."""
+        return self._poses[min(self._poses, key=lambda t: abs(t - t_s))]
 
     @property
     def is_leader(self) -> bool:
@@ -107,10 +116,16 @@ class AgentLogic:
             wind_rate = (own_wind - self._wind_prev[1]) / (sensors.t_s - self._wind_prev[0])
         self._wind_prev = (sensors.t_s, own_wind)
 
+        # A measurement is relative to the observer's pose when it was taken: a late one
+        # (link latency) is reconstructed from the navigation of that time.
+        self._poses[sensors.t_s] = (own_pos, nav.chi_rad, nav.gamma_rad)
+        while len(self._poses) > POSE_HISTORY:
+            del self._poses[next(iter(self._poses))]
         for m in sensors.vision:
             if m.target in self.targets:
+                pose = self._poses.get(m.t_s) or self._nearest_pose(m.t_s)
                 pos = reconstruct_position(
-                    own_pos, nav.chi_rad, nav.gamma_rad, m.range_m, m.azimuth_rad, m.elevation_rad
+                    pose[0], pose[1], pose[2], m.range_m, m.azimuth_rad, m.elevation_rad
                 )
                 self._estimator.update(m.target, np.asarray(pos), m.t_s, own_wind)
 

@@ -13,12 +13,26 @@ import queue
 import threading
 from collections import deque
 
+import msgspec
+
 from agents.agent import AgentLogic
 from swarm import keys
 from swarm.bus import Bus, Publisher
 from swarm.config import Scenario
+from swarm.faults.inbound import InboundLinks
+from swarm.faults.links import LinkTable
+from swarm.faults.topology import sensing_at, targets_of
 from swarm.frames import FloatArray
-from swarm.messages import Command, Event, MessageError, Plan, Sensors, Telemetry, decode
+from swarm.messages import (
+    Command,
+    Event,
+    Faults,
+    MessageError,
+    Plan,
+    Sensors,
+    Telemetry,
+    decode,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -31,15 +45,24 @@ class AgentNode:
     """Agent ``agent`` (1-based) of run ``run_id``."""
 
     def __init__(
-        self, bus: Bus, *, run_id: str, scenario: Scenario, agent: int, inline: bool = False
+        self,
+        bus: Bus,
+        *,
+        run_id: str,
+        scenario: Scenario,
+        agent: int,
+        inline: bool = False,
+        incarnation: int = 0,
     ) -> None:
         """``inline``: handle each message in the subscription callback itself (the zenoh
         runtime: one thread hand-off less per step); otherwise queue it for :meth:`spin_once`
-        (the in-process runner, which must not react inside the world's publish)."""
+        (the in-process runner, which must not react inside the world's publish).
+        ``incarnation``: 0, then 1, 2, ... for an agent restarted after a crash; its publisher
+        name says it (``agent/3~1``), since its sequence numbers start again from 0."""
         self.logic = AgentLogic(scenario, agent)
         self.agent = agent
         self.run_id = run_id
-        self.name = f"agent/{agent}"
+        self.name = f"agent/{agent}" if incarnation == 0 else f"agent/{agent}~{incarnation}"
         self._communication = scenario.controller.communication
         self._pub = Publisher(bus, self.name)
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
@@ -51,9 +74,18 @@ class AgentNode:
         # The last few plans of each neighbour: a step-k solve uses the newest made before k,
         # whichever order plans and sensors arrive in.
         self._plans: dict[int, deque[Plan]] = {}
+        self._links = InboundLinks(
+            LinkTable(scenario.faults, seed=scenario.seed), agent=agent, ts_s=scenario.time.ts_s
+        )
+        self._scenario = scenario
+        self._topology = bool(scenario.faults.topology)
         self._subs = [bus.subscribe(keys.sensors(run_id, agent), self._on_message)]
         if self._communication:
-            for target in self.logic.targets:
+            # Every UAV this agent observes under any of the run's sensing graphs.
+            heard = set(self.logic.targets)
+            for change in scenario.faults.topology:
+                heard |= set(targets_of([(o, t) for o, t in change.sensing], agent))
+            for target in sorted(heard):
                 self._subs.append(bus.subscribe(keys.plan(run_id, target), self._on_message))
 
     def _on_message(self, key: str, payload: bytes) -> None:
@@ -92,6 +124,13 @@ class AgentNode:
             self._reject(key, f"stale bundle for step {sensors.step}", step=sensors.step)
             return
         self._last_step = sensors.step
+        if self._topology:  # the sensing graph of this step (swarm/faults/topology.py)
+            self.logic.targets = targets_of(sensing_at(self._scenario, sensors.step), self.agent)
+        if self._links.active:
+            for plan in self._links.plans_due(sensors.t_s):
+                self._store_plan(plan)
+            vision = self._links.vision(sensors.vision, step=sensors.step, t_s=sensors.t_s)
+            sensors = msgspec.structs.replace(sensors, vision=vision)
         usable = {}
         for target, history in self._plans.items():
             earlier = [p for p in history if p.step < sensors.step]
@@ -138,6 +177,18 @@ class AgentNode:
                 neighbours_seen=out.neighbours_seen,
             ),
         )
+        impairments = self._links.take_impairments()
+        if impairments:
+            self._pub.send(
+                keys.agent_faults(self.run_id, self.agent),
+                Faults(
+                    publisher=self.name,
+                    step=step,
+                    seq=self._pub.next_seq(),
+                    t_s=sensors.t_s,
+                    impairments=impairments,
+                ),
+            )
 
     def _handle_plan(self, key: str, payload: bytes) -> None:
         try:
@@ -148,11 +199,19 @@ class AgentNode:
         if plan.agent != keys.agent_of(key):
             self._reject(key, f"plan of agent {plan.agent} on another agent's key", step=plan.step)
             return
-        history = self._plans.setdefault(plan.agent, deque(maxlen=3))
+        history = self._plans.get(plan.agent)
         if history and plan.step <= history[-1].step:
             self._reject(key, f"stale plan for step {plan.step}", step=plan.step)
             return
-        history.append(plan)
+        if self._links.active:
+            self._links.plan_arrived(plan)
+        else:
+            self._store_plan(plan)
+
+    def _store_plan(self, plan: Plan) -> None:
+        history = self._plans.setdefault(plan.agent, deque(maxlen=3))
+        if not history or plan.step > history[-1].step:  # a reordered older plan adds nothing
+            history.append(plan)
 
     def _reject(self, key: str, reason: str, *, step: int) -> None:
         self.rejected += 1
@@ -171,5 +230,8 @@ class AgentNode:
         )
 
     def close(self) -> None:
-        for sub in self._subs:
-            sub.close()
+        """Stop receiving, after the message being handled (if any) is fully answered: its
+        command, telemetry and faults are published before the session may close."""
+        with self._inline_lock:
+            for sub in self._subs:
+                sub.close()

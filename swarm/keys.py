@@ -12,6 +12,7 @@ from swarm.messages import (
     Clock,
     Command,
     Event,
+    Faults,
     Message,
     Plan,
     Sensors,
@@ -63,6 +64,16 @@ def telemetry(run_id: str, agent: int) -> str:
     return f"{run_prefix(run_id)}/agent/{agent}/telemetry"
 
 
+def agent_faults(run_id: str, agent: int) -> str:
+    """Impairments applied by agent ``agent``'s fault layer (its inbound links)."""
+    return f"{run_prefix(run_id)}/agent/{agent}/faults"
+
+
+def world_faults(run_id: str) -> str:
+    """Impairments applied by the world (command links, sensor faults)."""
+    return f"{run_prefix(run_id)}/world/faults"
+
+
 def alive(run_id: str, agent: int) -> str:
     return f"{run_prefix(run_id)}/agent/{agent}/alive"
 
@@ -84,10 +95,13 @@ _SUFFIX_TYPES: dict[str, type[Message]] = {
     "plan": Plan,
     "telemetry": Telemetry,
     "events": Event,
+    "world/faults": Faults,
+    "faults": Faults,
 }
 _KEY = re.compile(
     r"swarm/[A-Za-z0-9_-]{1,64}/"
-    r"(world/clock|world/truth|events|agent/([0-9]+)/(sensors|cmd|plan|telemetry))"
+    r"(world/clock|world/truth|world/faults|events"
+    r"|agent/([0-9]+)/(sensors|cmd|plan|telemetry|faults))"
 )
 
 

@@ -30,10 +30,19 @@ import numpy as np
 
 from swarm import config as cfg
 from swarm import keys
-from swarm.messages import Clock, Event, MessageError, Telemetry, Truth, decode
+from swarm.faults.process import faulted_agents
+from swarm.messages import Clock, Event, MessageError, Telemetry, Truth, decode, encode
 from swarm.metrics import compute_metrics
 from swarm.recorder import read_recording
-from swarm.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_STARTUP
+from swarm.runtime import (
+    EXIT_DEGRADED,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_STARTUP,
+    FAULT_DONE,
+    LAUNCHER,
+)
 from swarm.zenoh_bus import ZenohBus, ZenohOptions
 
 _log = logging.getLogger(__name__)
@@ -163,6 +172,9 @@ def _spawn(role: str, argv: list[str], log_dir: Path) -> Child:
 Progress = Callable[[int, int], None]
 
 
+PROCESS_FAULT_KINDS = ("fault_kill", "fault_restart", "fault_freeze", "fault_thaw")
+
+
 def run_distributed(
     scenario: cfg.Scenario,
     *,
@@ -196,11 +208,63 @@ def run_distributed(
         if clock.state in ("done", "failed", "interrupted"):
             final_state[0] = clock.state
 
+    children_lock = threading.Lock()
+    agent_child: dict[int, Child] = {}
+    launcher_seq = [0]
+    faulted = faulted_agents(scenario)
+
+    def carry_out(event: Event, bus: ZenohBus) -> None:
+        """A process fault the world asks for (swarm/faults/process.py): do it, then say so."""
+        what = event.kind.removeprefix("fault_")
+        agent = keys.agent_of(f"{keys.run_prefix(run_id)}/{event.source}/cmd")
+        if agent is None or agent not in faulted:
+            return
+        with children_lock:
+            child = agent_child.get(agent)
+            if what == "kill" and child is not None:
+                with contextlib.suppress(ProcessLookupError):
+                    child.process.kill()
+            elif what == "restart":
+                role = f"agent-{agent}-restarted"
+                argv = [*child.argv, "--incarnation", "1"] if child else []
+                new = _spawn(role, argv, work) if child else None
+                if new is not None:
+                    children.append(new)
+                    agent_child[agent] = new
+            elif what in ("freeze", "thaw") and child is not None:
+                sig = signal.SIGSTOP if what == "freeze" else signal.SIGCONT
+                with contextlib.suppress(ProcessLookupError):
+                    child.process.send_signal(sig)
+                    if what == "thaw":
+                        frozen.discard(agent)
+                    else:
+                        frozen.add(agent)
+            seq = launcher_seq[0]
+            launcher_seq[0] += 1
+        bus.publish(
+            keys.events(run_id),
+            encode(
+                Event(
+                    publisher=LAUNCHER,
+                    step=event.step,
+                    seq=seq,
+                    t_s=event.t_s,
+                    kind=FAULT_DONE,
+                    detail=f"{what} agent {agent} (pid {child.pid if child else '-'})",
+                    source=f"agent/{agent}:{what}",
+                )
+            ),
+        )
+
+    frozen: set[int] = set()
+
     def on_events(_key: str, payload: bytes) -> None:
         try:
             event = decode(payload, Event)
         except MessageError:
             return
+        if event.publisher == "world" and event.kind in PROCESS_FAULT_KINDS and observers:
+            carry_out(event, observers[0])
         if on_event is not None:
             on_event(event)
 
@@ -234,15 +298,21 @@ def run_distributed(
             work,
         )
         children.append(recorder)
-        ids = list(range(1, scenario.n_agents + 1))
+        # An agent with a process fault gets a process of its own, so that killing or
+        # stopping it touches nothing else.
+        ids = [i for i in range(1, scenario.n_agents + 1) if i not in faulted]
         per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
-        for start in range(0, len(ids), per):
-            group = ids[start : start + per]
+        groups = [ids[start : start + per] for start in range(0, len(ids), per)]
+        groups += [[i] for i in sorted(faulted)]
+        for group in groups:
             id_args = [a for i in group for a in ("--id", str(i))]
             role = f"agent-{group[0]}" if len(group) == 1 else f"agents-{group[0]}-{group[-1]}"
-            children.append(
-                _spawn(role, _child_argv("agent", config_path, run_id, endpoint, *id_args), work)
+            child = _spawn(
+                role, _child_argv("agent", config_path, run_id, endpoint, *id_args), work
             )
+            children.append(child)
+            if len(group) == 1:
+                agent_child[group[0]] = child
         if on_spawned is not None:
             on_spawned(list(children))
 
@@ -291,7 +361,9 @@ def run_distributed(
             exit_code = world_code if world_code in known else EXIT_FAILED
         # The recorder finishes by itself once it has written the final clock and drained the
         # rest (it may lag behind a busy run); a Ctrl-C meanwhile cuts the drain short.
-        deadline = time.monotonic() + 90.0
+        # Without a final clock (the world died) there is nothing more to wait for.
+        ended = final_state[0] in ("done", "failed", "interrupted")
+        deadline = time.monotonic() + (90.0 if ended else 3.0)
         while recorder.process.poll() is None and time.monotonic() < deadline:
             if stop.is_set():
                 break
@@ -303,7 +375,11 @@ def run_distributed(
         while time.monotonic() < deadline and any(c.process.poll() is None for c in children):
             time.sleep(0.05)
     finally:
-        stop_children(children)
+        with children_lock:
+            for agent in list(frozen):  # a stopped process would not act on SIGINT or SIGTERM
+                with contextlib.suppress(ProcessLookupError):
+                    agent_child[agent].process.send_signal(signal.SIGCONT)
+            stop_children(children)
         if observer_thread is not None:
             observer_thread.join(timeout=1.0)
         for bus in observers:

@@ -140,6 +140,30 @@ class Event(Message, frozen=True, kw_only=True):
     """What the event is about (a key, an agent id, ...)."""
 
 
+class Impairment(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """One fault applied to one message or reading (swarm/faults)."""
+
+    link: Literal["vision", "plan", "command", "nav"]
+    """What was impaired: a link kind, or ``nav`` (a navigation reading)."""
+    source: int
+    """Sending / observed UAV j (for command and nav: the agent itself)."""
+    target: int
+    """Receiving UAV i."""
+    made_step: Count
+    """Step at which the impaired message or reading was made."""
+    action: Literal["lost", "link_down", "delayed", "noise", "bias", "stuck"]
+    delay_s: Finite = 0.0
+    """``delayed``: the delay drawn for it, s (delivered at made + delay, FIFO permitting)."""
+
+
+class Faults(Message, frozen=True, kw_only=True):
+    """``agent/<i>/faults`` or ``world/faults``: every impairment its publisher applied at
+    step k (published only at steps with at least one)."""
+
+    t_s: Finite
+    impairments: list[Impairment]
+
+
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     Clock,
     Truth,
@@ -148,6 +172,7 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     Plan,
     Telemetry,
     Event,
+    Faults,
 )
 
 M = TypeVar("M", bound=Message)

@@ -25,7 +25,8 @@ from types import FrameType
 from agents.node import AgentNode
 from swarm import config as cfg
 from swarm import keys
-from swarm.messages import Clock, MessageError, decode
+from swarm.faults.process import ProcessAction, process_schedule
+from swarm.messages import Clock, Event, MessageError, decode
 from swarm.recorder import Recorder
 from swarm.zenoh_bus import ZenohBus, ZenohOptions
 from world.node import WorldNode
@@ -96,6 +97,13 @@ class WorldSettings:
     startup_timeout_s: float = 30.0
     step_timeout_s: float = 10.0
     """Lockstep: how long to wait for a live agent's command before holding its input."""
+    fault_timeout_s: float = 30.0
+    """How long to wait for a process fault to take effect (a restarted process to come up)."""
+
+
+LAUNCHER = "launcher"
+"""Publisher name of the launcher's events (it carries out process faults and says so)."""
+FAULT_DONE = "fault_done"
 
 
 def run_world(
@@ -129,18 +137,33 @@ def run_world(
                     present.add(agent)
                 else:
                     present.discard(agent)
-                    if started.is_set():
+                    if started.is_set() and agent not in expected_loss:
                         lost.append(agent)
             if duplicate:
                 world.event("duplicate_agent", f"a second process claims agent {agent}", source=key)
                 return
             if started.is_set():
                 world.set_live(agent, alive)
-                if not alive:
+                if not alive and agent in expected_loss:
+                    world.event("agent_killed", f"agent {agent} is gone (injected)", source=key)
+                elif not alive:
                     world.event("agent_lost", f"agent {agent} left the run", source=key)
                 else:
                     world.event("agent_joined", f"agent {agent} joined the run", source=key)
 
+        acks: set[str] = set()
+        expected_loss: set[int] = set()
+
+        def on_event(_key: str, payload: bytes) -> None:
+            try:
+                event = decode(payload, Event)
+            except MessageError:
+                return  # the recorder notes bad payloads
+            if event.publisher == LAUNCHER and event.kind == FAULT_DONE:
+                with lock:
+                    acks.add(event.source)
+
+        bus.subscribe(keys.events(run_id), on_event)
         bus.watch_alive(agents_alive_expr(run_id), on_agent)
         bus.watch_alive(
             recorder_alive_key(run_id), lambda _k, up: recorder_up.set() if up else None
@@ -172,23 +195,62 @@ def run_world(
             return EXIT_INTERRUPTED
         started.set()
 
+        def carry_out(action: ProcessAction) -> None:
+            """Ask the launcher for a process fault and wait until it has taken effect."""
+            i, what = action.agent, action.action
+            tag = f"agent/{i}:{what}"
+            if what == "kill":
+                with lock:
+                    expected_loss.add(i)
+            world.event(f"fault_{what}", f"agent {i}", source=f"agent/{i}")
+            deadline = time.monotonic() + settings.fault_timeout_s
+            while not stop.is_set and time.monotonic() < deadline:
+                with lock:
+                    done = {
+                        "kill": i not in present,
+                        "restart": i in present,
+                        "freeze": tag in acks,
+                        "thaw": tag in acks,
+                    }[what]
+                if done:
+                    break
+                time.sleep(0.002)
+            else:
+                if not stop.is_set:
+                    world.event("fault_not_applied", f"{what} agent {i}: nothing happened")
+            if what == "restart":
+                with lock:
+                    expected_loss.discard(i)
+            world.set_live(i, what in ("restart", "thaw"))
+
+        schedule = process_schedule(scenario)
         period = scenario.time.ts_s / settings.speed
         t0 = time.monotonic()
-        for k in range(scenario.time.steps):
-            if stop.is_set:
-                world.event("interrupted", f"signal {stop.signal}")
+        try:
+            for k in range(scenario.time.steps):
+                if stop.is_set:
+                    world.event("interrupted", f"signal {stop.signal}")
+                    finished.set()
+                    world.finish("interrupted")
+                    return EXIT_INTERRUPTED
+                for action in schedule.get(k, ()):
+                    carry_out(action)
+                world.publish_step()
+                if realtime:
+                    remaining = t0 + (k + 1) * period - time.monotonic()
+                    stop.event.wait(max(remaining, 0.0))
+                elif not world.wait_for_commands(settings.step_timeout_s):
+                    world.event("command_timeout", f"step {k}: waited {settings.step_timeout_s} s")
+                missing = world.advance()
+                if missing and not realtime:
+                    world.event("command_missing", f"step {k}: agents {missing} hold their input")
+        except Exception as exc:  # a bug or bad data in the world: end the run cleanly
+            _log.exception("world step failed")
+            world.event("world_error", f"{type(exc).__name__}: {exc}")
+            with lock:
                 finished.set()
-                world.finish("interrupted")
-                return EXIT_INTERRUPTED
-            world.publish_step()
-            if realtime:
-                remaining = t0 + (k + 1) * period - time.monotonic()
-                stop.event.wait(max(remaining, 0.0))
-            elif not world.wait_for_commands(settings.step_timeout_s):
-                world.event("command_timeout", f"step {k}: waited {settings.step_timeout_s} s")
-            missing = world.advance()
-            if missing and not realtime:
-                world.event("command_missing", f"step {k}: agents {missing} hold their input")
+            world.finish("failed")
+            return EXIT_FAILED
         with lock:
             finished.set()
         world.finish("done")
@@ -216,22 +278,35 @@ def run_agents(
     agents: Sequence[int],
     options: ZenohOptions,
     stop: StopFlag,
+    incarnation: int = 0,
 ) -> int:
-    """One process hosting one or more agents, each its own zenoh participant and thread."""
+    """One process hosting one or more agents, each its own zenoh participant and thread
+    (``incarnation`` > 0: a restart after a crash, see :class:`agents.node.AgentNode`)."""
     done = threading.Event()
     buses: list[ZenohBus] = []
+    nodes: list[AgentNode] = []
     try:
         for agent in agents:
             bus = ZenohBus(options)
             buses.append(bus)
             # Inline: each agent works in its own session's callback thread.
-            AgentNode(bus, run_id=run_id, scenario=scenario, agent=agent, inline=True)
+            node = AgentNode(
+                bus,
+                run_id=run_id,
+                scenario=scenario,
+                agent=agent,
+                inline=True,
+                incarnation=incarnation,
+            )
+            nodes.append(node)
             if len(buses) == 1:
                 _clock_watcher(bus, run_id, done)
             bus.declare_alive(keys.alive(run_id, agent))
         while not (done.is_set() or stop.is_set):
             done.wait(0.1)
     finally:
+        for node in nodes:
+            node.close()
         for bus in buses:
             bus.close()
     return EXIT_INTERRUPTED if stop.is_set and not done.is_set() else EXIT_OK

@@ -22,6 +22,7 @@ import numpy as np
 from agents.node import AgentNode
 from swarm import config as cfg
 from swarm.bus import InMemoryBus
+from swarm.faults.process import ProcessAction, process_schedule
 from swarm.metrics import RunCollector, compute_metrics
 from swarm.recorder import Recorder
 from world.node import WorldNode
@@ -58,6 +59,30 @@ def run_metadata(scenario: cfg.Scenario, *, mode: str) -> dict[str, str]:
     }
 
 
+def _emulate(
+    action: ProcessAction,
+    agents: dict[int, AgentNode],
+    frozen: set[int],
+    world: WorldNode,
+    bus: InMemoryBus,
+    run_id: str,
+    scenario: cfg.Scenario,
+) -> None:
+    """A process fault in one process (swarm/faults/process.py): what the distributed runtime
+    does to the agent's process, done to its node."""
+    i = action.agent
+    if action.action == "kill":
+        agents.pop(i).close()
+    elif action.action == "restart":
+        agents[i] = AgentNode(bus, run_id=run_id, scenario=scenario, agent=i, incarnation=1)
+    elif action.action == "freeze":
+        frozen.add(i)
+    else:
+        frozen.discard(i)
+    world.set_live(i, action.action in ("restart", "thaw"))
+    world.event(f"fault_{action.action}", f"agent {i}", source=f"agent/{i}")
+
+
 def run_sim(
     scenario: cfg.Scenario,
     *,
@@ -83,15 +108,20 @@ def run_sim(
             recorder.attach(bus)
             collector = RunCollector(scenario.n_agents)
             collector.attach(bus, run_id)
-            agents = [
-                AgentNode(bus, run_id=run_id, scenario=scenario, agent=i)
+            agents: dict[int, AgentNode] = {
+                i: AgentNode(bus, run_id=run_id, scenario=scenario, agent=i)
                 for i in range(1, scenario.n_agents + 1)
-            ]
+            }
+            frozen: set[int] = set()
+            schedule = process_schedule(scenario)
             try:
                 for k in range(steps):
+                    for action in schedule.get(k, ()):
+                        _emulate(action, agents, frozen, world, bus, run_id, scenario)
                     world.publish_step()
-                    for agent in agents:
-                        agent.spin_once()
+                    for i, agent in agents.items():
+                        if i not in frozen:
+                            agent.spin_once()
                     world.advance()
                     if progress is not None:
                         progress(k + 1, steps)

@@ -6,7 +6,7 @@ import json
 import math
 import types
 import typing
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 import msgspec
 import pytest
@@ -36,6 +36,12 @@ FINITE = st.floats(allow_nan=False, allow_infinity=False)
 def strategy_for(tp: Any) -> st.SearchStrategy[Any]:
     """A strategy of valid values for a message field type (finite floats only)."""
     origin, args = get_origin(tp), get_args(tp)
+    if origin is Annotated:  # Finite (float) and Count (int >= 0)
+        base, *metas = args
+        lows = [m.ge for m in metas if isinstance(m, msgspec.Meta) and m.ge is not None]
+        if base is int and lows:
+            return st.integers(min_value=int(max(lows)))
+        return strategy_for(base)
     if tp is float:
         return FINITE
     if tp is type(None):
@@ -57,7 +63,7 @@ def strategy_for(tp: Any) -> st.SearchStrategy[Any]:
 
 
 def struct_strategy(cls: type[msgspec.Struct]) -> st.SearchStrategy[Any]:
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     kwargs: dict[str, st.SearchStrategy[Any]] = {}
     for field in msgspec.structs.fields(cls):
         if field.name in ("step", "seq"):

@@ -23,6 +23,8 @@ from swarm.messages import (
     Clock,
     Command,
     Event,
+    Faults,
+    Impairment,
     Message,
     Navigation,
     Plan,
@@ -91,6 +93,11 @@ def sample_messages(run_id: str = RUN) -> list[tuple[str, Message]]:
                                                   neighbours_seen=1)),
             (keys.events(run_id), Event(publisher="world", step=step, seq=world.next_seq(), t_s=t,
                                         kind="fault", detail="wind gust", source="world")),
+            (keys.agent_faults(run_id, 2), Faults(publisher="agent/2", step=step,
+                                                  seq=a2.next_seq(), t_s=t, impairments=[
+                Impairment(link="vision", source=1, target=2, made_step=step, action="lost"),
+                Impairment(link="vision", source=3, target=2, made_step=step, action="delayed",
+                           delay_s=0.2)])),
         ]  # fmt: skip
     return out
 

@@ -22,7 +22,10 @@ import numpy as np
 from swarm import keys
 from swarm.bus import Bus, Publisher
 from swarm.config import Scenario
-from swarm.messages import Clock, Command, Event, MessageError, Truth, decode
+from swarm.faults.links import DelayLine, LinkTable
+from swarm.faults.sensors import SensorFaultLayer
+from swarm.faults.topology import change_steps, sensing_at
+from swarm.messages import Clock, Command, Event, Faults, Impairment, MessageError, Truth, decode
 from world.simulation import WORLD, WorldModel
 
 _log = logging.getLogger(__name__)
@@ -42,6 +45,14 @@ class WorldNode:
         self._pub = Publisher(bus, WORLD)
         self._cond = threading.Condition()
         self._commands: dict[int, np.ndarray] = {}
+        """Inputs to apply at the next integration, by agent (after the command links)."""
+        self._answered: set[int] = set()
+        """Agents whose command for the current step arrived (the lockstep barrier)."""
+        self._links = LinkTable(scenario.faults, seed=scenario.seed)
+        self._in_flight: dict[int, DelayLine[np.ndarray]] = {}
+        self._impairments: list[Impairment] = []
+        self._sensor_faults = SensorFaultLayer(scenario.faults.sensor, seed=scenario.seed)
+        self._topology_steps = change_steps(scenario)
         self._command_steps: dict[int, int] = {}
         self._command_seqs: dict[int, int] = {}
         self.live: set[int] = set(range(1, self.n_agents + 1))
@@ -72,13 +83,43 @@ class WorldNode:
                 # replay or a second process claiming the same agent id.
                 reason = f"command from agent {cmd.agent} with seq {cmd.seq} out of order"
             else:
-                self._commands[cmd.agent] = np.asarray(cmd.u_mps2, dtype=np.float64)
                 self._command_steps[cmd.agent] = cmd.step
                 self._command_seqs[cmd.agent] = cmd.seq
-                if self.live.issubset(self._commands):  # wake the barrier once, when complete
+                self._through_link(cmd)
+                self._answered.add(cmd.agent)
+                if self.live.issubset(self._answered):  # wake the barrier once, when complete
                     self._cond.notify_all()
                 return
         self._reject(key, reason)
+
+    def _through_link(self, cmd: Command) -> None:
+        """The command link agent -> UAV (under the lock): now, later (the delay line), or never
+        (the UAV holds its input); see swarm/faults/links.py."""
+        u = np.asarray(cmd.u_mps2, dtype=np.float64)
+        if not self._links.any_impaired:
+            self._commands[cmd.agent] = u
+            return
+        link = self._links.link("command", cmd.agent, cmd.agent)
+        made_s = cmd.step * self.model.scenario.time.ts_s
+        verdict = link.decide(made_s)
+        action = verdict.reason if not verdict.delivered else "delayed"
+        if not verdict.delivered or verdict.delay_s > 0.0:
+            self._impairments.append(
+                Impairment(
+                    link="command",
+                    source=cmd.agent,
+                    target=cmd.agent,
+                    made_step=cmd.step,
+                    action=action,  # type: ignore[arg-type]
+                    delay_s=verdict.delay_s,
+                )
+            )
+        if not verdict.delivered:
+            return
+        line = self._in_flight.get(cmd.agent)
+        if line is None:
+            line = self._in_flight[cmd.agent] = DelayLine(reorder=link.reorder)
+        line.push(u, made_s + verdict.delay_s)
 
     def _reject(self, key: str, reason: str) -> None:
         self.rejected += 1
@@ -143,7 +184,17 @@ class WorldNode:
         if not self.late_commands:
             with self._cond:
                 self._commands.clear()
+                self._answered.clear()
+        step = self.model.step
+        if step in self._topology_steps:
+            edges = sensing_at(self.model.scenario, step)
+            self.model.set_sensing(edges)
+            self.event("topology_changed", f"sensing graph now {edges}")
         for bundle in self.model.sensor_bundles():
+            if self._sensor_faults.active:
+                bundle, impairments = self._sensor_faults.apply(bundle)
+                with self._cond:
+                    self._impairments.extend(impairments)
             stamped = msgspec.structs.replace(bundle, seq=self._pub.next_seq())
             self._pub.send(keys.sensors(self.run_id, bundle.agent), stamped)
         self._publish_clock("running", stamp=began)
@@ -155,32 +206,55 @@ class WorldNode:
         :meth:`set_live` wakes the wait, so a crashed agent does not hold the world up.
         """
         with self._cond:
-            return self._cond.wait_for(lambda: self.live.issubset(self._commands), timeout_s)
+            return self._cond.wait_for(lambda: self.live.issubset(self._answered), timeout_s)
 
     def set_live(self, agent: int, alive: bool) -> None:
         """Mark an agent alive or lost (from liveliness) and wake a waiting step."""
         with self._cond:
             if alive:
+                if agent not in self.live:
+                    # A new incarnation (a restarted process) numbers its messages from 0.
+                    self._command_seqs.pop(agent, None)
                 self.live.add(agent)
             else:
                 self.live.discard(agent)
             self._cond.notify_all()
 
     def advance(self) -> list[int]:
-        """Integrate to the next step with the commands received; returns the agents whose
-        command was missing (policy: their UAV holds its last applied input)."""
+        """Integrate to the next step with the inputs that reached their UAVs; returns the live
+        agents whose command did not arrive (policy: a UAV without a new input - missing, lost,
+        still in flight on its link, or its agent gone - holds its last applied input)."""
         with self._cond:
+            now_s = self.model.t_s
+            for agent, line in self._in_flight.items():
+                due = line.pop_due(now_s)
+                if due:
+                    self._commands[agent] = due[-1]  # the newest arrival wins
             u = self.model.u_applied.copy()
             missing = []
             for agent in range(1, self.n_agents + 1):
                 cmd = self._commands.get(agent)
-                if cmd is None:
-                    missing.append(agent)
-                else:
+                if cmd is not None:
                     u[agent - 1] = cmd
+                if agent not in self._answered and agent in self.live:
+                    missing.append(agent)
             self.missing_commands += len(missing)
+            step, t_s = self.model.step, self.model.t_s
             self.model.advance(u)
             self._commands.clear()
+            self._answered.clear()
+            impairments, self._impairments = self._impairments, []
+        if impairments:
+            self._pub.send(
+                keys.world_faults(self.run_id),
+                Faults(
+                    publisher=WORLD,
+                    step=step,
+                    seq=self._pub.next_seq(),
+                    t_s=t_s,
+                    impairments=impairments,
+                ),
+            )
         return missing
 
     def finish(self, state: str = "done") -> None:

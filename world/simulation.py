@@ -7,9 +7,12 @@ inputs it is given (zero-order hold). The process loop (world/node.py) drives it
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import msgspec
 import numpy as np
 
-from swarm.config import Scenario, sensing_targets
+from swarm.config import GustWind, Scenario
 from swarm.frames import FloatArray
 from swarm.messages import Navigation, ReferenceSample, Sensors, VisionMeasurement
 from world.dynamics import PlantLimits, saturate_input, step_rk4
@@ -48,22 +51,32 @@ class WorldModel:
         self.reference = ReferenceTrajectory.from_config(
             scenario.reference, duration_s=self.duration_s
         )
+        # Gust events of [faults] are gust components added to the scenario's wind.
+        gusts = [
+            GustWind(start_s=g.start_s, duration_s=g.duration_s, amplitude_mps=g.amplitude_mps)
+            for g in scenario.faults.gust
+        ]
+        wind_config = msgspec.structs.replace(
+            scenario.wind, components=[*scenario.wind.components, *gusts]
+        )
         self.wind: WindField = build_wind(
-            scenario.wind,
+            wind_config,
             duration_s=self.duration_s + ts,
             dt_s=ts / scenario.time.substeps / 2.0,
             airspeed_mps=scenario.reference.speed_mps,
             rng=world_rng(scenario.seed, 0),
         )
         self._sensor_rng = world_rng(scenario.seed, 1)
-        targets = sensing_targets(scenario)
-        self._observers = np.array(
-            [i for i, ts_ in enumerate(targets) for _ in ts_], dtype=np.int64
-        )
-        self._targets = np.array([t for ts_ in targets for t in ts_], dtype=np.int64)
+        self.set_sensing(scenario.formation.sensing)
         self.step = 0
         self.x = initial_states(scenario)
         self.u_applied = np.zeros((scenario.n_agents, 3))
+
+    def set_sensing(self, edges: Sequence[tuple[int, int]]) -> None:
+        """Which UAV observes which (1-based (observer, observed) pairs), from now on."""
+        pairs = sorted((o - 1, t - 1) for o, t in edges)
+        self._observers = np.array([o for o, _ in pairs], dtype=np.int64)
+        self._targets = np.array([t for _, t in pairs], dtype=np.int64)
 
     @property
     def t_s(self) -> float:

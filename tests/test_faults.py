@@ -1,0 +1,213 @@
+"""Fault injection end to end: link loss and delay, command faults, crash/restart and freeze,
+in the in-process runner and over real zenoh (processes on loopback), and bad fault specs.
+
+The recording is the witness: every impairment applied is in it (``agent/<i>/faults``,
+``world/faults``, process-fault events), and it must match what the configuration asks for.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli import app
+from swarm import config as cfg
+from swarm.faults.links import LinkTable
+from swarm.faults.options import FaultOptions, fault_fields
+from swarm.launcher import RunOptions, run_distributed
+from swarm.messages import Faults, Impairment, Sensors
+from swarm.metrics import formation_errors
+from swarm.recorder import read_recording
+from swarm.sim import run_sim
+
+
+def _faulted(name: str, *, steps: int, **options: Any) -> cfg.Scenario:
+    base = cfg.apply_overrides(cfg.load_scenario(name), source=name, steps=steps)
+    fields = fault_fields(FaultOptions(**options), base, source=name)
+    return cfg.set_fields(base, fields, source=name)
+
+
+def _messages(path: Path, suffix: str) -> list[Any]:
+    return [m for k, _t, m in read_recording(path).messages if k.endswith(suffix)]
+
+
+def _truth_states(path: Path) -> list[Any]:
+    return [m.states for m in sorted(_messages(path, "world/truth"), key=lambda m: m.step)]
+
+
+def _impairments(path: Path) -> list[Impairment]:
+    return [i for m in _messages(path, "/faults") if isinstance(m, Faults) for i in m.impairments]
+
+
+LINK_FAULTS = {
+    "dropout": 0.3,
+    "latency_s": 0.2,
+    "jitter_s": 0.05,
+    "fault": ("command.loss_p=0.1", "command.latency_s=0.1"),
+}
+
+
+def test_faulted_sim_replays_and_differs_from_the_clean_run(tmp_path: Path) -> None:
+    s = _faulted("paper-straight", steps=60, **LINK_FAULTS)
+    a = run_sim(s, out=tmp_path / "a.mcap")
+    b = run_sim(s, out=tmp_path / "b.mcap")
+    clean = run_sim(
+        cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="x", steps=60),
+        out=tmp_path / "clean.mcap",
+    )
+    np.testing.assert_array_equal(a.states, b.states)
+    assert not np.array_equal(a.states, clean.states)
+    run_sim(cfg.apply_overrides(s, source="x", seed=1), out=tmp_path / "c.mcap")
+    assert _impairments(tmp_path / "a.mcap") != _impairments(tmp_path / "c.mcap")
+
+
+def test_recorded_impairments_are_the_configured_links_decisions(tmp_path: Path) -> None:
+    """Replaying every link's generator from the seed gives exactly the recorded impairments,
+    and the loss rate and delays are those configured."""
+    s = _faulted("paper-straight", steps=150, **LINK_FAULTS)
+    out = tmp_path / "run.mcap"
+    run_sim(s, out=out)
+    recorded = _impairments(out)
+    table = LinkTable(s.faults, seed=s.seed)
+    expected: list[Impairment] = []
+    sent = 0
+    for bundle in sorted(_messages(out, "/sensors"), key=lambda m: (m.step, m.agent)):
+        assert isinstance(bundle, Sensors)
+        for m in bundle.vision:
+            sent += 1
+            verdict = table.link("vision", m.target, bundle.agent).decide(m.t_s)
+            if not verdict.delivered:
+                expected.append(
+                    Impairment(
+                        link="vision",
+                        source=m.target,
+                        target=bundle.agent,
+                        made_step=bundle.step,
+                        action="lost",
+                    )
+                )
+            elif verdict.delay_s > 0:
+                expected.append(
+                    Impairment(
+                        link="vision",
+                        source=m.target,
+                        target=bundle.agent,
+                        made_step=bundle.step,
+                        action="delayed",
+                        delay_s=verdict.delay_s,
+                    )
+                )
+    vision = [i for i in recorded if i.link == "vision"]
+    key = lambda i: (i.made_step, i.target, i.source)  # noqa: E731
+    assert sorted(vision, key=key) == sorted(expected, key=key)
+    lost = sum(i.action == "lost" for i in vision)
+    assert sent == 150 * len(s.formation.sensing)  # every edge, every step
+    assert abs(lost / sent - 0.3) < 0.07  # 600 Bernoulli(0.3) draws: 3.7 standard deviations
+    delays = [i.delay_s for i in vision if i.action == "delayed"]
+    assert delays and all(0.15 - 1e-12 <= d <= 0.25 + 1e-12 for d in delays)
+    commands = [i for i in recorded if i.link == "command"]
+    assert {i.action for i in commands} == {"lost", "delayed"}
+    assert all(i.delay_s == pytest.approx(0.1) for i in commands if i.action == "delayed")
+
+
+@pytest.mark.integration
+def test_link_faults_over_zenoh_record_the_trajectory_and_impairments_of_sim(
+    tmp_path: Path,
+) -> None:
+    s = _faulted("paper-straight", steps=40, **LINK_FAULTS)
+    sim = run_sim(s, out=tmp_path / "sim.mcap")
+    result = run_distributed(
+        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
+    )
+    assert result.exit_code == 0, result.summary["exit"]
+    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    key = lambda i: (i.link, i.made_step, i.target, i.source)  # noqa: E731
+    run_impairments = sorted(_impairments(tmp_path / "run.mcap"), key=key)
+    assert run_impairments == sorted(_impairments(tmp_path / "sim.mcap"), key=key)
+    assert run_impairments
+    assert result.summary["messages"]["lost"] == 0
+    assert result.summary["metrics"]["formation_rms_m"] == sim.summary["metrics"]["formation_rms_m"]
+
+
+def _agent_error_m(states: list[Any], scenario: cfg.Scenario, agent: int) -> np.ndarray:
+    x = np.asarray(states, dtype=np.float64)[:, :, :3]
+    offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
+    errors: np.ndarray = formation_errors(x, np.zeros((x.shape[0], 3)), offsets)[:, agent - 1]
+    return errors
+
+
+@pytest.mark.integration
+def test_killed_agent_restarts_rejoins_and_recovers_over_zenoh(tmp_path: Path) -> None:
+    """Issue 4: killed at 5 s, restarted at 7 s, back below 1 m within 5 s of rejoining; the
+    same trajectory as the in-process emulation of the same faults."""
+    s = _faulted("paper-straight", steps=150, kill=("3@5",), restart=("3@7",))
+    sim = run_sim(s, out=tmp_path / "sim.mcap")
+    result = run_distributed(
+        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
+    )
+    assert result.exit_code == 0, result.summary["exit"]
+    processes = result.summary["exit"]["processes"]
+    assert processes["agent-3"] == -9  # really SIGKILLed
+    assert processes["agent-3-restarted"] == 0
+    events = result.summary["events"]
+    assert events["fault_kill"] == 1 and events["fault_restart"] == 1
+    assert events["agent_killed"] == 1 and events["agent_joined"] == 1
+    assert result.summary["lost_agents"] == []  # an injected crash is not an unexpected loss
+    states = _truth_states(tmp_path / "run.mcap")
+    assert states == _truth_states(tmp_path / "sim.mcap")
+    error = _agent_error_m(states, s, 3)
+    ts = s.time.ts_s
+    rejoin = round(7.0 / ts)
+    assert error[rejoin - 1] > error[round(5.0 / ts)]  # the crash did hurt
+    assert np.all(error[rejoin + round(5.0 / ts) :] < 1.0)
+    commands = [m for m in _messages(tmp_path / "run.mcap", "agent/3/cmd")]
+    steps = sorted(m.step for m in commands)
+    assert not any(round(5.0 / ts) <= k < rejoin for k in steps)  # silent while dead
+    assert {m.publisher for m in commands} == {"agent/3", "agent/3~1"}
+    assert sim.summary["metrics"]["formation_rms_m"] == result.summary["metrics"]["formation_rms_m"]
+
+
+@pytest.mark.integration
+def test_frozen_agent_over_zenoh_equals_the_emulation(tmp_path: Path) -> None:
+    s = cfg.set_fields(
+        cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="x", steps=80),
+        {"faults.freeze": [{"agent": 2, "at_s": 3.0, "duration_s": 1.0}]},
+        source="x",
+    )
+    run_sim(s, out=tmp_path / "sim.mcap")
+    result = run_distributed(
+        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
+    )
+    assert result.exit_code == 0, result.summary["exit"]
+    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    events = result.summary["events"]
+    assert events["fault_freeze"] == 1 and events["fault_thaw"] == 1
+    # The thawed agent answered the 10 bundles it missed: too late, each rejected.
+    assert events["rejected_message"] == 10
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--dropout", "1.5"], "faults.vision.loss_p"),
+        (["--latency", "-0.1"], "faults.vision.latency_s"),
+        (["--kill", "9@5"], "faults.crash[0].agent"),
+        (["--kill", "3"], "--kill"),
+        (["--kill", "3@5", "--restart", "3@4"], "faults.crash[0].restart_s"),
+        (["--restart", "3@7"], "--restart"),
+        (["--burst", "0.5", "--dropout", "0.2"], "--burst"),
+        (["--fault", "vision.jiter=0.1"], "faults.vision.jiter"),
+        (["--fault", 'command.loss="ge"'], "faults.command.loss"),
+        (["--fault", "link_down=[{start_s=3.0, end_s=2.0}]"], "faults.link_down[0].end_s"),
+        (["--fault", "freeze=[{agent=2, at_s=1.0, duration_s=0}]"], "faults.freeze[0].duration_s"),
+        (["--fault", "nonsense"], "--fault"),
+    ],
+)
+def test_bad_fault_specs_exit_2_naming_the_field(args: list[str], field: str) -> None:
+    result = CliRunner().invoke(app, ["validate", "paper-straight", *args])
+    assert result.exit_code == 2, result.output
+    assert f": {field}:" in result.output.replace("\n", " ")
