@@ -693,6 +693,8 @@ def sweep(
     burst: BurstOpt = None,
     latency: LatencyOpt = None,
     jitter: JitterOpt = None,
+    kill: KillOpt = None,
+    restart: RestartOpt = None,
     fault: FaultOpt = None,
 ) -> None:
     """Run a grid of settings x seeds (in-process lockstep runs in parallel), resumably;
@@ -711,7 +713,7 @@ def sweep(
         raise _fail("--controller: the controller is also swept (--grid controller=...)")
     base = resolve_scenario(scenario, controller=controller, seed=None, steps=steps, agents=agents)
     source = scenario or cfg.DEFAULT_SCENARIO
-    faults = fault_options(dropout, burst, latency, jitter, None, None, fault)
+    faults = fault_options(dropout, burst, latency, jitter, kill, restart, fault)
     try:
         plan = sw.plan_sweep(base, axes, seeds=seeds, out_dir=out, source=source, faults=faults)
     except (sw.SweepError, cfg.ScenarioError) as exc:

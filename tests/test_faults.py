@@ -211,3 +211,76 @@ def test_bad_fault_specs_exit_2_naming_the_field(args: list[str], field: str) ->
     result = CliRunner().invoke(app, ["validate", "paper-straight", *args])
     assert result.exit_code == 2, result.output
     assert f": {field}:" in result.output.replace("\n", " ")
+
+
+WORLD_FAULTS = {
+    "faults.sensor": [
+        {"agent": 2, "sensor": "nav", "kind": "bias", "value": [2.0, 0.0, 0.0],
+         "start_s": 3.0, "end_s": 6.0},
+        {"agent": 3, "sensor": "vision", "kind": "noise", "value": [0.5, 0.02, 0.02],
+         "start_s": 2.0, "end_s": 8.0},
+        {"agent": 4, "sensor": "vision", "kind": "stuck", "start_s": 4.0, "end_s": 5.0},
+    ],
+    "faults.topology": [{"at_s": 6.0, "sensing": [[2, 1], [3, 1], [4, 1]]}],
+    "faults.gust": [{"start_s": 8.0, "duration_s": 2.0, "amplitude_mps": [0.0, 3.0, 0.0]}],
+    "faults.link_down": [{"kind": "vision", "target": 2, "start_s": 9.0, "end_s": 10.0}],
+}  # fmt: skip
+
+
+def _world_faulted(steps: int) -> cfg.Scenario:
+    base = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="x", steps=steps)
+    return cfg.set_fields(base, WORLD_FAULTS, source="x")
+
+
+def test_sensor_faults_transform_the_bundles_and_are_recorded(tmp_path: Path) -> None:
+    s = _world_faulted(120)
+    clean = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="x", steps=120)
+    run_sim(s, out=tmp_path / "f.mcap")
+    run_sim(clean, out=tmp_path / "c.mcap")
+
+    def bundles(path: Path, agent: int) -> dict[int, Sensors]:
+        return {m.step: m for m in _messages(path, f"agent/{agent}/sensors")}
+
+    faulted, reference = bundles(tmp_path / "f.mcap", 2), bundles(tmp_path / "c.mcap", 2)
+    # Up to the fault the worlds are the same; during it agent 2 reads its x 2 m off.
+    assert faulted[29].nav.pos_m == reference[29].nav.pos_m
+    for k in range(30, 60):
+        truth_x = next(m for m in _messages(tmp_path / "f.mcap", "world/truth") if m.step == k)
+        assert faulted[k].nav.pos_m[0] == pytest.approx(truth_x.states[1][0] + 2.0)
+    stuck = bundles(tmp_path / "f.mcap", 4)
+    readings = {(m.range_m, m.azimuth_rad, m.elevation_rad) for k in range(40, 50)
+                for m in stuck[k].vision if m.target == 2}  # fmt: skip
+    assert len(readings) == 1  # the reading of 4 s, repeated
+    assert len({m.t_s for k in range(40, 50) for m in stuck[k].vision}) == 10  # fresh stamps
+    world = [i for m in _messages(tmp_path / "f.mcap", "world/faults") for i in m.impairments]
+    assert sum(i.link == "nav" and i.action == "bias" for i in world) == 30
+    assert {i.action for i in world if i.link == "vision"} == {"noise", "stuck"}
+    down = [i for i in _impairments(tmp_path / "f.mcap") if i.action == "link_down"]
+    assert {(i.target, i.made_step) for i in down} == {(2, k) for k in range(90, 100)}
+
+
+def test_topology_change_and_gust_act_on_world_and_agents(tmp_path: Path) -> None:
+    s = _world_faulted(120)
+    run_sim(s, out=tmp_path / "f.mcap")
+    vision_4 = {m.step: {v.target for v in m.vision}
+                for m in _messages(tmp_path / "f.mcap", "agent/4/sensors")}  # fmt: skip
+    assert vision_4[59] == {2, 3} and vision_4[60] == {1}  # 4 now watches the leader
+    telemetry_4 = {m.step: m for m in _messages(tmp_path / "f.mcap", "agent/4/telemetry")}
+    assert telemetry_4[70].neighbours_seen == 1
+    wind = {m.step: m.wind_mps[0] for m in _messages(tmp_path / "f.mcap", "world/truth")}
+    clean = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="x", steps=120)
+    run_sim(clean, out=tmp_path / "c.mcap")
+    calm = {m.step: m.wind_mps[0] for m in _messages(tmp_path / "c.mcap", "world/truth")}
+    assert wind[90][1] - calm[90][1] == pytest.approx(3.0)  # the gust's peak at 9 s
+
+
+@pytest.mark.integration
+def test_world_faults_over_zenoh_equal_the_sim(tmp_path: Path) -> None:
+    s = _world_faulted(110)
+    run_sim(s, out=tmp_path / "sim.mcap")
+    result = run_distributed(
+        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
+    )
+    assert result.exit_code == 0, result.summary["exit"]
+    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert result.summary["events"]["topology_changed"] == 1
