@@ -60,6 +60,7 @@ class AgentLogic:
             accel_std_mps2=est.kalman_accel_std_mps2,
             position_std_m=est.kalman_position_std_m,
         )
+        self._lost_after_s = est.lost_after_s
         self.controller = make_controller(scenario.controller, rng=agent_rng(scenario.seed, agent))
         self._u_prev = np.zeros(3)
         self._wind_prev: tuple[float, FloatArray] | None = None
@@ -148,7 +149,7 @@ class AgentLogic:
                     fallback_velocity_mps=ground_velocity,
                     own_wind_mps=own_wind,
                 )
-                if est is None:
+                if est is None or est.age_s > self._lost_after_s:
                     continue
                 refs_pos.append(est.pos_m + self._formation_offset(target, float(est.state[1])))
                 refs_state.append(est.state)
@@ -161,9 +162,14 @@ class AgentLogic:
                     )
 
         if not refs_pos:
-            # No reference at all: hold the last input (documented fallback).
+            # Nobody to follow (documented fallback, docs/decisions.md): before the first sighting
+            # hold the last input; once every neighbour is lost, fly on straight (zero input:
+            # constant speed, heading and flight-path angle) rather than keep turning blind.
+            lost_all = any(self._estimator.seen(t) for t in self.targets)
+            u = np.zeros(3) if lost_all else self._u_prev.copy()
+            self._u_prev = u.copy()
             solve_ms = (time.perf_counter() - started) * 1e3
-            return AgentOutput(self._u_prev.copy(), None, np.zeros(6), 0, solve_ms)
+            return AgentOutput(u, None, np.zeros(6), 0, solve_ms)
 
         problem = TrackingProblem(
             own_pos_m=own_pos,

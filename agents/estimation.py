@@ -115,6 +115,10 @@ class NeighbourEstimator:
         track.covariance = P - np.outer(gain, P[0, :])
         return x[0], x[1]
 
+    def seen(self, target: int) -> bool:
+        """True once neighbour ``target`` has been measured."""
+        return target in self._tracks
+
     def estimate(
         self,
         target: int,

@@ -196,6 +196,9 @@ class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
     """Process noise of the constant-velocity Kalman filter (white acceleration), m/s^2 (> 0)."""
     kalman_position_std_m: float = 0.1
     """Measurement noise of the reconstructed neighbour position, m (> 0)."""
+    lost_after_s: float = 3.0
+    """A neighbour not measured for this long is no longer followed, s (> 0); with none left
+    the agent flies on at constant speed, heading and flight-path angle (zero input)."""
 
 
 class BacksteppingConfig(_Cfg, frozen=True, kw_only=True):
@@ -678,6 +681,7 @@ def _check_sensors(s: Scenario, source: str) -> None:
     e = s.estimator
     _gt(source, "estimator.kalman_accel_std_mps2", e.kalman_accel_std_mps2, 0.0)
     _gt(source, "estimator.kalman_position_std_m", e.kalman_position_std_m, 0.0)
+    _gt(source, "estimator.lost_after_s", e.lost_after_s, 0.0)
 
 
 def _check_reference_and_initial(s: Scenario, source: str) -> None:

@@ -284,3 +284,43 @@ def test_world_faults_over_zenoh_equal_the_sim(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.summary["exit"]
     assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
     assert result.summary["events"]["topology_changed"] == 1
+
+
+def test_an_agent_that_hears_nobody_for_a_while_flies_on_straight_then_rejoins(
+    tmp_path: Path,
+) -> None:
+    """Degraded operation: neighbours older than estimator.lost_after_s (3 s) are dropped; with
+    none left the agent commands zero input; when the link comes back it returns to formation."""
+    base = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="x", steps=150)
+    s = cfg.set_fields(
+        base,
+        {"faults.link_down": [{"kind": "vision", "target": 4, "start_s": 3.0, "end_s": 9.0}]},
+        source="x",
+    )
+    result = run_sim(s, out=tmp_path / "f.mcap")
+    telemetry = {m.step: m for m in _messages(tmp_path / "f.mcap", "agent/4/telemetry")}
+    seen = [telemetry[k].neighbours_seen for k in range(150)]
+    # Predicted forward while younger than 3 s (the last sighting was at step 29) ...
+    assert all(seen[k] == 2 for k in range(30, 59))
+    # ... then nobody is followed and the input is zero, until the link is back at 9 s.
+    assert all(seen[k] == 0 for k in range(60, 90))
+    assert all(telemetry[k].u_mps2 == (0.0, 0.0, 0.0) for k in range(60, 90))
+    assert all(seen[k] == 2 for k in range(90, 150))
+    error = _agent_error_m([row.tolist() for row in result.states], s, 4)
+    assert error[89] > 1.0  # the outage did cost
+    assert np.all(error[140:] < 0.5)  # and the formation is back
+
+
+@pytest.mark.integration
+def test_faults_in_realtime_mode_are_applied_and_recorded(tmp_path: Path) -> None:
+    s = _faulted("paper-straight", steps=30, **LINK_FAULTS)
+    result = run_distributed(
+        s,
+        out=tmp_path / "run.mcap",
+        options=RunOptions(time_mode="realtime", speed=4.0, startup_timeout_s=120),
+    )
+    assert result.exit_code == 0, result.summary["exit"]
+    impairments = _impairments(tmp_path / "run.mcap")
+    assert {i.link for i in impairments} == {"vision", "command"}
+    assert {i.action for i in impairments} == {"lost", "delayed"}
+    assert result.summary["messages"]["lost"] == 0

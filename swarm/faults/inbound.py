@@ -4,16 +4,14 @@ The transform of STYLE.md 4 for a link: each message maps to itself (delivered n
 delivery, or to nothing. Measurements keep their own time stamp, so the estimator knows the age
 of what it receives (agents/estimation.py predicts stale neighbours forward).
 
-Time: in lockstep a message is due at (the simulated time it was made) + delay and is handed
-over with the first bundle at or after that time - a vision measurement delayed by 0.2 s at
-Ts = 0.1 s arrives two bundles later, whatever the scheduling, so faulted lockstep runs replay
-exactly. In realtime the delay is real: due = arrival (monotonic clock) + delay.
+Time: a message is due at (the simulated time it was made) + delay and is handed over with the
+first bundle at or after that time - a vision measurement delayed by 0.2 s at Ts = 0.1 s arrives
+two bundles later, whatever the scheduling, so faulted lockstep runs replay exactly. In realtime
+the simulated clock runs at the wall clock times the speed, so at speed 1 the delay is a real one
+(quantised to the bundles that carry it).
 """
 
 from __future__ import annotations
-
-import time
-from collections.abc import Callable
 
 from swarm.faults.links import DelayLine, LinkTable
 from swarm.messages import Impairment, Plan, VisionMeasurement
@@ -22,20 +20,10 @@ from swarm.messages import Impairment, Plan, VisionMeasurement
 class InboundLinks:
     """The fault layer in front of agent ``agent``'s estimator and plan store."""
 
-    def __init__(
-        self,
-        table: LinkTable,
-        *,
-        agent: int,
-        ts_s: float,
-        realtime: bool = False,
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
+    def __init__(self, table: LinkTable, *, agent: int, ts_s: float) -> None:
         self._table = table
         self.agent = agent
         self._ts_s = ts_s
-        self._realtime = realtime
-        self._clock = clock
         self._vision: dict[int, DelayLine[VisionMeasurement]] = {}
         self._plans: dict[int, DelayLine[Plan]] = {}
         self._pending: list[Impairment] = []
@@ -44,12 +32,6 @@ class InboundLinks:
     def active(self) -> bool:
         """False when no inbound link of this run is impaired (the layer is then a no-op)."""
         return self._table.any_impaired
-
-    def _made(self, made_s: float) -> float:
-        return self._clock() if self._realtime else made_s
-
-    def _now(self, t_s: float) -> float:
-        return self._clock() if self._realtime else t_s
 
     def vision(
         self, measurements: list[VisionMeasurement], *, step: int, t_s: float
@@ -67,9 +49,8 @@ class InboundLinks:
                 continue
             if verdict.delay_s > 0.0:
                 self._note("vision", m.target, step, "delayed", verdict.delay_s)
-            line.push(m, self._made(m.t_s) + verdict.delay_s)
-        now = self._now(t_s)
-        out = [m for line in self._vision.values() for m in line.pop_due(now)]
+            line.push(m, m.t_s + verdict.delay_s)
+        out = [m for line in self._vision.values() for m in line.pop_due(t_s)]
         out.sort(key=lambda m: (m.t_s, m.target))
         return out
 
@@ -86,12 +67,11 @@ class InboundLinks:
             return
         if verdict.delay_s > 0.0:
             self._note("plan", plan.agent, plan.step, "delayed", verdict.delay_s)
-        line.push(plan, self._made(made_s) + verdict.delay_s)
+        line.push(plan, made_s + verdict.delay_s)
 
     def plans_due(self, t_s: float) -> list[Plan]:
         """Plans delivered by simulated time ``t_s`` (the bundle being handled), oldest first."""
-        now = self._now(t_s)
-        out = [p for line in self._plans.values() for p in line.pop_due(now)]
+        out = [p for line in self._plans.values() for p in line.pop_due(t_s)]
         out.sort(key=lambda p: (p.step, p.agent))
         return out
 
