@@ -24,6 +24,16 @@ POSE_HISTORY = 100
 """Own poses kept for late measurements: 10 s at Ts = 0.1 s."""
 
 
+@dataclass(frozen=True)
+class _Pose:
+    """What the agent knew of itself at one bundle: where a measurement was taken from."""
+
+    pos_m: FloatArray
+    chi_rad: float
+    gamma_rad: float
+    wind_mps: FloatArray
+
+
 def agent_rng(seed: int, agent: int) -> np.random.Generator:
     """The generator of agent ``agent`` (1-based), derived from the run seed."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, agent)))
@@ -64,10 +74,10 @@ class AgentLogic:
         self.controller = make_controller(scenario.controller, rng=agent_rng(scenario.seed, agent))
         self._u_prev = np.zeros(3)
         self._wind_prev: tuple[float, FloatArray] | None = None
-        self._poses: dict[float, tuple[FloatArray, float, float]] = {}
-        """Own (position, chi, gamma) by bundle time, oldest first (late measurements)."""
+        self._poses: dict[float, _Pose] = {}
+        """Own pose and wind by bundle time, oldest first (for late measurements)."""
 
-    def _nearest_pose(self, t_s: float) -> tuple[FloatArray, float, float]:
+    def _nearest_pose(self, t_s: float) -> _Pose:
         """The recorded pose closest in time to ``t_s`` (a measurement between bundles)."""
         return self._poses[min(self._poses, key=lambda t: abs(t - t_s))]
 
@@ -119,16 +129,18 @@ class AgentLogic:
 
         # A measurement is relative to the observer's pose when it was taken: a late one
         # (link latency) is reconstructed from the navigation of that time.
-        self._poses[sensors.t_s] = (own_pos, nav.chi_rad, nav.gamma_rad)
+        # The same for the wind that turns the neighbour's ground velocity into its air state.
+        self._poses[sensors.t_s] = _Pose(own_pos, nav.chi_rad, nav.gamma_rad, own_wind)
         while len(self._poses) > POSE_HISTORY:
             del self._poses[next(iter(self._poses))]
         for m in sensors.vision:
             if m.target in self.targets:
                 pose = self._poses.get(m.t_s) or self._nearest_pose(m.t_s)
                 pos = reconstruct_position(
-                    pose[0], pose[1], pose[2], m.range_m, m.azimuth_rad, m.elevation_rad
-                )
-                self._estimator.update(m.target, np.asarray(pos), m.t_s, own_wind)
+                    pose.pos_m, pose.chi_rad, pose.gamma_rad, m.range_m, m.azimuth_rad,
+                    m.elevation_rad,
+                )  # fmt: skip
+                self._estimator.update(m.target, np.asarray(pos), m.t_s, pose.wind_mps)
 
         refs_pos, refs_state, refs_rate, refs_wind, refs_input = [], [], [], [], []
         plan_inputs: list[FloatArray] = []

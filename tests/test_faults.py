@@ -324,3 +324,24 @@ def test_faults_in_realtime_mode_are_applied_and_recorded(tmp_path: Path) -> Non
     assert {i.link for i in impairments} == {"vision", "command"}
     assert {i.action for i in impairments} == {"lost", "delayed"}
     assert result.summary["messages"]["lost"] == 0
+
+
+def _last5_rms_m(states: np.ndarray, scenario: cfg.Scenario) -> float:
+    offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
+    x = states[:, :, :3]
+    errors = formation_errors(x, np.zeros((x.shape[0], 3)), offsets)[:, 1:]
+    window = round(5.0 / scenario.time.ts_s) + 1
+    return float(np.sqrt(np.mean(errors[-window:] ** 2)))
+
+
+def test_late_measurements_are_read_with_the_pose_and_wind_of_their_time(tmp_path: Path) -> None:
+    """paper-8, Algorithm I, 0.2 s vision latency: the formation holds as well as without it.
+    Reading a late measurement with the current pose diverged (9.8 m); with the current wind it
+    cost 0.21 m (docs/faults.md)."""
+    base = cfg.apply_overrides(cfg.load_scenario("paper-8"), source="x", controller="backstepping")
+    late = _faulted("paper-8", steps=base.time.steps, latency_s=0.2)
+    late = cfg.apply_overrides(late, source="x", controller="backstepping")
+    clean = _last5_rms_m(run_sim(base, out=tmp_path / "c.mcap").states, base)
+    faulted = _last5_rms_m(run_sim(late, out=tmp_path / "f.mcap").states, late)
+    assert faulted < 0.1
+    assert faulted < 1.5 * clean
