@@ -775,6 +775,40 @@ def sweep(
         raise typer.Exit(1)
 
 
+@app.command()
+def reproduce(
+    what: Annotated[str, typer.Argument(help="What to reproduce: paper (section IV).")] = "paper",
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Directory for runs/, figures/ and report.md.")
+    ] = Path("runs/reproduce"),
+    steps: StepsOpt = None,
+    figures: Annotated[
+        bool, typer.Option("--figures/--no-figures", help="Plot every run (the paper's figures).")
+    ] = True,
+) -> None:
+    """Run the paper's section IV (gain cases, straight, turn, 8 UAVs; Algorithms I and II and
+    the QP), plot every run, and write report.md with each claim checked."""
+    import time
+
+    from swarm.reproduce import plan, run_all, write_report
+
+    if what != "paper":
+        raise _fail(f"reproduce: only 'paper' is known, got {what!r}")
+    if steps is not None and steps < 1:
+        raise _fail(f"--steps: must be >= 1, got {steps}")
+    started = time.perf_counter()
+    with _progress_bar() as bar:
+        task = bar.add_task("reproduce", total=len(plan(steps)))
+
+        def progress(label: str, done: int, _total: int) -> None:
+            bar.update(task, completed=done, description=label)
+
+        outcomes = run_all(out, steps=steps, figures=figures, progress=progress)
+    report = write_report(outcomes, out, wall_time_s=time.perf_counter() - started)
+    err_console.print(f"{len(outcomes)} runs; report: {report}", highlight=False)
+    sys.stdout.write(f"{report}\n")
+
+
 def main() -> None:
     app()
 
