@@ -18,7 +18,23 @@ MCAP field is a uint32; the full value stays in the payload).
 A payload that is not a valid message for its key is never written on a data channel: it is
 counted in ``rejected``, logged, and an :class:`~swarm.messages.Event` of kind
 ``rejected_message`` (publisher ``recorder``) is written on the run's events channel instead.
-So the file's message count is ``recorded + rejected``.
+So the swarm channels hold ``recorded + rejected`` messages.
+
+Derived channels (swarm/foxglove.py): after each recorded :class:`~swarm.messages.Truth`, the
+recorder writes its Foxglove views, with the Truth's log time:
+
+- ``/foxglove/scene`` (schema ``foxglove.SceneUpdate``), ``/foxglove/poses``
+  (``foxglove.PosesInFrame``), ``/foxglove/transforms`` (``foxglove.FrameTransforms``) and, when
+  ``config.json`` is a scenario with as many UAVs as the Truth, ``/foxglove/formation_errors``
+  (``uav_swarm_sil.FormationErrors``);
+- ``message_encoding`` ``json``, schema encoding ``jsonschema`` (this project's own minimal
+  schema of the emitted fields), channel metadata ``{"derived_from": "<truth key>"}``;
+  ``sequence`` counts per derived channel from 0.
+
+They are counted in ``derived`` (run_end ``derived``), never in ``recorded``: the file holds
+``recorded + rejected + derived`` messages. A failure while deriving is logged and counted in
+``derive_failures``; it never costs a swarm message. :func:`read_recording` returns only the
+``swarm.`` channels in ``messages``/``channels`` and lists the others in ``other_channels``.
 """
 
 from __future__ import annotations
@@ -28,7 +44,7 @@ import io
 import logging
 import threading
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from types import TracebackType
@@ -43,12 +59,15 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from swarm import keys
 from swarm.bus import Bus, Subscription
+from swarm.foxglove import SCHEMAS as DERIVED_SCHEMAS
+from swarm.foxglove import FoxgloveDeriver
 from swarm.messages import (
     MESSAGE_TYPES,
     Clock,
     Event,
     Message,
     MessageError,
+    Truth,
     decode,
     encode,
     json_schema,
@@ -146,6 +165,15 @@ class Recorder:
         """Payloads received after close (not written)."""
         self.counts: dict[str, int] = {}
         """Valid messages recorded, per key."""
+        self.derived = 0
+        """Messages written on the derived ``/foxglove/*`` channels (not in ``recorded``)."""
+        self.derived_counts: dict[str, int] = {}
+        """Derived messages written, per topic."""
+        self.derive_failures = 0
+        """Truth messages whose Foxglove views could not be derived (each logged)."""
+        self._foxglove = FoxgloveDeriver.from_config_json(bytes(config_json))
+        self._derived_schemas: dict[str, int] = {}
+        self._derived_channels: dict[str, int] = {}
 
         # mcap wraps a raw (unbuffered) stream in a BufferedWriter that it never flushes (the
         # file stays empty until that wrapper is collected, which also closes the caller's
@@ -204,6 +232,54 @@ class Recorder:
             self.counts[key] = self.counts.get(key, 0) + 1
             if isinstance(message, Clock):
                 self._last_step, self._last_t_s = message.step, message.t_s
+            elif isinstance(message, Truth):
+                self._derive(key, message, log_time)
+
+    def _derive(self, key: str, truth: Truth, log_time: int) -> None:
+        """Write the Foxglove views of one recorded Truth (swarm/foxglove.py)."""
+        try:
+            derived = self._foxglove.derive(truth, log_time)
+        except Exception:
+            self.derive_failures += 1
+            if self.derive_failures <= _LOG_FIRST or self.derive_failures % 100 == 0:
+                _log.exception(
+                    "recorder: deriving the Foxglove views of %r step %d failed (%d so far)",
+                    key,
+                    truth.step,
+                    self.derive_failures,
+                )
+            return
+        for topic, data in derived:
+            channel_id = self._derived_channels.get(topic)
+            if channel_id is None:
+                channel_id = self._register_derived(topic, key)
+            count = self.derived_counts.get(topic, 0)
+            self._writer.add_message(
+                channel_id=channel_id,
+                log_time=log_time,
+                data=data,
+                publish_time=log_time,
+                sequence=count % _UINT32,
+            )
+            self.derived_counts[topic] = count + 1
+            self.derived += 1
+
+    def _register_derived(self, topic: str, source_key: str) -> int:
+        name, schema = DERIVED_SCHEMAS[topic]
+        schema_id = self._derived_schemas.get(name)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(
+                name=name, encoding=SchemaEncoding.JSONSchema, data=schema
+            )
+            self._derived_schemas[name] = schema_id
+        channel_id: int = self._writer.register_channel(
+            topic=topic,
+            message_encoding=MessageEncoding.JSON,
+            schema_id=schema_id,
+            metadata={"derived_from": source_key},
+        )
+        self._derived_channels[topic] = channel_id
+        return channel_id
 
     def _reject(self, key: str, reason: str, size: int, log_time: int) -> None:
         self.rejected += 1
@@ -285,7 +361,10 @@ class Recorder:
                 "recorded": str(self.recorded),
                 "rejected": str(self.rejected),
                 "channels": str(len(self._channels)),
+                "derived": str(self.derived),
             }
+            if self.derive_failures:
+                end["derive_failures"] = str(self.derive_failures)
             if error is not None:
                 end["error"] = error
             try:
@@ -325,17 +404,26 @@ class Recording:
     metadata: dict[str, dict[str, str]]
     """Metadata records by name (``run``, ``run_end``)."""
     messages: list[tuple[str, int, Message]]
-    """(key, log_time ns, decoded message), in file order."""
+    """(key, log_time ns, decoded message) of every ``swarm.`` channel, in file order."""
     channels: dict[str, str]
-    """Key -> schema name."""
+    """Key -> schema name, of the ``swarm.`` channels only."""
+    other_channels: dict[str, str] = field(default_factory=dict)
+    """Topic -> schema name ("" without a schema) of the channels that are not the project's
+    messages (the derived ``/foxglove/*`` ones, anything foreign); their messages are skipped."""
+    other_counts: dict[str, int] = field(default_factory=dict)
+    """Messages skipped, per topic of ``other_channels``."""
 
 
 def read_recording(source: IO[bytes] | str | Path) -> Recording:
     """Read a finished recording in one linear pass.
 
+    Only the channels whose schema is one of the project's messages (``swarm.<TypeName>``)
+    are decoded into ``messages``; every other channel (``/foxglove/*``, anything foreign) is
+    skipped and listed in ``other_channels`` with its message count in ``other_counts``.
+
     Raises :class:`~swarm.messages.MessageError` if a message does not decode against its
-    channel's schema, ValueError for a schema that is not one of ours, and the mcap library's
-    errors for a malformed file.
+    channel's schema, ValueError for a ``swarm.`` schema that is not a known message type or a
+    ``swarm/`` topic without a schema, and the mcap library's errors for a malformed file.
     """
     if isinstance(source, str | Path):
         with open(source, "rb") as f:
@@ -349,6 +437,10 @@ def _read(stream: IO[bytes]) -> Recording:
     config_json: bytes | None = None
     metadata: dict[str, dict[str, str]] = {}
     messages: list[tuple[str, int, Message]] = []
+    types: dict[int, type[Message] | None] = {}
+    """Channel id -> its message type, None for a channel that is not ours (skipped); set at
+    the channel's first message, so a bad channel without messages is no error (as before)."""
+    other_counts: dict[str, int] = {}
     record: Any
     for record in StreamReader(stream).records:
         if isinstance(record, Schema):
@@ -357,10 +449,12 @@ def _read(stream: IO[bytes]) -> Recording:
             channels[record.id] = record
         elif isinstance(record, McapMessage):
             channel = channels[record.channel_id]
-            schema = schemas.get(channel.schema_id)
-            if schema is None:
-                raise ValueError(f"channel {channel.topic!r} has no schema")
-            message_type = _type_of_schema(schema.name)
+            if record.channel_id not in types:
+                types[record.channel_id] = _type_of_channel(channel, schemas.get(channel.schema_id))
+            message_type = types[record.channel_id]
+            if message_type is None:
+                other_counts[channel.topic] = other_counts.get(channel.topic, 0) + 1
+                continue
             messages.append((channel.topic, record.log_time, decode(record.data, message_type)))
         elif isinstance(record, Attachment):
             if record.name == CONFIG_ATTACHMENT:
@@ -372,13 +466,34 @@ def _read(stream: IO[bytes]) -> Recording:
         metadata=metadata,
         messages=messages,
         channels={
-            c.topic: schemas[c.schema_id].name for c in channels.values() if c.schema_id in schemas
+            c.topic: _schema_name(c, schemas) for c in channels.values() if _is_ours(c, schemas)
         },
+        other_channels={
+            c.topic: _schema_name(c, schemas) for c in channels.values() if not _is_ours(c, schemas)
+        },
+        other_counts=other_counts,
     )
 
 
-def _type_of_schema(name: str) -> type[Message]:
-    message_type = _TYPES_BY_NAME.get(name.removeprefix(SCHEMA_PREFIX))
-    if message_type is None or not name.startswith(SCHEMA_PREFIX):
-        raise ValueError(f"unknown schema {name!r} in recording")
+def _schema_name(channel: Channel, schemas: Mapping[int, Schema]) -> str:
+    schema = schemas.get(channel.schema_id)
+    return "" if schema is None else schema.name
+
+
+def _is_ours(channel: Channel, schemas: Mapping[int, Schema]) -> bool:
+    """Whether a channel carries the project's messages (its schema is ``swarm.*``)."""
+    return _schema_name(channel, schemas).startswith(SCHEMA_PREFIX)
+
+
+def _type_of_channel(channel: Channel, schema: Schema | None) -> type[Message] | None:
+    """The message type of one of our channels; None for a channel that is not ours."""
+    if schema is None:
+        if channel.topic.startswith(keys.ROOT + "/"):
+            raise ValueError(f"channel {channel.topic!r} has no schema")
+        return None
+    if not schema.name.startswith(SCHEMA_PREFIX):
+        return None
+    message_type = _TYPES_BY_NAME.get(schema.name.removeprefix(SCHEMA_PREFIX))
+    if message_type is None:
+        raise ValueError(f"unknown schema {schema.name!r} in recording")
     return message_type

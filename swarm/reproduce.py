@@ -162,9 +162,9 @@ def run_all(
             progress(f"{experiment}: {label}", done, len(runs))
         outcome = _measure(experiment, label, scenario, out_dir / "runs" / f"{stem}.mcap")
         if figures:
-            from swarm.plots import plot_recording  # type: ignore[import-not-found,unused-ignore]
+            from swarm.plots import plot_recording
 
-            written = list(plot_recording(outcome.mcap, out_dir / "figures" / stem))
+            written = plot_recording(outcome.mcap, out_dir / "figures" / stem)
             outcome = dataclasses.replace(outcome, figures=written)
         outcomes.append(outcome)
     if progress is not None:

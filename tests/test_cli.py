@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 from cli import app
 from swarm import config as cfg
+from swarm import foxglove
 
 runner = CliRunner()
 
@@ -68,17 +69,20 @@ def test_the_recording_holds_every_channel_message_and_the_configuration(tmp_pat
         reader = make_reader(f)
         stats = reader.get_summary()
         assert stats is not None and stats.statistics is not None
-        assert stats.statistics.message_count == summary["messages"]["recorded"]
+        # Every published message, plus the Foxglove channels derived from each truth (21).
+        truths = 21
+        derived = truths * len(foxglove.TOPICS)
+        assert stats.statistics.message_count == summary["messages"]["recorded"] + derived
         topics = {channel.topic for channel in stats.channels.values()}
-        expected = {"swarm/sim/world/clock", "swarm/sim/world/truth"}
+        expected = {"swarm/sim/world/clock", "swarm/sim/world/truth", *foxglove.TOPICS}
         for i in range(1, 5):
             expected |= {f"swarm/sim/agent/{i}/{kind}" for kind in ("sensors", "cmd", "telemetry")}
         assert topics == expected
         assert all(
             stats.schemas[c.schema_id].encoding == "jsonschema" for c in stats.channels.values()
         )
-        count = sum(1 for _ in reader.iter_messages())
-        assert count == summary["messages"]["published"]
+        ours = sum(1 for _s, c, _m in reader.iter_messages() if c.topic.startswith("swarm/"))
+        assert ours == summary["messages"]["published"]
         attachments = list(reader.iter_attachments())
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     config = cfg.from_json(

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from swarm import keys
+from swarm import foxglove, keys
 from swarm.bus import InMemoryBus, Publisher
 from swarm.messages import (
     MESSAGE_TYPES,
@@ -42,6 +42,17 @@ from swarm.recorder import Recorder, Recording, read_recording, schema_name
 RUN = "test-run_1"
 CONFIG = json.dumps({"scenario": "line", "n": 3, "dt_s": 0.1}).encode()
 META = {"seed": "42", "scenario": "line"}
+
+
+FOXGLOVE_TOPICS = {  # CONFIG is not a scenario: no formation errors (swarm/foxglove.py)
+    foxglove.TRANSFORMS_TOPIC: "foxglove.FrameTransforms",
+    foxglove.SCENE_TOPIC: "foxglove.SceneUpdate",
+    foxglove.POSES_TOPIC: "foxglove.PosesInFrame",
+}
+
+
+def n_truth(messages: list[tuple[str, Message]]) -> int:
+    return sum(isinstance(m, Truth) for _, m in messages)
 
 
 def counter_clock(start: int = 1_000, step: int = 10) -> Callable[[], int]:
@@ -126,6 +137,9 @@ def test_record_and_read_back_with_mcap() -> None:
     assert rec.recorded == len(sent)
     assert rec.rejected == 0
     assert rec.counts == {k: sum(1 for k2, _ in sent if k2 == k) for k, _ in sent}
+    derived = len(FOXGLOVE_TOPICS) * n_truth(sent)  # one per derived channel per Truth
+    assert rec.derived == derived
+    assert rec.derived_counts == dict.fromkeys(FOXGLOVE_TOPICS, n_truth(sent))
 
     out.seek(0)
     reader = make_reader(out)
@@ -135,14 +149,23 @@ def test_record_and_read_back_with_mcap() -> None:
 
     summary = reader.get_summary()
     assert summary is not None and summary.statistics is not None
-    assert summary.statistics.message_count == len(sent)
+    assert summary.statistics.message_count == len(sent) + derived
     distinct_keys = {k for k, _ in sent}
-    assert summary.statistics.channel_count == len(distinct_keys)
-    assert summary.statistics.schema_count == len(MESSAGE_TYPES)
+    assert summary.statistics.channel_count == len(distinct_keys) + len(FOXGLOVE_TOPICS)
+    assert summary.statistics.schema_count == len(MESSAGE_TYPES) + len(FOXGLOVE_TOPICS)
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
 
-    channels = {c.topic: c for c in summary.channels.values()}
+    all_channels = {c.topic: c for c in summary.channels.values()}
+    channels = {t: c for t, c in all_channels.items() if not t.startswith("/foxglove/")}
     assert set(channels) == distinct_keys
+    assert set(all_channels) - set(channels) == set(FOXGLOVE_TOPICS)
+    for topic, name in FOXGLOVE_TOPICS.items():
+        channel = all_channels[topic]
+        assert channel.message_encoding == "json"
+        assert channel.metadata == {"derived_from": keys.truth(RUN)}
+        schema = summary.schemas[channel.schema_id]
+        assert (schema.name, schema.encoding) == (name, "jsonschema")
+        assert schema.data == foxglove.SCHEMAS[topic][1]
     for key, channel in channels.items():
         message_type = keys.message_type_for(key)
         assert message_type is not None
@@ -154,8 +177,15 @@ def test_record_and_read_back_with_mcap() -> None:
         assert schema.data == json_schema(message_type)
         json.loads(schema.data)
 
-    got = list(reader.iter_messages(log_time_order=False))
+    everything = list(reader.iter_messages(log_time_order=False))
+    got = [(s, c, m) for s, c, m in everything if c.topic in distinct_keys]
     assert len(got) == len(sent)
+    # The derived messages follow their Truth, with its log time.
+    for n, (_, channel, mcap_message) in enumerate(everything):
+        if channel.topic == keys.truth(RUN):
+            following = everything[n + 1 : n + 1 + len(FOXGLOVE_TOPICS)]
+            assert [c.topic for _, c, _ in following] == list(FOXGLOVE_TOPICS)
+            assert {m.log_time for _, _, m in following} == {mcap_message.log_time}
     log_times = []
     for (mcap_schema, channel, mcap_message), (key, message) in zip(got, sent, strict=True):
         assert channel.topic == key
@@ -175,6 +205,8 @@ def test_record_and_read_back_with_mcap() -> None:
     assert metadata["run_end"]["status"] == "ok"
     assert metadata["run_end"]["recorded"] == str(len(sent))
     assert metadata["run_end"]["rejected"] == "0"
+    assert metadata["run_end"]["derived"] == str(derived)
+    assert "derive_failures" not in metadata["run_end"]
 
 
 def _check_recording(recording: Recording, sent: list[tuple[str, Message]]) -> None:
@@ -183,6 +215,8 @@ def _check_recording(recording: Recording, sent: list[tuple[str, Message]]) -> N
     assert recording.metadata["run_end"]["status"] == "ok"
     assert [(k, m) for k, _, m in recording.messages] == sent
     assert recording.channels == {k: schema_name(type(m)) for k, m in sent}
+    assert recording.other_channels == FOXGLOVE_TOPICS
+    assert recording.other_counts == dict.fromkeys(FOXGLOVE_TOPICS, n_truth(sent))
 
 
 def test_read_recording_from_stream_file_and_path(tmp_path: Path) -> None:
@@ -230,6 +264,7 @@ def test_empty_recording() -> None:
     out.seek(0)
     recording = read_recording(out)
     assert recording.messages == [] and recording.channels == {}
+    assert recording.other_channels == {} and recording.other_counts == {}
     assert recording.config_json == CONFIG
     assert recording.metadata["run_end"]["recorded"] == "0"
 
@@ -336,7 +371,7 @@ def test_context_manager_failure_still_finalises(tmp_path: Path) -> None:
     with open(path, "rb") as g:
         summary = make_reader(g).get_summary()
     assert summary is not None and summary.statistics is not None
-    assert summary.statistics.message_count == len(sent)
+    assert summary.statistics.message_count == len(sent) + len(FOXGLOVE_TOPICS) * n_truth(sent)
 
 
 def test_context_manager_ok() -> None:
@@ -432,10 +467,82 @@ def test_every_valid_message_is_recorded(items: list[tuple[str, bytes, bool]]) -
     assert rec.recorded == len(valid)
     assert rec.rejected == len(items) - len(valid)
     out.seek(0)
-    raw = [(c.topic, m.data) for _, c, m in make_reader(out).iter_messages(log_time_order=False)]
+    raw = [
+        (c.topic, m.data)
+        for _, c, m in make_reader(out).iter_messages(log_time_order=False)
+        if not c.topic.startswith(foxglove.TOPIC_PREFIX)
+    ]
     out.seek(0)
     decoded = [m for _, _, m in read_recording(out).messages]
     assert len(raw) == len(decoded) == len(items)
     is_note = [isinstance(m, Event) and m.publisher == "recorder" for m in decoded]
     assert [kp for kp, note in zip(raw, is_note, strict=True) if not note] == valid  # verbatim
     assert sum(is_note) == rec.rejected
+
+
+# -- derived channels and foreign channels ---------------------------------------------------
+
+
+def test_a_failing_derivation_costs_no_swarm_message(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    def broken(self: foxglove.FoxgloveDeriver, truth: Truth, log_time_ns: int) -> list[object]:
+        raise RuntimeError("no views today")
+
+    monkeypatch.setattr(foxglove.FoxgloveDeriver, "derive", broken)
+    out = io.BytesIO()
+    sent = sample_messages()
+    with caplog.at_level(logging.ERROR, logger="swarm.recorder"):
+        rec = record(out, sent)
+    assert (rec.recorded, rec.derived, rec.derive_failures) == (len(sent), 0, n_truth(sent))
+    assert len([r for r in caplog.records if "no views today" in r.getMessage() + str(r.exc_info)])
+    out.seek(0)
+    recording = read_recording(out)
+    assert [(k, m) for k, _, m in recording.messages] == sent
+    assert recording.other_channels == {}
+    assert recording.metadata["run_end"]["derive_failures"] == str(n_truth(sent))
+
+
+def _foreign_file(schema_name_: str | None, topic: str) -> io.BytesIO:
+    """A file with one of our Clock messages and one message on a foreign channel."""
+    from mcap.writer import Writer
+
+    out = io.BytesIO()
+    writer = Writer(out)
+    writer.start()
+    clock_schema = writer.register_schema(
+        name=schema_name(Clock), encoding="jsonschema", data=json_schema(Clock)
+    )
+    clock_channel = writer.register_channel(
+        topic=keys.clock(RUN), message_encoding="json", schema_id=clock_schema
+    )
+    foreign_schema = (
+        0
+        if schema_name_ is None
+        else writer.register_schema(name=schema_name_, encoding="jsonschema", data=b"{}")
+    )
+    foreign = writer.register_channel(
+        topic=topic, message_encoding="json", schema_id=foreign_schema
+    )
+    writer.add_message(clock_channel, log_time=1, data=encode(CLOCK7), publish_time=1)
+    writer.add_message(foreign, log_time=2, data=b'{"anything": 1}', publish_time=2)
+    writer.add_message(foreign, log_time=3, data=b"not even json", publish_time=3)
+    writer.finish()  # type: ignore[no-untyped-call]
+    out.seek(0)
+    return out
+
+
+@pytest.mark.parametrize("name", ["other.Thing", "foxglove.Log", None])
+def test_foreign_channels_are_skipped_and_listed(name: str | None) -> None:
+    recording = read_recording(_foreign_file(name, "/elsewhere"))
+    assert [(k, m) for k, _, m in recording.messages] == [(keys.clock(RUN), CLOCK7)]
+    assert recording.channels == {keys.clock(RUN): "swarm.Clock"}
+    assert recording.other_channels == {"/elsewhere": name or ""}
+    assert recording.other_counts == {"/elsewhere": 2}
+
+
+def test_unknown_swarm_schema_or_schemaless_swarm_topic_is_an_error() -> None:
+    with pytest.raises(ValueError, match=r"unknown schema 'swarm\.Bogus'"):
+        read_recording(_foreign_file("swarm.Bogus", "/elsewhere"))
+    with pytest.raises(ValueError, match="has no schema"):
+        read_recording(_foreign_file(None, keys.command(RUN, 1)))
