@@ -19,7 +19,7 @@ import pytest
 # benchmarks/ is not an installed package; pytest's pythonpath (pyproject) puts the repository
 # root on sys.path.
 from benchmarks import __main__ as run_all
-from benchmarks import bench_aco_gap, bench_runtime, bench_solve, bench_world
+from benchmarks import bench_aco_gap, bench_analysis, bench_runtime, bench_solve, bench_world
 from benchmarks.problems import fly, record, scenario_for
 from swarm.sim import run_sim
 
@@ -122,3 +122,14 @@ def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     out = _run_json(run_all.main, ["--quick"], capsys)
     names = [b["benchmark"] for b in out["benchmarks"]]
     assert names == ["world_step", "controller_solve", "aco_gap", "runtime"]
+
+
+def test_bench_analysis_quick(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = _run_json(
+        bench_analysis.main,
+        ["--quick", "--agents", "4", "--steps", "40", "--reps", "1", "--cache", str(tmp_path)],
+        capsys,
+    )
+    assert out["agents"] == 4 and out["steps"] == 40
+    assert out["messages"] > 4 * 40 and math.isfinite(out["seconds"]) and out["seconds"] > 0
+    assert out["warnings"] == []  # a complete recording
