@@ -655,7 +655,8 @@ class _Walker:
         self._lost_schema_reported: set[int] = set()
         self._orphans: dict[int, _Orphans] = {}
         self._pending: _PendingLoss | None = None
-        self.chunked = False
+        self.chunked = _is_chunked(f, preload)
+        """Messages live in chunks (then a Message record outside one is not trusted)."""
         self.limit = f.size
         """End of the data section: the walk stays before it."""
         if preload is not None:
@@ -953,6 +954,8 @@ class _Walker:
 
     def _record(self, opcode: int, body: bytes, pos: int) -> Generator[Any, None, int]:
         """Handle one record whose body is all there; returns the bytes its content used."""
+        if (opcode == Opcode.HEADER) != (pos == len(MAGIC)):
+            raise _MalformedError("the first record must be the Header, and only it")
         if opcode == Opcode.CHUNK:
             self.chunked = True
             chunk, used = _parse(opcode, body)
@@ -1379,10 +1382,23 @@ def _index_counts(f: _File, ci: Any) -> dict[int, int] | None:
     return counts
 
 
+def _chunk_by_index(f: _File, ci: Any) -> Any:
+    """The chunk a chunk index points at, read by the index's length (the summary's CRC vouches
+    for it), not by the record's own length field; the opcode must still say Chunk."""
+    pos, length = ci.chunk_start_offset, ci.chunk_length
+    header = f.header_at(pos)
+    if header is None or header[0] != Opcode.CHUNK:
+        raise _MalformedError(f"no Chunk record at offset {pos}")
+    if length < _HEADER_SIZE or pos + length > f.size:
+        raise _MalformedError(f"the chunk at offset {pos} runs past the end of the file")
+    chunk, _ = _parse(Opcode.CHUNK, f.buf[pos + _HEADER_SIZE : pos + length])
+    return chunk
+
+
 def _check_indexed_chunk(f: _File, ci: Any, channels: dict[int, ChannelInfo]) -> Damage | None:
     pos = ci.chunk_start_offset
     try:
-        chunk, _ = f.record_at(pos, Opcode.CHUNK)
+        chunk = _chunk_by_index(f, ci)
         _chunk_check(chunk)
         return None
     except (CRCValidationError, _MalformedError) as exc:
@@ -1424,7 +1440,7 @@ def _indexed_clock(
     picked = holding if len(holding) <= 2 else [holding[0], holding[-1]]
     for ci in picked:
         try:
-            chunk, _ = f.record_at(ci.chunk_start_offset, Opcode.CHUNK)
+            chunk = _chunk_by_index(f, ci)
             records = _chunk_records(chunk)
         except (CRCValidationError, _MalformedError):
             continue
@@ -1515,6 +1531,27 @@ _COMPRESSION: Final = {
     "lz4": CompressionType.LZ4,
     "": CompressionType.NONE,
 }
+
+
+def _is_chunked(f: _File, summary: Any | None) -> bool:
+    """Whether the file keeps its messages in chunks: the summary says, or else the first
+    records (stepped over by their lengths) do; True when in doubt (the recorder chunks)."""
+    if summary is not None:
+        stats = summary.statistics
+        return bool(summary.chunk_indexes) or bool(stats is not None and stats.chunk_count)
+    pos = len(MAGIC)
+    while True:
+        header = f.header_at(pos)
+        if header is None or header[0] not in _KNOWN_OPCODES:
+            return True
+        opcode, length = header
+        if opcode == Opcode.CHUNK:
+            return True
+        if opcode == Opcode.MESSAGE:
+            return False
+        if opcode == Opcode.DATA_END or pos + _HEADER_SIZE + length > f.size:
+            return True
+        pos += _HEADER_SIZE + length
 
 
 def _first_compression(f: _File) -> str:
