@@ -22,26 +22,38 @@ Two kinds of damage happen to such a file:
 
 Public API: :func:`scan` (what a file holds and what is wrong with it, as a
 :class:`ScanResult`), :func:`iter_messages` (every intact message, in file order),
-:func:`recover` (a complete, indexed copy of whatever is intact), and :func:`format_info` /
-:func:`info_dict` (the report of ``swarm log info``).
+:func:`recover` (a complete, indexed copy of whatever is intact), and the reports of
+``swarm log info`` / ``recover``: :func:`format_info`, :func:`info_dict`,
+:func:`format_recover`, :func:`recover_dict`, :func:`config_summary`.
 
 Reading: a file with a valid footer and summary (summary CRC checked) is described from its
-summary and indexes without reading the messages (:func:`scan` still decompresses every chunk to
+summary and indexes without parsing its messages (:func:`scan` still decompresses every chunk to
 check its CRC unless ``verify=False``). Anything else is read by a linear pass over its records.
 The mcap library does the record parsing, the chunk decompression and the chunk CRC check
-(``Chunk.read``, ``breakup_chunk(..., validate_crc=True)``, ``SeekingReader.get_summary``); its
-``StreamReader`` is not used for the linear pass because it stops at the first problem: it raises
-on a truncated record or a CRC mismatch, and a generator that has raised cannot be resumed, nor
-does it say where in the file it stopped. So the walk over the top-level records is done here:
-every record is ``opcode (1 byte) + length (uint64 LE) + body``, so a damaged body is stepped
-over by its length and the next record is read as usual. Only when a record *header* is
-implausible (unknown opcode, or a length running past the end of the file) does the walk
-resynchronise: it searches forward for the next offset where a record of a kind that may appear
-at the top level of the data section starts, whose content checks out (a chunk's CRC, an
+(``Chunk.read`` and the other records' ``read``, ``breakup_chunk(..., validate_crc=True)``,
+``SeekingReader.get_summary``). Its ``StreamReader`` is not used for the linear pass because it
+stops at the first problem: it raises on a truncated record or a CRC mismatch, a generator that
+has raised cannot be resumed, and it does not say where in the file it stopped. So the walk over
+the top-level records is written here. Every record is ``opcode (1 byte) + length (uint64 LE) +
+body``: a damaged body is stepped over by its length and the next record read as usual. When a
+record *header* is implausible (unknown opcode, a length running past the end of the data), the
+walk resynchronises: it searches forward for the next offset where a record of a kind that may
+appear at the top level of the data section starts, whose content checks out (a chunk's CRC, an
 attachment's CRC, a metadata or message index record that parses to exactly its length) and that
-is followed by another plausible header or the end of the file. Schema, channel and message
-records are not accepted there in a chunked file: inside an uncompressed chunk they would be
-found, and their data would be returned without a CRC check.
+is followed by another plausible header or the end of the data. Rules that keep corruption from
+passing for data (found by flipping bits at random in real recordings):
+
+- Schema, channel and message records are never accepted outside a chunk in a chunked file
+  (there is no CRC to trust them by; a message index's opcode 0x07 with one bit flipped reads
+  as a 22-byte Message), nor while resynchronising (inside an uncompressed chunk they would be
+  found);
+- a chunk or attachment whose length field disagrees with its content is read by its content
+  if the content's CRC checks out (a corrupted length costs nothing), and a record whose
+  content ends before its length says is followed from where the content ends;
+- a DataEnd (or Footer) record ends the walk only where the footer says the data section ends
+  (or, without a valid footer, where no intact data record follows);
+- a lost-message count from message indexes (which carry no CRC) is given only when every index
+  record after the chunk parsed to exactly its length; otherwise it is "unknown".
 """
 
 from __future__ import annotations

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import re
+import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -276,12 +277,23 @@ def fault_marks(events: Iterable[Event], faults: Iterable[Faults], *, end_t_s: f
 def load_series(path: Path) -> RunSeries:
     """Read a recording and extract its series.
 
-    Raises ValueError for a recording without a ``config.json`` attachment (the formation
-    offsets and limits come from it), :class:`~swarm.config.ScenarioError` for an invalid one,
-    and :func:`~swarm.recorder.read_recording`'s errors for a file that is not a finished MCAP.
+    A damaged recording (cut short: its recorder was killed; or with a corrupted chunk) is
+    plotted from what is intact (:func:`swarm.logtools.recover` into a temporary file; the
+    titles then say the run was cut short). Raises ValueError for a recording without a
+    ``config.json`` attachment (the formation offsets and limits come from it),
+    :class:`~swarm.config.ScenarioError` for an invalid one, and
+    :class:`swarm.logtools.NotMcapError` for a file that is not MCAP at all.
     """
     path = Path(path)
-    rec = read_recording(path)
+    try:
+        rec = read_recording(path)
+    except Exception:  # not a finished file: read what is intact
+        from swarm.logtools import recover
+
+        with tempfile.TemporaryDirectory(prefix="swarm-plot-") as tmp:
+            recovered = Path(tmp) / "recovered.mcap"
+            recover(path, recovered)
+            rec = read_recording(recovered)
     if rec.config_json is None:
         raise ValueError(f"{path}: no {CONFIG_ATTACHMENT} attachment: not a swarm recording")
     scenario = cfg.from_json(rec.config_json, source=f"{path} (config.json)")

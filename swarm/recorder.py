@@ -1,6 +1,8 @@
 """The recorder: every message of a run into one MCAP file (ARCHITECTURE.md, recorder).
 
-Layout of a recording (profile ``swarm``):
+Layout of a recording (profile ``swarm``), written in zstd-compressed chunks of 1 MiB (the mcap
+writer holds a chunk in memory until it is full, so a recorder killed mid-run loses its last,
+unwritten chunk - a few seconds of a 64-UAV run; ``swarm log recover`` saves the rest):
 
 - one channel per concrete key (topic = the key, created on the key's first message),
   ``message_encoding`` ``json``, channel metadata ``{"message_type": "<type name>"}``;

@@ -49,7 +49,13 @@ def _record(
     return out
 
 
-def _rewrite(src: Path, dst: Path, keep: Callable[[str, Message], bool], status: str) -> Path:
+def _rewrite(
+    src: Path,
+    dst: Path,
+    keep: Callable[[str, Message], bool],
+    status: str,
+    chunk_size: int = 1 << 20,
+) -> Path:
     """A copy of a recording with only the messages ``keep`` accepts."""
     rec = read_recording(src)
     assert rec.config_json is not None
@@ -61,6 +67,7 @@ def _rewrite(src: Path, dst: Path, keep: Callable[[str, Message], bool], status:
             config_json=rec.config_json,
             metadata=rec.metadata["run"],
             log_time_ns=lambda: next(clock),
+            chunk_size=chunk_size,
         )
         for key, _, message in rec.messages:
             if keep(key, message):
@@ -269,3 +276,20 @@ def test_cli_plot_rejects_what_is_not_a_recording(tmp_path: Path) -> None:
     junk.write_bytes(b"not an mcap file at all")
     bad = runner.invoke(app, ["plot", str(junk), "-o", str(tmp_path / "out")])
     assert bad.exit_code == 2 and "not a readable swarm recording" in bad.output
+
+
+def test_a_recording_whose_file_was_cut_is_plotted_from_what_is_intact(
+    recordings: dict[str, Path], tmp_path: Path
+) -> None:
+    """A recorder killed mid-run leaves a file without footer: plotted as far as it goes."""
+    chunked = _rewrite(
+        recordings["eight"], tmp_path / "chunked.mcap", lambda _k, _m: True, "ok", 16 * 1024
+    )
+    cut = tmp_path / "cut.mcap"
+    data = chunked.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    series = plots.load_series(cut)
+    assert series.truncated
+    assert 0 < series.t_s.size < 41
+    files = _plot_strictly(cut, tmp_path / "out")
+    _assert_pngs(files, tmp_path / "out", plots.FIGURE_NAMES)
