@@ -116,9 +116,10 @@ class ZenohBus:
             except Exception:
                 _log.exception("subscriber of %r raised", key_expr)
 
-        handle = self._session.declare_subscriber(
-            key_expr, zenoh.handlers.Callback(on_sample, indirect=False)
-        )
+        # zenoh-python's default: the callback runs on a Python thread of its own, fed by zenoh's
+        # network thread. Running it on the network thread itself (indirect=False) was ~5 %
+        # faster but lost the tail of large messages in a busy recorder (docs/decisions.md).
+        handle = self._session.declare_subscriber(key_expr, on_sample)
         sub = _ZenohSubscription(handle)
         with self._lock:
             self._subscriptions.append(sub)

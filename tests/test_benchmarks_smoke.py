@@ -121,7 +121,7 @@ def test_bench_runtime_quick(capsys: pytest.CaptureFixture[str]) -> None:
 def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     out = _run_json(run_all.main, ["--quick"], capsys)
     names = [b["benchmark"] for b in out["benchmarks"]]
-    assert names == ["world_step", "controller_solve", "aco_gap", "runtime"]
+    assert names == ["world_step", "controller_solve", "aco_gap", "runtime", "analysis"]
 
 
 def test_bench_analysis_quick(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
