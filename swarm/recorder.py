@@ -152,6 +152,8 @@ class Recorder:
         self._log_time_ns = log_time_ns
         self._lock = threading.RLock()
         self._closed = False
+        self._closing = False
+        """Set first thing by close(): from then on messages are ignored without the lock."""
         self._subscriptions: list[Subscription] = []
         self._schemas: dict[type[Message], int] = {}
         self._channels: dict[str, int] = {}
@@ -213,6 +215,14 @@ class Recorder:
 
     def on_message(self, key: str, payload: bytes) -> None:
         """Validate one publication and write it (or an Event saying why it was rejected)."""
+        if self._closing:
+            # Checked before the lock: a thread delivering a backlog would otherwise win the
+            # lock again and again and starve close() (seen: a recorder interrupted mid-run
+            # then missed its shutdown deadline and left its file unfinished).
+            self.ignored_after_close += 1
+            if self.ignored_after_close == 1:
+                _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
+            return
         with self._lock:
             if self._closed:
                 self.ignored_after_close += 1
@@ -346,6 +356,7 @@ class Recorder:
 
         The output stream is flushed, not closed.
         """
+        self._closing = True
         with self._lock:
             if self._closed:
                 return
