@@ -16,7 +16,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from benchmarks import bench_aco_gap, bench_analysis, bench_runtime, bench_solve, bench_world
+from benchmarks import (
+    bench_aco_gap,
+    bench_analysis,
+    bench_runtime,
+    bench_solve,
+    bench_transport,
+    bench_world,
+)
 
 Main = Callable[[list[str] | None], None]
 
@@ -29,6 +36,7 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_aco_gap", bench_aco_gap.main, ["--quick"] if quick else []),
         ("bench_runtime", bench_runtime.main, ["--quick"] if quick else []),
         ("bench_analysis", bench_analysis.main, ["--quick"] if quick else []),
+        ("bench_transport", bench_transport.main, ["--steps", "200"] if quick else []),
     ]
 
 

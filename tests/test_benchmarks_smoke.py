@@ -19,7 +19,14 @@ import pytest
 # benchmarks/ is not an installed package; pytest's pythonpath (pyproject) puts the repository
 # root on sys.path.
 from benchmarks import __main__ as run_all
-from benchmarks import bench_aco_gap, bench_analysis, bench_runtime, bench_solve, bench_world
+from benchmarks import (
+    bench_aco_gap,
+    bench_analysis,
+    bench_runtime,
+    bench_solve,
+    bench_transport,
+    bench_world,
+)
 from benchmarks.problems import fly, record, scenario_for
 from swarm.sim import run_sim
 
@@ -121,7 +128,14 @@ def test_bench_runtime_quick(capsys: pytest.CaptureFixture[str]) -> None:
 def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     out = _run_json(run_all.main, ["--quick"], capsys)
     names = [b["benchmark"] for b in out["benchmarks"]]
-    assert names == ["world_step", "controller_solve", "aco_gap", "runtime", "analysis"]
+    assert names == [
+        "world_step",
+        "controller_solve",
+        "aco_gap",
+        "runtime",
+        "analysis",
+        "transport",
+    ]
 
 
 def test_bench_analysis_quick(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -133,3 +147,10 @@ def test_bench_analysis_quick(capsys: pytest.CaptureFixture[str], tmp_path: Path
     assert out["agents"] == 4 and out["steps"] == 40
     assert out["messages"] > 4 * 40 and math.isfinite(out["seconds"]) and out["seconds"] > 0
     assert out["warnings"] == []  # a complete recording
+
+
+@pytest.mark.integration
+def test_bench_transport_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run_json(bench_transport.main, ["--agents", "2", "--steps", "50"], capsys)
+    assert out["agents"] == 2 and out["steps"] == 50
+    assert math.isfinite(out["steps_per_s"]) and out["steps_per_s"] > 0
