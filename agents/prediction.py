@@ -72,9 +72,12 @@ class TrackingProblem:
         plan = self.ref_input_plan_mps2
         if plan is not None and plan.shape[0] >= horizon:
             return np.ascontiguousarray(plan[:horizon], dtype=np.float64)
-        return np.ascontiguousarray(
+        # A fresh, writable C array: a read-only or F-ordered one would be another type to the
+        # compiled kernels (one more JIT compilation at the first real solve).
+        return np.array(
             np.broadcast_to(self.ref_input_mps2, (horizon, *self.ref_input_mps2.shape)),
             dtype=np.float64,
+            order="C",
         )
 
     @property

@@ -6,6 +6,8 @@ each builtin 4-UAV scenario, so they carry the estimator's real references and r
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -299,3 +301,30 @@ def test_compiled_search_replays_aco_over_rollout(
         assert found.best_cost == reference.best_cost
         best_plan = min(plans, key=lambda p: p[0])[1]  # first of the lowest: what the kernel keeps
         np.testing.assert_array_equal(found.plan_mps2, best_plan)
+
+
+def test_the_warm_up_compiles_what_a_real_solve_runs() -> None:
+    """In a fresh process, after the controllers' warm-up the first real steps add no kernel
+    specialisation (a different array type, e.g. read-only or F-ordered, costs seconds of JIT
+    in the first control step of every agent process with a cold cache)."""
+    script = """
+from swarm import config as cfg
+from agents.agent import AgentLogic
+from agents import gain_search, prediction
+from world.simulation import WorldModel
+s = cfg.load_scenario("paper-straight")
+agents = [AgentLogic(s, i) for i in range(1, 5)]
+kernels = (gain_search._search_kernel, prediction._predict_kernel, prediction._rollout_kernel)
+before = [len(k.signatures) for k in kernels]
+world = WorldModel(s)
+for _ in range(3):
+    for agent, bundle in zip(agents, world.sensor_bundles()):
+        agent.step(bundle)
+    world.advance(world.u_applied)
+print(before, [len(k.signatures) for k in kernels])
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=True
+    )
+    before, after = done.stdout.strip().split("] [")
+    assert before + "]" == "[" + after, done.stdout
