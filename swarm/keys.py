@@ -78,6 +78,19 @@ def alive(run_id: str, agent: int) -> str:
     return f"{run_prefix(run_id)}/agent/{agent}/alive"
 
 
+def agents_alive(run_id: str) -> str:
+    """Key expression matching every agent's liveliness token."""
+    return f"{run_prefix(run_id)}/agent/*/alive"
+
+
+def recorder_alive(run_id: str) -> str:
+    return f"{run_prefix(run_id)}/recorder/alive"
+
+
+def world_alive(run_id: str) -> str:
+    return f"{run_prefix(run_id)}/world/alive"
+
+
 def commands(run_id: str) -> str:
     """Key expression matching every agent's command."""
     return f"{run_prefix(run_id)}/agent/*/cmd"

@@ -42,18 +42,6 @@ EXIT_INTERRUPTED = 130
 FINAL_STATES = ("done", "failed", "interrupted")
 
 
-def recorder_alive_key(run_id: str) -> str:
-    return f"{keys.run_prefix(run_id)}/recorder/alive"
-
-
-def world_alive_key(run_id: str) -> str:
-    return f"{keys.run_prefix(run_id)}/world/alive"
-
-
-def agents_alive_expr(run_id: str) -> str:
-    return f"{keys.run_prefix(run_id)}/agent/*/alive"
-
-
 class StopFlag:
     """Set by SIGINT/SIGTERM; the process loops poll it and shut down cleanly.
 
@@ -104,6 +92,10 @@ class WorldSettings:
 LAUNCHER = "launcher"
 """Publisher name of the launcher's events (it carries out process faults and says so)."""
 FAULT_DONE = "fault_done"
+
+
+LIVENESS = ("kill", "restart")
+"""Process faults whose effect the world sees in the agents' liveliness tokens."""
 
 
 def run_world(
@@ -164,11 +156,11 @@ def run_world(
                     acks.add(event.source)
 
         bus.subscribe(keys.events(run_id), on_event)
-        bus.watch_alive(agents_alive_expr(run_id), on_agent)
+        bus.watch_alive(keys.agents_alive(run_id), on_agent)
         bus.watch_alive(
-            recorder_alive_key(run_id), lambda _k, up: recorder_up.set() if up else None
+            keys.recorder_alive(run_id), lambda _k, up: recorder_up.set() if up else None
         )
-        bus.declare_alive(world_alive_key(run_id))
+        bus.declare_alive(keys.world_alive(run_id))
 
         deadline = time.monotonic() + settings.startup_timeout_s
         while not stop.is_set:
@@ -206,12 +198,10 @@ def run_world(
             deadline = time.monotonic() + settings.fault_timeout_s
             while not stop.is_set and time.monotonic() < deadline:
                 with lock:
-                    done = {
-                        "kill": i not in present,
-                        "restart": i in present,
-                        "freeze": tag in acks,
-                        "thaw": tag in acks,
-                    }[what]
+                    # kill and restart show in liveliness; freeze and thaw in the launcher's ack
+                    done = (
+                        (i in present) == (what == "restart") if what in LIVENESS else tag in acks
+                    )
                 if done:
                     break
                 time.sleep(0.002)
@@ -359,7 +349,7 @@ def run_recorder(
                         done.set()
 
             bus.subscribe(keys.all_keys(run_id), on_any)
-            bus.declare_alive(recorder_alive_key(run_id))
+            bus.declare_alive(keys.recorder_alive(run_id))
             while not (done.is_set() or stop.is_set):
                 done.wait(0.1)
             if stop.is_set and not done.is_set():

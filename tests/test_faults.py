@@ -80,27 +80,18 @@ def test_recorded_impairments_are_the_configured_links_decisions(tmp_path: Path)
         for m in bundle.vision:
             sent += 1
             verdict = table.link("vision", m.target, bundle.agent).decide(m.t_s)
-            if not verdict.delivered:
-                expected.append(
-                    Impairment(
-                        link="vision",
-                        source=m.target,
-                        target=bundle.agent,
-                        made_step=bundle.step,
-                        action="lost",
-                    )
+            if verdict.delivered and verdict.delay_s == 0:
+                continue
+            expected.append(
+                Impairment(
+                    link="vision",
+                    source=m.target,
+                    target=bundle.agent,
+                    made_step=bundle.step,
+                    action="delayed" if verdict.delivered else "lost",
+                    delay_s=verdict.delay_s,
                 )
-            elif verdict.delay_s > 0:
-                expected.append(
-                    Impairment(
-                        link="vision",
-                        source=m.target,
-                        target=bundle.agent,
-                        made_step=bundle.step,
-                        action="delayed",
-                        delay_s=verdict.delay_s,
-                    )
-                )
+            )
     vision = [i for i in recorded if i.link == "vision"]
     key = lambda i: (i.made_step, i.target, i.source)  # noqa: E731
     assert sorted(vision, key=key) == sorted(expected, key=key)

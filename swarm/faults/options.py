@@ -9,8 +9,8 @@ value (``0.2``, ``"normal"``, ``[{ agent = 2, at_s = 3.0, duration_s = 1.0 }]``)
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 from swarm.config import Scenario, ScenarioError, parse_value
 
@@ -34,7 +34,6 @@ class FaultOptions:
     """``AGENT@T``: restart crashed agent AGENT at T s."""
     fault: Sequence[str] = ()
     """``KEY=VALUE``: any field of ``[faults]``."""
-    extra: Mapping[str, object] = field(default_factory=dict)
 
 
 def parse_agent_at(text: str, *, option: str, source: str) -> tuple[int, float]:
@@ -108,5 +107,4 @@ def fault_fields(options: FaultOptions, scenario: Scenario, *, source: str) -> d
     for text in options.fault:
         key, value = parse_assignment(text, option="--fault", source=source)
         fields[key if key.startswith("faults.") else f"faults.{key}"] = value
-    fields.update(options.extra)
     return fields
