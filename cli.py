@@ -119,6 +119,16 @@ FaultOpt = Annotated[
     ),
 ]
 
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="KEY=VALUE",
+        help="Any scenario field by its dotted path, VALUE in TOML: controller.dmpc.horizon=10, "
+        'estimator.method="polynomial" (repeatable; applied last).',
+    ),
+]
+
 
 def fault_options(
     dropout: float | None,
@@ -155,10 +165,12 @@ def resolve_scenario(
     steps: int | None,
     agents: int | None,
     faults: Any = None,
+    sets: list[str] | None = None,
 ) -> cfg.Scenario:
     """Load (a built-in, a TOML file, or a resolved .json from `swarm validate`), override and
     validate a scenario; exit 2 naming the field on any problem. ``faults``: a
-    :class:`swarm.faults.options.FaultOptions` from the fault shorthands."""
+    :class:`swarm.faults.options.FaultOptions` from the fault shorthands; ``sets``: the
+    ``--set KEY=VALUE`` assignments."""
     source = scenario or cfg.DEFAULT_SCENARIO
     try:
         if scenario is not None and scenario.endswith(".json") and Path(scenario).is_file():
@@ -174,6 +186,11 @@ def resolve_scenario(
             fields = fault_fields(faults, resolved, source=source)
             if fields:
                 resolved = cfg.set_fields(resolved, fields, source=source)
+        if sets:
+            from swarm.faults.options import parse_assignment
+
+            assignments = dict(parse_assignment(a, option="--set", source=source) for a in sets)
+            resolved = cfg.set_fields(resolved, assignments, source=source)
         return resolved
     except cfg.ScenarioError as exc:
         raise _fail(str(exc)) from None
@@ -250,6 +267,7 @@ def sim(
     kill: KillOpt = None,
     restart: RestartOpt = None,
     fault: FaultOpt = None,
+    set_: SetOpt = None,
 ) -> None:
     """Run world, agents and recorder in one process (in-memory bus, lockstep)."""
     from swarm.sim import run_sim
@@ -261,6 +279,7 @@ def sim(
         steps=steps,
         agents=agents,
         faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+        sets=set_,
     )
     path = (
         out or Path("runs") / f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}.mcap"
@@ -312,6 +331,7 @@ def validate(
     kill: KillOpt = None,
     restart: RestartOpt = None,
     fault: FaultOpt = None,
+    set_: SetOpt = None,
 ) -> None:
     """Validate a scenario (with overrides) and print the resolved configuration as JSON."""
     resolved = resolve_scenario(
@@ -321,6 +341,7 @@ def validate(
         steps=steps,
         agents=agents,
         faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+        sets=set_,
     )
     sys.stdout.write(json.dumps(json.loads(cfg.to_json(resolved)), indent=2) + "\n")
 
@@ -552,6 +573,7 @@ def run(
     kill: KillOpt = None,
     restart: RestartOpt = None,
     fault: FaultOpt = None,
+    set_: SetOpt = None,
 ) -> None:
     """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
     import signal
@@ -566,6 +588,7 @@ def run(
         steps=steps,
         agents=agents,
         faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+        sets=set_,
     )
     if time_mode not in ("lockstep", "realtime"):
         raise _fail(f"--time: lockstep or realtime, got {time_mode!r}")
@@ -696,6 +719,7 @@ def sweep(
     kill: KillOpt = None,
     restart: RestartOpt = None,
     fault: FaultOpt = None,
+    set_: SetOpt = None,
 ) -> None:
     """Run a grid of settings x seeds (in-process lockstep runs in parallel), resumably;
     write summary.csv/json and plots."""
@@ -711,7 +735,9 @@ def sweep(
         raise _fail(escape(str(exc))) from None
     if controller is not None and any(a.name == "controller" for a in axes):
         raise _fail("--controller: the controller is also swept (--grid controller=...)")
-    base = resolve_scenario(scenario, controller=controller, seed=None, steps=steps, agents=agents)
+    base = resolve_scenario(
+        scenario, controller=controller, seed=None, steps=steps, agents=agents, sets=set_
+    )
     source = scenario or cfg.DEFAULT_SCENARIO
     faults = fault_options(dropout, burst, latency, jitter, kill, restart, fault)
     try:

@@ -160,6 +160,7 @@ class AgentLogic:
                     sensors.t_s,
                     fallback_velocity_mps=ground_velocity,
                     own_wind_mps=own_wind,
+                    own_wind_rate_mps2=wind_rate,
                 )
                 if est is None or est.age_s > self._lost_after_s:
                     continue

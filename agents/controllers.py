@@ -141,6 +141,8 @@ class DmpcController:
                 seeds=seeds.shape[0],
                 rng=self._rng,
             ),
+            previous=self._previous,
+            change_weight=self._config.gain_change_weight,
         )
         self._previous = found.best
         k1, k2 = gain_sequences(found.best[None, :], self._config.horizon)

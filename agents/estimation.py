@@ -6,9 +6,13 @@ ground velocity, its state s_j = [v, chi, gamma] from the air velocity va = vg -
 in a form that is correct in every quadrant), the rate of that state and the neighbour's input
 estimate u_j = [v_dot, chi_dot v cos(gamma), gamma_dot v].
 
-Two track kinds: ``difference`` (backward differences over the true time between the two
-measurements used; eq. 5 is a forward, non-causal difference) and ``kalman`` (a constant-velocity
-Kalman filter per axis). Either predicts a stale neighbour forward by its age.
+Three track kinds: ``difference`` (backward differences over the true time between the two
+measurements used; eq. 5 is a forward, non-causal difference), ``kalman`` (a constant-velocity
+Kalman filter per axis) and ``polynomial`` (the cubic through the last four measurements, at
+their true, irregular times: velocity, acceleration and jerk at the newest one, so that a late
+neighbour is predicted to the present along its manoeuvre and its input with its trend - the
+backward difference lags half a gap and holds the input; docs/faults.md). Each predicts a
+stale neighbour forward by its age.
 """
 
 from __future__ import annotations
@@ -45,6 +49,39 @@ def air_state(air_velocity_mps: FloatArray) -> FloatArray:
     )
 
 
+POLYNOMIAL_POINTS = 4
+"""Measurements a 'polynomial' track interpolates: a cubic through the last four."""
+
+
+def end_derivatives(times_s: FloatArray, positions_m: FloatArray) -> FloatArray:
+    """Velocity, acceleration and jerk, (3, 3) rows, at the newest of n <= 4 samples (times
+    (n,), positions (n, 3)) of the polynomial of degree n - 1 through them (zero where the
+    degree is too low)."""
+    n = times_s.shape[0]
+    tau = times_s - times_s[-1]  # the newest sample at 0: a small, well-scaled system
+    coefficients = np.linalg.solve(np.vander(tau, n, increasing=True), positions_m)
+    result = np.zeros((3, 3))
+    for order in range(1, min(n, 4)):
+        result[order - 1] = coefficients[order] * float(np.prod(np.arange(1, order + 1)))
+    return result
+
+
+def state_rate(air_velocity_mps: FloatArray, acceleration_mps2: FloatArray) -> FloatArray:
+    """d/dt [v, chi, gamma] of an air velocity va with derivative a (eqs. 6-7 differentiated)."""
+    vx, vy, vz = air_velocity_mps
+    ax, ay, az = acceleration_mps2
+    h2 = vx * vx + vy * vy
+    v2 = h2 + vz * vz
+    h = np.sqrt(h2)
+    return np.array(
+        [
+            (vx * ax + vy * ay + vz * az) / np.sqrt(v2),
+            (vx * ay - vy * ax) / h2,
+            (az * h - vz * (vx * ax + vy * ay) / h) / v2,
+        ]
+    )
+
+
 def input_from_state_rate(state: FloatArray, state_rate: FloatArray) -> FloatArray:
     """u = [v_dot, chi_dot v cos(gamma), gamma_dot v]: the inverse of the plant's kinematics."""
     v, gamma = state[0], state[2]
@@ -59,6 +96,8 @@ class _Track:
     state: FloatArray | None = None
     state_rate: FloatArray = field(default_factory=lambda: np.zeros(3))
     covariance: FloatArray | None = None  # Kalman: (2, 2) shared by the three axes
+    history: list[tuple[float, FloatArray]] = field(default_factory=list)  # polynomial
+    derivatives: FloatArray | None = None  # polynomial: (3, 3) velocity, acceleration, jerk
 
 
 class NeighbourEstimator:
@@ -71,7 +110,7 @@ class NeighbourEstimator:
         accel_std_mps2: float = 2.0,
         position_std_m: float = 0.1,
     ) -> None:
-        if method not in ("difference", "kalman"):
+        if method not in ("difference", "kalman", "polynomial"):
             raise ValueError(f"unknown estimator method {method!r}")
         self._method = method
         self._accel_var = accel_std_mps2**2
@@ -84,12 +123,23 @@ class NeighbourEstimator:
         track = self._tracks.get(target)
         if track is None:
             self._tracks[target] = _Track(
-                t_s=t_s, pos=pos.copy(), covariance=np.diag([self._meas_var, 1e2])
+                t_s=t_s,
+                pos=pos.copy(),
+                covariance=np.diag([self._meas_var, 1e2]),
+                history=[(t_s, pos.copy())],
             )
             return
         dt = t_s - track.t_s
         if dt <= 0.0:
             return  # a measurement from the past or a repeat: nothing new
+        if self._method == "polynomial":
+            track.history = [*track.history[-(POLYNOMIAL_POINTS - 1) :], (t_s, pos.copy())]
+            track.derivatives = end_derivatives(
+                np.array([t for t, _ in track.history]), np.array([p for _, p in track.history])
+            )
+            track.t_s, track.pos, track.velocity = t_s, pos, track.derivatives[0]
+            track.state = air_state(track.velocity - own_wind_mps)
+            return
         if self._method == "difference":
             velocity = (pos - track.pos) / dt
             new_pos = pos
@@ -126,6 +176,7 @@ class NeighbourEstimator:
         *,
         fallback_velocity_mps: FloatArray,
         own_wind_mps: FloatArray,
+        own_wind_rate_mps2: FloatArray | None = None,
     ) -> NeighbourEstimate | None:
         """Best estimate of neighbour ``target`` at ``t_s``; None if it was never seen.
 
@@ -136,6 +187,22 @@ class NeighbourEstimator:
         if track is None:
             return None
         age = max(t_s - track.t_s, 0.0)
+        if track.derivatives is not None:
+            vel, acc, jerk = track.derivatives
+            ground = vel + acc * age + 0.5 * jerk * age**2
+            ground_acc = acc + jerk * age
+            air = ground - np.asarray(own_wind_mps)
+            wind_rate = np.zeros(3) if own_wind_rate_mps2 is None else own_wind_rate_mps2
+            state = air_state(air)
+            rate = state_rate(air, ground_acc - wind_rate)
+            return NeighbourEstimate(
+                pos_m=track.pos + vel * age + 0.5 * acc * age**2 + jerk * age**3 / 6.0,
+                ground_velocity_mps=ground,
+                state=state,
+                state_rate=rate,
+                input_mps2=input_from_state_rate(state, rate),
+                age_s=age,
+            )
         velocity = (
             track.velocity if track.velocity is not None else np.asarray(fallback_velocity_mps)
         )

@@ -34,7 +34,7 @@ from swarm.frames import FloatArray
 @dataclass(frozen=True)
 class GainSearchResult:
     best: FloatArray  # (2 pairs,) decision vector [k1, k2, k1, k2, ...]
-    best_cost: float  # eq. 12 cost of its plan
+    best_cost: float  # eq. 12 cost of its plan (without the gain-change penalty)
     plan_mps2: FloatArray  # (N, 3) the plan of the best candidate
 
 
@@ -55,9 +55,12 @@ def _evaluate(
     constants: RolloutConstants,
     best_cost: FloatArray,
     best_plan: FloatArray,
+    previous: FloatArray,
+    change_weight: float,
 ) -> FloatArray:
-    """Costs of the candidates ``x`` (m, 2 pairs); keeps the plan of the best seen so far
-    (``best_cost`` (1,), ``best_plan`` (N, 3) are updated in place)."""
+    """Objective of the candidates ``x`` (m, 2 pairs): the eq. 12 cost of their rollout plus
+    ``change_weight`` |x - previous|^2; keeps the plan of the best seen so far (``best_cost``
+    (1,), ``best_plan`` (N, 3) are updated in place)."""
     m, d = x.shape
     gain_sum = np.empty((m, horizon))
     gain_product = np.empty((m, horizon))
@@ -70,6 +73,10 @@ def _evaluate(
     cost = np.empty(m)
     inputs = np.empty((m, horizon, 3))
     _rollout_kernel(gain_sum, gain_product, cost, inputs, *constants)
+    for i in range(m):
+        for j in range(d):
+            dk = x[i, j] - previous[j]
+            cost[i] += change_weight * (dk * dk)
     best = np.argmin(cost)
     if cost[best] < best_cost[0]:
         best_cost[0] = cost[best]
@@ -90,13 +97,17 @@ def _search_kernel(
     horizon: int,
     constants: RolloutConstants,
     best_plan: FloatArray,
+    previous: FloatArray,
+    change_weight: float,
 ) -> tuple[FloatArray, float]:
     best_cost = np.array([np.inf])
-    costs = _evaluate(initial, horizon, constants, best_cost, best_plan)
+    costs = _evaluate(initial, horizon, constants, best_cost, best_plan, previous, change_weight)
     archive, archive_cost = keep_best(initial, costs, archive_size)
     for t in range(selection.shape[0]):
         ants = sample_ants(archive, cumulative, selection[t], normal[t], xi, lower, upper)
-        ant_cost = _evaluate(ants, horizon, constants, best_cost, best_plan)
+        ant_cost = _evaluate(
+            ants, horizon, constants, best_cost, best_plan, previous, change_weight
+        )
         archive, archive_cost = keep_best(
             np.concatenate((archive, ants)), np.concatenate((archive_cost, ant_cost)), archive_size
         )
@@ -114,9 +125,17 @@ def search_gains(
     upper: FloatArray,
     settings: AcoSettings,
     draws: AcoDraws,
+    previous: FloatArray | None = None,
+    change_weight: float = 0.0,
 ) -> GainSearchResult:
     """ACO_R over the gain decision vector (box [lower, upper], warm-start ``seeds`` (s, 2
-    pairs)) with the eq. 12 cost of the rollout; ``draws`` from :func:`agents.aco.draw`."""
+    pairs)) with the eq. 12 cost of the rollout; ``draws`` from :func:`agents.aco.draw`.
+
+    ``change_weight`` > 0 adds a move-suppression term ``change_weight |x - previous|^2`` on
+    the decision vector (``previous``: the gains chosen at the last step), so that among gains
+    of nearly equal predicted cost the search keeps the ones it had (docs/decisions.md).
+    """
+    previous_gains = np.zeros(seeds.shape[-1]) if previous is None else previous
     seeds = np.clip(np.atleast_2d(seeds), lower, upper)
     initial = np.concatenate([seeds, draws.uniform], axis=0)
     plan = np.empty((horizon, 3))
@@ -132,8 +151,11 @@ def search_gains(
         horizon,
         rollout_constants(problem, prediction, weights),
         plan,
+        previous_gains,
+        change_weight,
     )
-    return GainSearchResult(best=best, best_cost=float(best_cost), plan_mps2=plan)
+    penalty = change_weight * float(np.sum((best - previous_gains) ** 2))
+    return GainSearchResult(best=best, best_cost=float(best_cost) - penalty, plan_mps2=plan)
 
 
 _warmed_up = False

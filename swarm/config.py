@@ -190,8 +190,11 @@ class SensorConfig(_Cfg, frozen=True, kw_only=True):
 class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
     """Neighbour state estimation (MODEL.md section 5)."""
 
-    method: Literal["difference", "kalman"] = "difference"
-    """'difference': the paper's eqs. 4-8 with a backward difference; 'kalman': beyond the paper."""
+    method: Literal["difference", "kalman", "polynomial"] = "difference"
+    """'difference': the paper's eqs. 4-8 with a backward difference; beyond the paper,
+    'kalman' (constant velocity, for noisy sensors) and 'polynomial' (delay-aware: a cubic
+    through the last four measurements, the neighbour predicted to the present with its
+    acceleration and jerk; for exact, late or lost measurements, docs/faults.md)."""
     kalman_accel_std_mps2: float = 2.0
     """Process noise of the constant-velocity Kalman filter (white acceleration), m/s^2 (> 0)."""
     kalman_position_std_m: float = 0.1
@@ -228,6 +231,10 @@ class DmpcConfig(_Cfg, frozen=True, kw_only=True):
     """Diagonal of the input-difference weight R (Table 1: 0.1 I)."""
     gains_per_step: bool = False
     """False: one (k1, k2) pair for the whole horizon; True: one pair per prediction step."""
+    gain_change_weight: float = 0.0
+    """Move suppression on the decision variables, beyond the paper (>= 0): the search
+    minimises eq. 12 + w |k - k_prev|^2, k_prev the gains chosen at the last step. 0 is the
+    paper's Algorithm II; 1.0 steadies the gains (docs/faults.md, docs/decisions.md)."""
     gain_min: float = 0.1
     """Lower bound of the ACO search box for each gain (> 0, Theorem 1 needs k > 0)."""
     gain_max: float = 12.0
@@ -656,6 +663,7 @@ def _check_controller(s: Scenario, source: str) -> None:
     _each_ge(source, f"{p}.r_diag", d.r_diag, 0.0)
     _gt(source, f"{p}.gain_min", d.gain_min, 0.0)
     _gt(source, f"{p}.gain_max", d.gain_max, d.gain_min, f"gain_min ({d.gain_min!r})")
+    _ge(source, f"{p}.gain_change_weight", d.gain_change_weight, 0.0)
     _ge(source, f"{p}.ants", d.ants, 2)
     _ge(source, f"{p}.archive", d.archive, 2)
     _ge(source, f"{p}.iterations", d.iterations, 1)

@@ -721,6 +721,16 @@ def _draw(ax: Any, s: _Series, *, numeric: bool) -> None:
     ax.errorbar(s.x, mean, yerr=spread, fmt="o", capsize=4, label=s.label)
 
 
+LOG_SCALE_SPAN = 50.0
+"""A metric whose positive values span more than this factor is plotted on a log axis."""
+
+
+def wants_log_scale(values: Sequence[float]) -> bool:
+    """True if ``values`` are all > 0 and span more than :data:`LOG_SCALE_SPAN`: on a linear
+    axis the small ones (often the point of the sweep) would sit on the floor."""
+    return bool(values) and min(values) > 0.0 and max(values) > LOG_SCALE_SPAN * min(values)
+
+
 def _plot_file(metric: str, name: str) -> str:
     return f"{metric}_vs_{_SAFE.sub('-', name)}.png"
 
@@ -774,8 +784,12 @@ def plot_metric(
         ax.tick_params(labelbottom=True)  # sharex hides them above the bottom row
         if k + ncols >= len(panels):  # the lowest panel of its column
             ax.set_xlabel(parameter_label(x_axis.name))
+    values = [float(r[metric]) for r in ok if r.get(metric) is not None]
+    log = wants_log_scale(values)
     for row_axes in grid:
-        row_axes[0].set_ylabel(METRIC_LABELS.get(metric, metric))
+        row_axes[0].set_ylabel(METRIC_LABELS.get(metric, metric) + (", log scale" if log else ""))
+        if log:
+            row_axes[0].set_yscale("log")  # shared by the whole row
     for ax in grid.flat[len(panels) :]:
         ax.set_visible(False)
     legend = (

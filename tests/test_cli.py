@@ -163,3 +163,41 @@ def test_validate_prints_the_resolved_configuration() -> None:
     resolved = json.loads(result.stdout)
     assert resolved["seed"] == 3
     assert len(resolved["formation"]["offsets_m"]) == 8
+
+
+def test_set_assigns_any_scenario_field() -> None:
+    result = runner.invoke(
+        app,
+        [
+            "validate",
+            "paper-8",
+            "--set",
+            "controller.dmpc.horizon=10",
+            "--set",
+            'estimator.method="polynomial"',
+            "--latency",
+            "0.2",
+            "--set",
+            "faults.vision.latency_s=0.3",  # applied last: wins over the shorthand
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    resolved = json.loads(result.stdout)
+    assert resolved["controller"]["dmpc"]["horizon"] == 10
+    assert resolved["estimator"]["method"] == "polynomial"
+    assert resolved["faults"]["vision"]["latency_s"] == 0.3
+
+
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("controller.dmpc.horizn=10", "controller.dmpc.horizn: unknown field; did you mean"),
+        ("controller.dmpc.gain_change_weight=-1", "gain_change_weight: must be >= 0"),
+        ('estimator.method="magic"', "estimator.method"),
+        ("no-equals-sign", "--set: expected KEY=VALUE"),
+    ],
+)
+def test_bad_set_is_refused_naming_the_field(assignment: str, message: str) -> None:
+    result = runner.invoke(app, ["sim", "paper-8", "--set", assignment])
+    assert result.exit_code == 2
+    assert message in " ".join(result.output.split()), result.output

@@ -103,3 +103,34 @@ def test_generated_sixteen_uav_formation_runs_and_converges(tmp_path: Path) -> N
     assert np.all(np.isfinite(result.states))
     assert result.summary["agents"] == 16
     assert result.summary["metrics"]["formation_final_m"] < 1.0
+
+
+def _gain_steps(scenario: cfg.Scenario, out: Path) -> float:
+    """Mean |k(t) - k(t - Ts)| of the DMPC followers' gains over a run."""
+    run_sim(scenario, out=out)
+    gains: dict[int, list[list[float]]] = {}
+    for key, _t, m in read_recording(out).messages:
+        if key.endswith("/telemetry") and m.agent != 1:  # type: ignore[attr-defined]
+            gains.setdefault(m.agent, []).append(list(m.gains[:2]))  # type: ignore[attr-defined]
+    steps = [np.abs(np.diff(np.asarray(g), axis=0)).mean() for g in gains.values()]
+    return float(np.mean(steps))
+
+
+def test_gain_change_penalty_steadies_the_gains_and_still_converges(tmp_path: Path) -> None:
+    """controller.dmpc.gain_change_weight: the search keeps the gains it had unless a change
+    pays; the formation still converges (docs/faults.md)."""
+    base = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="t", controller="dmpc")
+    free = _gain_steps(base, tmp_path / "w0.mcap")
+    steady_scenario = cfg.set_fields(base, {"controller.dmpc.gain_change_weight": 1.0}, source="t")
+    steady = _gain_steps(steady_scenario, tmp_path / "w1.mcap")
+    assert steady < 0.5 * free, (free, steady)
+    truth = [
+        m
+        for key, _t, m in read_recording(tmp_path / "w1.mcap").messages
+        if key.endswith("world/truth")
+    ]
+    positions = np.array([m.states for m in truth])[:, :, :3]  # type: ignore[attr-defined]
+    reference = np.array([m.reference_pos_m for m in truth])  # type: ignore[attr-defined]
+    offsets = np.asarray(base.formation.offsets_m, dtype=np.float64)
+    errors = formation_errors(positions, reference, offsets)
+    assert _after(errors, 10.0).max() < 0.5

@@ -179,6 +179,7 @@ SEMANTIC_CASES: list[tuple[str, Any, str, str]] = [
     ("vehicle.da_max_mps2[2]", -1.0, "vehicle.da_max_mps2[2]", "> 0"),
     (f"{D}.gain_min", 0.0, f"{D}.gain_min", "> 0"),
     (f"{D}.gain_max", 0.1, f"{D}.gain_max", "gain_min"),
+    (f"{D}.gain_change_weight", -0.5, f"{D}.gain_change_weight", ">= 0"),
     (f"{D}.initial", 4, f"{D}.initial", ">= 8"),
     ("controller.backstepping.k1", 0.0, "controller.backstepping.k1", "> 0"),
     ("controller.backstepping.k2", -1.0, "controller.backstepping.k2", "> 0"),

@@ -239,25 +239,31 @@ def _plan_keeping_cost(
     weights: CostWeights,
     horizon: int,
     plans: list[tuple[float, np.ndarray]],
+    previous: np.ndarray,
+    change_weight: float,
 ) -> Callable[[np.ndarray], np.ndarray]:
-    """The rollout's cost of decision vectors; appends each batch's best (cost, plan)."""
+    """The rollout's cost of decision vectors plus the gain-change penalty; appends each
+    batch's best (objective, plan)."""
 
     def cost(x: np.ndarray) -> np.ndarray:
         k1, k2 = gain_sequences(x, horizon)
         result = rollout(problem, prediction, weights, k1, k2)
-        i = int(np.argmin(result.cost))
-        plans.append((float(result.cost[i]), result.inputs_mps2[i]))
-        return result.cost
+        objective = result.cost.copy()
+        for j in range(x.shape[1]):  # coordinate by coordinate, as the kernel adds them
+            objective += change_weight * (x[:, j] - previous[j]) ** 2
+        i = int(np.argmin(objective))
+        plans.append((float(objective[i]), result.inputs_mps2[i]))
+        return objective
 
     return cost
 
 
-@pytest.mark.parametrize("per_step", [False, True])
+@pytest.mark.parametrize(("per_step", "change_weight"), [(False, 0.0), (True, 0.0), (False, 1.0)])
 def test_compiled_search_replays_aco_over_rollout(
-    run: tuple[Scenario, Recorded], per_step: bool
+    run: tuple[Scenario, Recorded], per_step: bool, change_weight: float
 ) -> None:
-    """agents/gain_search.py is ACO_R (agents.aco.minimise) over the rollout's cost, bit for bit:
-    the same draws give the same gains, cost and plan."""
+    """agents/gain_search.py is ACO_R (agents.aco.minimise) over the rollout's cost (plus the
+    gain-change penalty), bit for bit: the same draws give the same gains, cost and plan."""
     scenario, recorded = run
     config = msgspec.structs.replace(scenario.controller.dmpc, gains_per_step=per_step)
     horizon = config.horizon
@@ -273,11 +279,14 @@ def test_compiled_search_replays_aco_over_rollout(
     d = 2 * horizon if per_step else 2
     lower, upper = np.full(d, config.gain_min), np.full(d, config.gain_max)
     seeds = np.stack([np.full(d, 1.0), np.full(d, 30.0)])  # the second is clipped to the box
+    previous = np.full(d, 2.0)
     for index, (problem, _) in enumerate(recorded[::5]):
         prediction = predict(problem, horizon)
         plans: list[tuple[float, np.ndarray]] = []
         reference = minimise(
-            _plan_keeping_cost(problem, prediction, weights, horizon, plans),
+            _plan_keeping_cost(
+                problem, prediction, weights, horizon, plans, previous, change_weight
+            ),
             lower=lower,
             upper=upper,
             seeds=seeds,
@@ -296,9 +305,12 @@ def test_compiled_search_replays_aco_over_rollout(
             draws=draw(
                 settings, lower=lower, upper=upper, seeds=2, rng=np.random.default_rng(index)
             ),
+            previous=previous,
+            change_weight=change_weight,
         )
         np.testing.assert_array_equal(found.best, reference.best)
-        assert found.best_cost == reference.best_cost
+        penalty = change_weight * float(np.sum((reference.best - previous) ** 2))
+        assert found.best_cost == reference.best_cost - penalty  # reported: eq. 12 alone
         best_plan = min(plans, key=lambda p: p[0])[1]  # first of the lowest: what the kernel keeps
         np.testing.assert_array_equal(found.plan_mps2, best_plan)
 

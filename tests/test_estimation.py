@@ -10,7 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from agents.estimation import NeighbourEstimator, air_state, input_from_state_rate
+from agents.estimation import (
+    NeighbourEstimator,
+    air_state,
+    end_derivatives,
+    input_from_state_rate,
+    state_rate,
+)
 from swarm.frames import direction, wrap_angle
 from world.dynamics import state_derivative
 
@@ -86,7 +92,7 @@ def test_single_measurement_uses_fallback_velocity() -> None:
     assert est.estimate(9, 0.5, fallback_velocity_mps=np.zeros(3), own_wind_mps=wind) is None
 
 
-@pytest.mark.parametrize("method", ["difference", "kalman"])
+@pytest.mark.parametrize("method", ["difference", "kalman", "polynomial"])
 def test_repeated_or_older_measurement_is_ignored(method: str) -> None:
     est = NeighbourEstimator(method=method)
     wind = np.zeros(3)
@@ -104,9 +110,10 @@ def test_repeated_or_older_measurement_is_ignored(method: str) -> None:
     np.testing.assert_array_equal(after.state_rate, before.state_rate)
 
 
+@pytest.mark.parametrize("method", ["difference", "polynomial"])
 @pytest.mark.parametrize("age", [0.05, 0.3, 1.0])
-def test_stale_neighbour_is_predicted_forward_by_its_age(age: float) -> None:
-    est = NeighbourEstimator()
+def test_stale_neighbour_is_predicted_forward_by_its_age(age: float, method: str) -> None:
+    est = NeighbourEstimator(method=method)
     wind = np.array([0.5, -0.3, 0.1])
     ground = np.array([2.0, 5.0, 0.4])
     for t in (0.0, 0.1, 0.2):
@@ -304,3 +311,91 @@ def test_input_from_state_rate_inverts_the_plant(
     np.testing.assert_allclose(
         input_from_state_rate(np.array([v, chi, gamma]), rate), u, rtol=1e-12, atol=1e-12
     )
+
+
+# --- the 'polynomial' track (delay-aware; docs/faults.md) ------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    coefficients=arrays(np.float64, (4, 3), elements=st.floats(-5.0, 5.0)),
+    gaps=st.tuples(*[st.sampled_from([0.1, 0.2, 0.3])] * 3),
+    n=st.integers(2, 4),
+)
+def test_end_derivatives_are_exact_for_a_polynomial_of_the_sample_degree(
+    coefficients: np.ndarray, gaps: tuple[float, float, float], n: int
+) -> None:
+    """Irregular gaps (lost measurements): velocity, acceleration and jerk at the newest sample
+    of a polynomial of degree n - 1 through n samples are exact; higher ones are zero."""
+    times = 5.0 + np.concatenate([[0.0], np.cumsum(gaps)])[:n]
+    c = coefficients[:n]  # p(t) = sum_k c_k (t - 5)^k
+    x = times - 5.0
+    positions = sum(c[k][None, :] * x[:, None] ** k for k in range(n))
+    end = x[-1]
+    velocity = sum(k * c[k] * end ** (k - 1) for k in range(1, n))
+    acceleration = sum(k * (k - 1) * c[k] * end ** (k - 2) for k in range(2, n)) + np.zeros(3)
+    jerk = 6.0 * c[3] if n == 4 else np.zeros(3)
+    got = end_derivatives(times, positions)
+    np.testing.assert_allclose(got[0], velocity, atol=1e-8)
+    np.testing.assert_allclose(got[1], acceleration, atol=1e-7)
+    np.testing.assert_allclose(got[2], jerk, atol=1e-6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=speed, chi=heading, gamma=pitch, accel=arrays(np.float64, 3, elements=st.floats(-5, 5)))
+def test_state_rate_is_the_derivative_of_the_air_state(
+    v: float, chi: float, gamma: float, accel: np.ndarray
+) -> None:
+    air = v * direction(chi, gamma)
+    h = 1e-6
+    numeric = (air_state(air + h * accel) - air_state(air - h * accel)) / (2 * h)
+    numeric[1] = float(wrap_angle(numeric[1] * 2 * h)) / (2 * h)
+    np.testing.assert_allclose(state_rate(air, accel), numeric, rtol=1e-5, atol=1e-5)
+
+
+def _manoeuvring_neighbour(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position (n, 3), air state (n, 3) and input (n, 3) of a UAV whose speed and heading vary
+    smoothly (a wind-compensating leader), integrated finely from its state."""
+    fine = np.linspace(0.0, float(t[-1]), 20001)
+    v = 3.0 + 0.5 * np.sin(0.6 * fine)
+    chi = 1.5 + 0.4 * np.sin(0.5 * fine)
+    velocity = np.stack([v * np.cos(chi), v * np.sin(chi), np.zeros_like(v)], axis=1)
+    dt = fine[1] - fine[0]
+    pos = np.concatenate([[np.zeros(3)], np.cumsum(0.5 * (velocity[1:] + velocity[:-1]) * dt, 0)])
+    index = np.searchsorted(fine, t - 1e-9)
+    rate = np.stack([0.3 * np.cos(0.6 * fine), 0.2 * np.cos(0.5 * fine), 0 * fine], axis=1)
+    state = np.stack([v, chi, np.zeros_like(v)], axis=1)
+    inputs = np.array(
+        [input_from_state_rate(s, r) for s, r in zip(state[index], rate[index], strict=True)]
+    )
+    return pos[index], state[index], inputs
+
+
+def test_polynomial_track_predicts_a_late_lossy_neighbour_better_than_differences() -> None:
+    """30 % of the measurements lost (a fixed pattern), the rest 0.2 s late: predicted to the
+    present, the polynomial track's position, state and input errors are a fraction of the
+    difference track's (the difference lags half a gap and holds the input)."""
+    ts, latency = 0.1, 0.2
+    times = np.round(np.arange(0.0, 20.0 + 1e-9, ts), 10)
+    pos, state, inputs = _manoeuvring_neighbour(times)
+    lost = {k for k in range(len(times)) if k % 10 in (2, 5, 6)}
+    wind = np.zeros(3)
+    errors = {}
+    for method in ("difference", "polynomial"):
+        est = NeighbourEstimator(method=method)
+        pos_err, state_err, input_err = [], [], []
+        for k, t in enumerate(times):
+            arrived = k - round(latency / ts)  # the measurement taken at step k - 2 arrives now
+            if arrived >= 0 and arrived not in lost:
+                est.update(1, pos[arrived], float(times[arrived]), wind)
+            e = est.estimate(1, float(t), fallback_velocity_mps=np.zeros(3), own_wind_mps=wind)
+            if t >= 5.0 and e is not None:
+                pos_err.append(np.linalg.norm(e.pos_m - pos[k]))
+                state_err.append(abs(float(wrap_angle(e.state[1] - state[k, 1]))))
+                input_err.append(np.linalg.norm(e.input_mps2 - inputs[k]))
+        errors[method] = [
+            float(np.sqrt(np.mean(np.square(x)))) for x in (pos_err, state_err, input_err)
+        ]
+    difference, polynomial = errors["difference"], errors["polynomial"]
+    for name, d, p in zip(("position", "heading", "input"), difference, polynomial, strict=True):
+        assert p < 0.2 * d, (name, d, p)

@@ -166,6 +166,21 @@ def test_cli_refuses_an_invalid_grid_with_exit_2(
 # -- formation_rms_last5_m ------------------------------------------------------------------
 
 
+@pytest.mark.parametrize(
+    ("values", "log"),
+    [
+        ([0.006, 0.02, 1.4], True),  # 230x: the small values would sit on the floor
+        ([0.07, 0.3, 0.9], False),
+        ([0.0, 0.5, 2.0], False),  # a zero cannot go on a log axis
+        ([], False),
+    ],
+)
+def test_plots_go_logarithmic_only_for_a_wide_positive_range(
+    values: list[float], log: bool
+) -> None:
+    assert sw.wants_log_scale(values) is log
+
+
 def test_window_rms_takes_only_the_last_seconds() -> None:
     times = np.arange(0.0, 10.01, 0.5)  # 21 samples, 0..10 s
     errors = np.zeros((times.size, 3))

@@ -1,0 +1,210 @@
+"""How the DMPC degrades under the issue's faults, and why: paper-8, 30 % vision loss + 0.2 s.
+
+Run ``python -m benchmarks.bench_faults`` (``--seeds K``, default 12; ``--jobs J``; ``--quick``
+for two seeds and two configurations; ``--json``). Every figure of docs/faults.md, section "A
+delay-aware DMPC", is printed here:
+
+1. For each DMPC configuration, the last-5-s formation RMS (``formation_rms_last5_m``, as
+   ``swarm sweep`` computes it) fault-free and under 30 % Bernoulli vision loss with 0.2 s of
+   latency, over seeds 0..K-1: mean, median, min-max, and the ratio of the means (issue 4 asks
+   for at most 2).
+2. The two causes, on seed 0, fault-free: the followers' mean gain step |k(t) - k(t - Ts)|, and
+   the leader's input - its change per step, and the RMS error of holding it (what the paper's
+   estimator does with a late neighbour) or extrapolating it with its trend, over 3 steps (a
+   0.2 s late measurement is about 3 steps old by the time it is used).
+
+Runs in-process (``swarm sim``'s runner, lockstep), in parallel worker processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SCENARIO = "paper-8"
+FAULTS = {"faults.vision.loss_p": 0.3, "faults.vision.latency_s": 0.2}
+CONFIGS: dict[str, dict[str, object]] = {
+    "paper (w=0, difference, N=5)": {},
+    "w=1": {"controller.dmpc.gain_change_weight": 1.0},
+    "w=1, polynomial": {
+        "controller.dmpc.gain_change_weight": 1.0,
+        "estimator.method": "polynomial",
+    },
+    "w=1, N=10": {"controller.dmpc.gain_change_weight": 1.0, "controller.dmpc.horizon": 10},
+    "w=1, polynomial, N=10": {
+        "controller.dmpc.gain_change_weight": 1.0,
+        "estimator.method": "polynomial",
+        "controller.dmpc.horizon": 10,
+    },
+}
+QUICK_CONFIGS = ("paper (w=0, difference, N=5)", "w=1, polynomial, N=10")
+DELAY_STEPS = 3
+"""Steps over which the leader's input is held or extrapolated in part 2."""
+
+
+def _scenario(fields: dict[str, object]) -> Any:
+    from swarm import config as cfg
+
+    return cfg.set_fields(
+        cfg.load_scenario(SCENARIO), {"controller.kind": "dmpc", **fields}, source="bench"
+    )
+
+
+def _last5(job: tuple[dict[str, object], str]) -> float:
+    """formation_rms_last5_m of one run (in a worker process)."""
+    from swarm.sim import run_sim
+    from swarm.sweep import formation_rms_last
+
+    fields, out = job
+    scenario = _scenario(fields)
+    run_sim(scenario, out=Path(out))
+    value = formation_rms_last(Path(out), scenario)
+    Path(out).unlink()
+    return value
+
+
+def robustness(configs: list[str], seeds: int, jobs: int, tmp: Path) -> list[dict[str, Any]]:
+    """Part 1: one row per configuration."""
+    jobs_list: list[tuple[dict[str, object], str]] = []
+    for name in configs:
+        for seed in range(seeds):
+            for faulted in (False, True):
+                fields = {**CONFIGS[name], "seed": seed, **(FAULTS if faulted else {})}
+                jobs_list.append((fields, str(tmp / f"run{len(jobs_list)}.mcap")))
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        values = list(pool.map(_last5, jobs_list))
+    rows = []
+    for c, name in enumerate(configs):
+        block = values[c * 2 * seeds : (c + 1) * 2 * seeds]
+        free, fault = block[0::2], block[1::2]
+        rows.append(
+            {
+                "config": name,
+                "fault_free_m": _stats(free),
+                "faulted_m": _stats(fault),
+                "ratio_of_means": statistics.mean(fault) / statistics.mean(free),
+            }
+        )
+    return rows
+
+
+def _stats(values: list[float]) -> dict[str, Any]:
+    return {
+        "mean": statistics.mean(values),
+        "median": statistics.median(values),
+        "min": min(values),
+        "max": max(values),
+        "values": values,
+    }
+
+
+def causes(tmp: Path) -> list[dict[str, Any]]:
+    """Part 2, on seed 0 without faults, for the paper's DMPC and with w = 1."""
+    from swarm.messages import Telemetry, Truth
+    from swarm.recorder import read_recording
+    from swarm.sim import run_sim
+
+    rows = []
+    for name in ("paper (w=0, difference, N=5)", "w=1"):
+        out = tmp / "causes.mcap"
+        run_sim(_scenario({**CONFIGS[name], "seed": 0}), out=out)
+        messages = [m for _, _, m in read_recording(out).messages]
+        gains: dict[int, list[list[float]]] = {}
+        for m in messages:
+            if isinstance(m, Telemetry) and m.agent != 1 and m.gains:
+                gains.setdefault(m.agent, []).append(list(m.gains[:2]))
+        gain_step = float(
+            np.mean([np.abs(np.diff(np.asarray(g), axis=0)).mean() for g in gains.values()])
+        )
+        u = np.array([m.inputs_mps2[0] for m in messages if isinstance(m, Truth)])[100:]
+        d = DELAY_STEPS
+        held = u[d:] - u[:-d]  # u(k - d) held as the estimate of u(k)
+        trend = u[d + 1 :] - (u[1:-d] + d * (u[1:-d] - u[: -d - 1]))  # extrapolated linearly
+        rows.append(
+            {
+                "config": name,
+                "follower_gain_step": gain_step,
+                "leader_du_rms_mps2": _rms(np.diff(u, axis=0)),
+                "leader_hold_error_mps2": _rms(held),
+                "leader_extrapolation_error_mps2": _rms(trend),
+            }
+        )
+        out.unlink()
+    return rows
+
+
+def _rms(x: np.ndarray) -> list[float]:
+    return [float(v) for v in np.sqrt(np.mean(x**2, axis=0))]
+
+
+def _print(robust: list[dict[str, Any]], why: list[dict[str, Any]], seeds: int) -> None:
+    print(
+        f"{SCENARIO}, dmpc: last-5-s formation RMS (m), seeds 0-{seeds - 1}; faulted = 30 % "
+        "Bernoulli vision loss + 0.2 s latency"
+    )
+    head = f"{'configuration':<30} {'':>8} {'mean':>7} {'median':>7} {'min':>7} {'max':>7}"
+    print(head + f" {'ratio':>6}")
+    for row in robust:
+        for key, label in (("fault_free_m", "free"), ("faulted_m", "faulted")):
+            s = row[key]
+            ratio = f" {row['ratio_of_means']:6.2f}" if key == "faulted_m" else ""
+            name = row["config"] if key == "fault_free_m" else ""
+            print(
+                f"{name:<30} {label:>8} {s['mean']:7.3f} {s['median']:7.3f} {s['min']:7.3f} "
+                f"{s['max']:7.3f}{ratio}"
+            )
+    print("(ratio = mean faulted / mean fault-free; issue 4 asks for <= 2)")
+    print()
+    print(
+        f"why, seed 0 fault-free: followers' mean gain step; leader input (x, y, z) m/s^2: its "
+        f"change per step, the RMS error of holding it / extrapolating it over {DELAY_STEPS} steps"
+    )
+    for row in why:
+        fmt = " ".join(f"{v:.3f}" for v in row["leader_du_rms_mps2"])
+        hold = " ".join(f"{v:.3f}" for v in row["leader_hold_error_mps2"])
+        trend = " ".join(f"{v:.3f}" for v in row["leader_extrapolation_error_mps2"])
+        print(
+            f"{row['config']:<30} gain step {row['follower_gain_step']:.3f} | du {fmt} | "
+            f"hold {hold} | extrapolate {trend}"
+        )
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.bench_faults", description=(__doc__ or "").splitlines()[0]
+    )
+    parser.add_argument("--seeds", type=int, default=12, help="seeds 0..K-1 (default 12)")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--quick", action="store_true", help="2 seeds, 2 configurations")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    seeds = 2 if args.quick else args.seeds
+    configs = list(QUICK_CONFIGS) if args.quick else list(CONFIGS)
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="bench-faults-") as tmp:
+        robust = robustness(configs, seeds, max(args.jobs, 1), Path(tmp))
+        why = causes(Path(tmp))
+    wall = time.perf_counter() - started
+    if args.json:
+        json.dump(
+            {"benchmark": "bench_faults", "seeds": seeds, "robustness": robust, "causes": why,
+             "wall_s": wall},
+            sys.stdout,
+        )  # fmt: skip
+        sys.stdout.write("\n")
+        return
+    _print(robust, why, seeds)
+    print(f"({len(configs) * seeds * 2 + 2} runs, {wall:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
