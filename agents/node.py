@@ -65,6 +65,11 @@ class AgentNode:
         self.name = f"agent/{agent}" if incarnation == 0 else f"agent/{agent}~{incarnation}"
         self._communication = scenario.controller.communication
         self._pub = Publisher(bus, self.name)
+        # The keys this agent publishes on, built once (they are the same every step).
+        self._command_key = keys.command(run_id, agent)
+        self._plan_key = keys.plan(run_id, agent)
+        self._telemetry_key = keys.telemetry(run_id, agent)
+        self._faults_key = keys.agent_faults(run_id, agent)
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._inline = inline
         self._inline_lock = threading.Lock()
@@ -140,7 +145,7 @@ class AgentNode:
         self.processed += 1
         step = sensors.step
         self._pub.send(
-            keys.command(self.run_id, self.agent),
+            self._command_key,
             Command(
                 publisher=self.name,
                 step=step,
@@ -152,7 +157,7 @@ class AgentNode:
         result = out.result
         if self._communication and result is not None:
             self._pub.send(
-                keys.plan(self.run_id, self.agent),
+                self._plan_key,
                 Plan(
                     publisher=self.name,
                     step=step,
@@ -162,7 +167,7 @@ class AgentNode:
                 ),
             )
         self._pub.send(
-            keys.telemetry(self.run_id, self.agent),
+            self._telemetry_key,
             Telemetry(
                 publisher=self.name,
                 step=step,
@@ -171,8 +176,8 @@ class AgentNode:
                 controller=self.logic.controller.name,
                 solve_ms=out.solve_ms,
                 cost=result.cost if result is not None else 0.0,
-                gains=[float(g) for g in result.gains.ravel()] if result is not None else [],
-                error=tuple(float(e) for e in out.error),  # type: ignore[arg-type]
+                gains=result.gains.ravel().tolist() if result is not None else [],
+                error=tuple(out.error.tolist()),
                 u_mps2=_vec3(out.u_mps2),
                 neighbours_seen=out.neighbours_seen,
             ),
@@ -180,7 +185,7 @@ class AgentNode:
         impairments = self._links.take_impairments()
         if impairments:
             self._pub.send(
-                keys.agent_faults(self.run_id, self.agent),
+                self._faults_key,
                 Faults(
                     publisher=self.name,
                     step=step,

@@ -1,4 +1,5 @@
-"""Run every benchmark in turn: world step, controller solve, ACO gap, distributed runtime.
+"""Run every benchmark in turn: world step, controller solve, ACO gap, distributed runtime,
+analysis, transport, and the DMPC's robustness to faults.
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
@@ -19,6 +20,7 @@ from typing import Any
 from benchmarks import (
     bench_aco_gap,
     bench_analysis,
+    bench_faults,
     bench_runtime,
     bench_solve,
     bench_transport,
@@ -37,6 +39,7 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_runtime", bench_runtime.main, ["--quick"] if quick else []),
         ("bench_analysis", bench_analysis.main, ["--quick"] if quick else []),
         ("bench_transport", bench_transport.main, ["--steps", "200"] if quick else []),
+        ("bench_faults", bench_faults.main, ["--quick"] if quick else []),
     ]
 
 

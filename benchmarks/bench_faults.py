@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> None:
     wall = time.perf_counter() - started
     if args.json:
         json.dump(
-            {"benchmark": "bench_faults", "seeds": seeds, "robustness": robust, "causes": why,
+            {"benchmark": "faults", "seeds": seeds, "robustness": robust, "causes": why,
              "wall_s": wall},
             sys.stdout,
         )  # fmt: skip

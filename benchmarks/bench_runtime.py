@@ -188,24 +188,100 @@ class ExitWatch:
         }
 
 
+_TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _process_cpu_s(pid: int) -> float | None:
+    """CPU time (user + system, every thread) of a running process, s; None without /proc."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / _TICKS_PER_S
+
+
+class CpuWatch:
+    """CPU time per step of every process of a run, between two steps of its steady state
+    (from 20 % of the steps to 90 %: startup and shutdown excluded), from /proc.
+
+    The progress callback samples each child's CPU time and the launcher's own (this process:
+    the observer session and the supervision loop) when the world announces those steps.
+    """
+
+    def __init__(self, steps: int) -> None:
+        self.first = steps // 5
+        self.last = max(steps - steps // 10, self.first + 1)
+        self._children: list[Child] = []
+        self._marks: dict[int, tuple[float, dict[str, float | None], float]] = {}
+
+    def spawned(self, children: list[Child]) -> None:
+        self._children = children
+
+    def progress(self, step: int) -> None:
+        if step in (self.first, self.last) and step not in self._marks:
+            times = os.times()
+            self._marks[step] = (
+                time.perf_counter(),
+                {c.role: _process_cpu_s(c.pid) for c in self._children},
+                times.user + times.system,
+            )
+
+    def result(self) -> dict[str, Any] | None:
+        """ms of CPU per step: world, recorder, agents (all agent processes), launcher, total;
+        and the wall time per step over the same window."""
+        if self.first not in self._marks or self.last not in self._marks:
+            return None
+        (t0, cpu0, own0), (t1, cpu1, own1) = self._marks[self.first], self._marks[self.last]
+        steps = self.last - self.first
+        per_role: dict[str, float] = {}
+        for role, before in cpu0.items():
+            after = cpu1.get(role)
+            if before is None or after is None:
+                return None
+            per_role[role] = (after - before) / steps * 1e3
+        agents = [v for role, v in per_role.items() if role.startswith("agent")]
+        out = {
+            "world": per_role.get("world"),
+            "recorder": per_role.get("recorder"),
+            "agents": float(sum(agents)),
+            "agent_mean": float(np.mean(agents)) if agents else None,
+            "launcher": (own1 - own0) / steps * 1e3,
+            "wall": (t1 - t0) / steps * 1e3,
+        }
+        parts = ("world", "recorder", "agents", "launcher")
+        out["total"] = float(sum(out[k] or 0.0 for k in parts))
+        return out
+
+
 def _launch(
     scenario: cfg.Scenario, *, out: Path, options: RunOptions, label: str
 ) -> tuple[dict[str, Any], int]:
     """Run ``scenario`` as processes; a launcher error becomes a failed run's summary.
 
     The summary gets ``shutdown``: when the recorder and the last agent process exited, after
-    the world.
+    the world; and ``cpu``: CPU time per step of each process (:class:`CpuWatch`).
     """
     report = progress_printer(f"  {label}", scenario.time.steps)
     started = time.perf_counter()
     watch = ExitWatch()
+    cpu = CpuWatch(scenario.time.steps)
+
+    def progress(step: int, _total: int) -> None:
+        cpu.progress(step)
+        report(step + 1)
+
+    def spawned(children: list[Child]) -> None:
+        cpu.spawned(children)
+        watch.spawned(children)
+
     try:
         result = run_distributed(
             scenario,
             out=out,
             options=options,
-            progress=lambda step, _total: report(step + 1),
-            on_spawned=watch.spawned,
+            progress=progress,
+            on_spawned=spawned,
         )
     except Exception as exc:  # e.g. no readable recording: measure the rest regardless
         watch.shutdown()
@@ -219,7 +295,7 @@ def _launch(
             "exit": {"final_state": f"error: {exc}", "processes": {}, "logs": None},
         }
         return failed, -1
-    summary = dict(result.summary, shutdown=watch.shutdown())
+    summary = dict(result.summary, shutdown=watch.shutdown(), cpu=cpu.result())
     print(
         f"  {label}: exit {result.exit_code}, {time.perf_counter() - started:.1f} s",
         file=sys.stderr,
@@ -337,6 +413,7 @@ def _row(
         "recorder_after_world_s": shutdown.get("recorder_after_world_s"),
         "last_agent_after_world_s": shutdown.get("last_agent_after_world_s"),
         "clean": clean,
+        "cpu_ms_per_step": summary.get("cpu"),
     }
 
 
@@ -720,9 +797,10 @@ def _print_table(out: dict[str, Any]) -> None:
     print("(s: startup = launch to step 0, stop = wall - startup - stepping; solve: ms)")
     print()
     print(
-        "shutdown, s: the world's exit after its final clock was recorded; the recorder's and"
-        " the last agent\nprocess's exit after the world's (the launcher signals whoever is"
-        " left once the recorder is done;\na recorder done before the world exits fails the run)"
+        "shutdown, s: the world's exit after its final clock was recorded (it waits for the"
+        " recorder to finish);\nthe recorder's and the last agent process's exit after the"
+        " world's (the agents leave with the world;\nthe launcher signals whoever is left once"
+        " the recorder is done)"
     )
     print(
         f"{'config':<15} {'ctrl':<5} {'world':>6} {'recorder':>8} {'last agent proc':>15}"
@@ -776,6 +854,27 @@ def _print_table(out: dict[str, Any]) -> None:
         "* packed: solve from the one-agent-per-process runs of the same N (a packed agent's"
         " solve_ms also counts\n  its wait for the GIL held by the other agents of its process)."
     )
+    print()
+    print(
+        f"CPU per step by process, ms (from /proc, steps {CpuWatch(out['steps']).first} to"
+        f" {CpuWatch(out['steps']).last}; every thread, zenoh's included); total / {n_cores}"
+        " cores against the wall time"
+    )
+    print(
+        f"{'config':<15} {'ctrl':<5} {'world':>6} {'recorder':>8} {'agents':>7} {'each':>6}"
+        f" {'launcher':>8} {'total':>6} {f'/{n_cores}':>6} {'wall':>6}"
+    )
+    for r in out["runs"]:
+        c = r.get("cpu_ms_per_step")
+        if not c:
+            continue
+        print(
+            f"{r['config']:<15} {r['controller']:<5} {_f(c['world'], '.2f', 6)}"
+            f" {_f(c['recorder'], '.2f', 8)} {_f(c['agents'], '.2f', 7)}"
+            f" {_f(c['agent_mean'], '.2f', 6)} {_f(c['launcher'], '.2f', 8)}"
+            f" {_f(c['total'], '.2f', 6)} {_f(c['total'] / n_cores, '.2f', 6)}"
+            f" {_f(c['wall'], '.2f', 6)}"
+        )
     print()
     print(
         f"startup (launch to step 0), s: one process costs {out['process_start_cpu_s']:.2f} s CPU"

@@ -370,7 +370,8 @@ def run_distributed(
             time.sleep(0.05)
         if recorder.process.poll() is None:
             stop_children([recorder])
-        # Agents leave by themselves at the final clock: give them a moment before signalling.
+        # Agents leave by themselves when the world has gone: give them a moment before
+        # signalling.
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline and any(c.process.poll() is None for c in children):
             time.sleep(0.05)

@@ -87,6 +87,8 @@ class WorldSettings:
     """Lockstep: how long to wait for a live agent's command before holding its input."""
     fault_timeout_s: float = 30.0
     """How long to wait for a process fault to take effect (a restarted process to come up)."""
+    recorder_linger_s: float = 60.0
+    """After the final clock, how long to keep the router up for a recorder still draining."""
 
 
 LAUNCHER = "launcher"
@@ -106,159 +108,223 @@ def run_world(
     settings: WorldSettings,
     stop: StopFlag,
 ) -> int:
-    """The world process: wait for every agent and the recorder, then run the steps."""
+    """The world process: wait for every agent and the recorder, then run the steps.
+
+    After its final clock the world keeps its session - the router every message passes
+    through - until the recorder has finished (its liveliness token is gone), at most
+    ``settings.recorder_linger_s``: messages still queued for a recorder that lags behind
+    would otherwise be lost with the router, the final clock among them.
+    """
+    recorder_up = threading.Event()
+    recorder_gone = threading.Event()
     with ZenohBus(options) as bus:
-        realtime = settings.time_mode == "realtime"
-        world = WorldNode(bus, run_id=run_id, scenario=scenario, late_commands=realtime)
-        n = scenario.n_agents
-        present: set[int] = set()
-        recorder_up = threading.Event()
-        lost: list[int] = []
-        started = threading.Event()
-        lock = threading.Lock()
-
-        finished = threading.Event()
-
-        def on_agent(key: str, alive: bool) -> None:
-            agent = keys.agent_of(key.removesuffix("/alive") + "/cmd")
-            if agent is None or not 1 <= agent <= n or finished.is_set():
-                return  # after the final clock, agents leave as they should
-            with lock:
-                duplicate = alive and agent in present
-                if alive:
-                    present.add(agent)
-                else:
-                    present.discard(agent)
-                    if started.is_set() and agent not in expected_loss:
-                        lost.append(agent)
-            if duplicate:
-                world.event("duplicate_agent", f"a second process claims agent {agent}", source=key)
-                return
-            if started.is_set():
-                world.set_live(agent, alive)
-                if not alive and agent in expected_loss:
-                    world.event("agent_killed", f"agent {agent} is gone (injected)", source=key)
-                elif not alive:
-                    world.event("agent_lost", f"agent {agent} left the run", source=key)
-                else:
-                    world.event("agent_joined", f"agent {agent} joined the run", source=key)
-
-        acks: set[str] = set()
-        expected_loss: set[int] = set()
-
-        def on_event(_key: str, payload: bytes) -> None:
-            try:
-                event = decode(payload, Event)
-            except MessageError:
-                return  # the recorder notes bad payloads
-            if event.publisher == LAUNCHER and event.kind == FAULT_DONE:
-                with lock:
-                    acks.add(event.source)
-
-        bus.subscribe(keys.events(run_id), on_event)
-        bus.watch_alive(keys.agents_alive(run_id), on_agent)
-        bus.watch_alive(
-            keys.recorder_alive(run_id), lambda _k, up: recorder_up.set() if up else None
-        )
-        bus.declare_alive(keys.world_alive(run_id))
-
-        deadline = time.monotonic() + settings.startup_timeout_s
-        while not stop.is_set:
-            with lock:
-                ready = len(present) == n
-            if ready and recorder_up.is_set():
-                break
-            if time.monotonic() > deadline:
-                with lock:
-                    missing = sorted(set(range(1, n + 1)) - present)
-                _log.error(
-                    "startup timeout: agents missing %s, recorder %s",
-                    missing,
-                    "up" if recorder_up.is_set() else "missing",
-                )
-                world.event("startup_failed", f"agents missing: {missing}")
-                finished.set()
-                world.finish("failed")
-                return EXIT_STARTUP
-            time.sleep(0.01)
-        if stop.is_set:
-            finished.set()
-            world.finish("interrupted")
-            return EXIT_INTERRUPTED
-        started.set()
-
-        def carry_out(action: ProcessAction) -> None:
-            """Ask the launcher for a process fault and wait until it has taken effect."""
-            i, what = action.agent, action.action
-            tag = f"agent/{i}:{what}"
-            if what == "kill":
-                with lock:
-                    expected_loss.add(i)
-            world.event(f"fault_{what}", f"agent {i}", source=f"agent/{i}")
-            deadline = time.monotonic() + settings.fault_timeout_s
-            while not stop.is_set and time.monotonic() < deadline:
-                with lock:
-                    # kill and restart show in liveliness; freeze and thaw in the launcher's ack
-                    done = (
-                        (i in present) == (what == "restart") if what in LIVENESS else tag in acks
-                    )
-                if done:
-                    break
-                time.sleep(0.002)
-            else:
-                if not stop.is_set:
-                    world.event("fault_not_applied", f"{what} agent {i}: nothing happened")
-            if what == "restart":
-                with lock:
-                    expected_loss.discard(i)
-            world.set_live(i, what in ("restart", "thaw"))
-
-        schedule = process_schedule(scenario)
-        period = scenario.time.ts_s / settings.speed
-        t0 = time.monotonic()
         try:
-            for k in range(scenario.time.steps):
-                if stop.is_set:
-                    world.event("interrupted", f"signal {stop.signal}")
-                    finished.set()
-                    world.finish("interrupted")
-                    return EXIT_INTERRUPTED
-                for action in schedule.get(k, ()):
-                    carry_out(action)
-                world.publish_step()
-                if realtime:
-                    remaining = t0 + (k + 1) * period - time.monotonic()
-                    stop.event.wait(max(remaining, 0.0))
-                elif not world.wait_for_commands(settings.step_timeout_s):
-                    world.event("command_timeout", f"step {k}: waited {settings.step_timeout_s} s")
-                missing = world.advance()
-                if missing and not realtime:
-                    world.event("command_missing", f"step {k}: agents {missing} hold their input")
-        except Exception as exc:  # a bug or bad data in the world: end the run cleanly
-            _log.exception("world step failed")
-            world.event("world_error", f"{type(exc).__name__}: {exc}")
+            return _world_steps(
+                bus,
+                scenario,
+                run_id=run_id,
+                settings=settings,
+                stop=stop,
+                recorder_up=recorder_up,
+                recorder_gone=recorder_gone,
+            )
+        finally:
+            if recorder_up.is_set():
+                _linger(recorder_gone, stop, settings.recorder_linger_s)
+
+
+def _linger(recorder_gone: threading.Event, stop: StopFlag, limit_s: float) -> None:
+    """Wait for the recorder to finish, at most ``limit_s``; after a signal at most 1.5 s more
+    (the recorder then finalises at once, and this process must exit within StopFlag's grace
+    period)."""
+    deadline = time.monotonic() + limit_s
+    signalled = False
+    while not recorder_gone.wait(0.05):
+        now = time.monotonic()
+        if stop.is_set and not signalled:
+            signalled = True
+            deadline = min(deadline, now + 1.5)
+        if now >= deadline:
+            _log.warning("the recorder is still running: closing the session anyway")
+            return
+
+
+def _world_steps(
+    bus: ZenohBus,
+    scenario: cfg.Scenario,
+    *,
+    run_id: str,
+    settings: WorldSettings,
+    stop: StopFlag,
+    recorder_up: threading.Event,
+    recorder_gone: threading.Event,
+) -> int:
+    realtime = settings.time_mode == "realtime"
+    world = WorldNode(bus, run_id=run_id, scenario=scenario, late_commands=realtime)
+    n = scenario.n_agents
+    present: set[int] = set()
+    lost: list[int] = []
+    started = threading.Event()
+    lock = threading.Lock()
+
+    finished = threading.Event()
+
+    def on_agent(key: str, alive: bool) -> None:
+        agent = keys.agent_of(key.removesuffix("/alive") + "/cmd")
+        if agent is None or not 1 <= agent <= n or finished.is_set():
+            return  # after the final clock, agents leave as they should
+        with lock:
+            duplicate = alive and agent in present
+            if alive:
+                present.add(agent)
+            else:
+                present.discard(agent)
+                if started.is_set() and agent not in expected_loss:
+                    lost.append(agent)
+        if duplicate:
+            world.event("duplicate_agent", f"a second process claims agent {agent}", source=key)
+            return
+        if started.is_set():
+            world.set_live(agent, alive)
+            if not alive and agent in expected_loss:
+                world.event("agent_killed", f"agent {agent} is gone (injected)", source=key)
+            elif not alive:
+                world.event("agent_lost", f"agent {agent} left the run", source=key)
+            else:
+                world.event("agent_joined", f"agent {agent} joined the run", source=key)
+
+    acks: set[str] = set()
+    expected_loss: set[int] = set()
+
+    def on_event(_key: str, payload: bytes) -> None:
+        try:
+            event = decode(payload, Event)
+        except MessageError:
+            return  # the recorder notes bad payloads
+        if event.publisher == LAUNCHER and event.kind == FAULT_DONE:
             with lock:
-                finished.set()
+                acks.add(event.source)
+
+    bus.subscribe(keys.events(run_id), on_event)
+    bus.watch_alive(keys.agents_alive(run_id), on_agent)
+
+    def on_recorder(_key: str, up: bool) -> None:
+        if up:
+            recorder_gone.clear()
+            recorder_up.set()
+        else:
+            recorder_gone.set()
+
+    bus.watch_alive(keys.recorder_alive(run_id), on_recorder)
+    bus.declare_alive(keys.world_alive(run_id))
+
+    deadline = time.monotonic() + settings.startup_timeout_s
+    while not stop.is_set:
+        with lock:
+            ready = len(present) == n
+        if ready and recorder_up.is_set():
+            break
+        if time.monotonic() > deadline:
+            with lock:
+                missing = sorted(set(range(1, n + 1)) - present)
+            _log.error(
+                "startup timeout: agents missing %s, recorder %s",
+                missing,
+                "up" if recorder_up.is_set() else "missing",
+            )
+            world.event("startup_failed", f"agents missing: {missing}")
+            finished.set()
             world.finish("failed")
-            return EXIT_FAILED
+            return EXIT_STARTUP
+        time.sleep(0.01)
+    if stop.is_set:
+        finished.set()
+        world.finish("interrupted")
+        return EXIT_INTERRUPTED
+    started.set()
+
+    def carry_out(action: ProcessAction) -> None:
+        """Ask the launcher for a process fault and wait until it has taken effect."""
+        i, what = action.agent, action.action
+        tag = f"agent/{i}:{what}"
+        if what == "kill":
+            with lock:
+                expected_loss.add(i)
+        world.event(f"fault_{what}", f"agent {i}", source=f"agent/{i}")
+        deadline = time.monotonic() + settings.fault_timeout_s
+        while not stop.is_set and time.monotonic() < deadline:
+            with lock:
+                # kill and restart show in liveliness; freeze and thaw in the launcher's ack
+                done = (i in present) == (what == "restart") if what in LIVENESS else tag in acks
+            if done:
+                break
+            time.sleep(0.002)
+        else:
+            if not stop.is_set:
+                world.event("fault_not_applied", f"{what} agent {i}: nothing happened")
+        if what == "restart":
+            with lock:
+                expected_loss.discard(i)
+        world.set_live(i, what in ("restart", "thaw"))
+
+    schedule = process_schedule(scenario)
+    period = scenario.time.ts_s / settings.speed
+    t0 = time.monotonic()
+    try:
+        for k in range(scenario.time.steps):
+            if stop.is_set:
+                world.event("interrupted", f"signal {stop.signal}")
+                finished.set()
+                world.finish("interrupted")
+                return EXIT_INTERRUPTED
+            for action in schedule.get(k, ()):
+                carry_out(action)
+            world.publish_step()
+            if realtime:
+                remaining = t0 + (k + 1) * period - time.monotonic()
+                stop.event.wait(max(remaining, 0.0))
+            elif not world.wait_for_commands(settings.step_timeout_s):
+                world.event("command_timeout", f"step {k}: waited {settings.step_timeout_s} s")
+            missing = world.advance()
+            if missing and not realtime:
+                world.event("command_missing", f"step {k}: agents {missing} hold their input")
+    except Exception as exc:  # a bug or bad data in the world: end the run cleanly
+        _log.exception("world step failed")
+        world.event("world_error", f"{type(exc).__name__}: {exc}")
         with lock:
             finished.set()
-        world.finish("done")
-        return EXIT_DEGRADED if lost else EXIT_OK
+        world.finish("failed")
+        return EXIT_FAILED
+    with lock:
+        finished.set()
+    world.finish("done")
+    return EXIT_DEGRADED if lost else EXIT_OK
 
 
-def _clock_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> None:
-    """Set ``done`` at the world's final clock."""
+def _world_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> None:
+    """Set ``done`` when the world leaves (its liveliness token goes: it has published its
+    final clock and closed its session, or it died).
 
-    def on_clock(_key: str, payload: bytes) -> None:
-        try:
-            clock = decode(payload, Clock)
-        except MessageError:
-            return
-        if clock.state in FINAL_STATES:
+    Not the world's clock: a subscription to it would wake every agent process once more per
+    step, on another thread, in the middle of its solve (measured: docs/decisions.md, "Agent
+    processes end when the world leaves")."""
+
+    def on_world(_key: str, alive: bool) -> None:
+        if not alive:
             done.set()
 
-    bus.subscribe(keys.clock(run_id), on_clock)
+    bus.watch_alive(keys.world_alive(run_id), on_world)
+
+
+RECORDER_NICE = 10
+"""How much lower the recorder process's scheduling priority is (``nice``)."""
+
+
+def _lower_priority(increment: int) -> None:
+    try:
+        os.nice(increment)
+    except OSError:  # not permitted here: run at the normal priority
+        _log.debug("could not lower the recorder's priority", exc_info=True)
 
 
 def run_agents(
@@ -290,7 +356,7 @@ def run_agents(
             )
             nodes.append(node)
             if len(buses) == 1:
-                _clock_watcher(bus, run_id, done)
+                _world_watcher(bus, run_id, done)
             bus.declare_alive(keys.alive(run_id, agent))
         while not (done.is_set() or stop.is_set):
             done.wait(0.1)
@@ -320,6 +386,11 @@ def run_recorder(
     recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
     ``quiet_s`` without messages, at most ``drain_limit_s``).
     """
+    # Off the critical path: the lockstep waits for the world and the agents, never for the
+    # recorder (it may lag and catch up; BLOCK keeps every message). A lower priority lets it
+    # run in the gaps of each step, when a core would otherwise idle, instead of preempting
+    # them. Before the session opens: zenoh's threads inherit the calling thread's nice value.
+    _lower_priority(RECORDER_NICE)
     out.parent.mkdir(parents=True, exist_ok=True)
     done = threading.Event()
     last_message = [time.monotonic()]

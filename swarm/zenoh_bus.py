@@ -94,12 +94,12 @@ class ZenohBus:
 
     # -- Bus ------------------------------------------------------------------------------
     def publish(self, key: str, payload: bytes) -> None:
-        check_key(key)
         with self._lock:
             if self._closed:
                 raise RuntimeError("publish on a closed bus")
             pub = self._publishers.get(key)
             if pub is None:
+                check_key(key)  # once per key: the key of a declared publisher is known good
                 pub = self._session.declare_publisher(
                     key,
                     congestion_control=zenoh.CongestionControl.BLOCK,

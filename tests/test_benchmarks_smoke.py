@@ -22,6 +22,7 @@ from benchmarks import __main__ as run_all
 from benchmarks import (
     bench_aco_gap,
     bench_analysis,
+    bench_faults,
     bench_runtime,
     bench_solve,
     bench_transport,
@@ -135,6 +136,7 @@ def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
         "runtime",
         "analysis",
         "transport",
+        "faults",
     ]
 
 
@@ -154,3 +156,15 @@ def test_bench_transport_quick(capsys: pytest.CaptureFixture[str]) -> None:
     out = _run_json(bench_transport.main, ["--agents", "2", "--steps", "50"], capsys)
     assert out["agents"] == 2 and out["steps"] == 50
     assert math.isfinite(out["steps_per_s"]) and out["steps_per_s"] > 0
+
+
+def test_bench_faults_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run_json(bench_faults.main, ["--quick"], capsys)
+    assert out["seeds"] == 2
+    assert [r["config"] for r in out["robustness"]] == list(bench_faults.QUICK_CONFIGS)
+    for row in out["robustness"]:
+        assert len(row["fault_free_m"]["values"]) == len(row["faulted_m"]["values"]) == 2
+        assert row["faulted_m"]["min"] <= row["faulted_m"]["median"] <= row["faulted_m"]["max"]
+    paper, smooth = out["causes"]
+    # the move suppression is what makes the leader's input predictable (docs/faults.md)
+    assert smooth["follower_gain_step"] < paper["follower_gain_step"]

@@ -19,8 +19,17 @@ from world.dynamics import (
     saturate_input,
     state_derivative,
     step_rk4,
+    step_rk4_numpy,
 )
-from world.wind import ConstantWindField, PaperWindField, WindField
+from world.wind import (
+    ConstantWindField,
+    DrydenWindField,
+    GustWindField,
+    PaperWindField,
+    SumWindField,
+    WindField,
+    is_uniform,
+)
 
 LIMITS = PlantLimits.from_config(VehicleConfig())
 CALM = ConstantWindField(np.zeros(3))
@@ -182,3 +191,85 @@ def test_saturate_input_respects_both_limits(
     np.testing.assert_allclose(
         u[feasible], u_cmd[feasible], rtol=0, atol=tol
     )  # round-off at bounds
+
+
+# -- the compiled integrator against its numpy reference ----------------------------------------
+
+
+def _winds() -> list[WindField]:
+    rng = np.random.default_rng(7)
+    dryden = DrydenWindField.generate(
+        sigma_mps=(1.0, 0.8, 0.5),
+        length_m=(200.0, 200.0, 50.0),
+        airspeed_mps=20.0,
+        duration_s=60.0,
+        dt_s=0.0125,
+        rng=rng,
+    )
+    gust = GustWindField(start_s=2.0, duration_s=3.0, amplitude_mps=np.array([2.0, -1.0, 0.5]))
+    constant = ConstantWindField(np.array([1.0, -2.0, 0.3]))
+    return [CALM, PAPER, constant, SumWindField((PAPER, gust, dryden))]
+
+
+def test_compiled_rk4_equals_the_numpy_reference_bit_for_bit() -> None:
+    """The compiled kernel repeats the numpy integrator's every operation in order: the same
+    states to the last bit, including the clamps (v, gamma beyond their limits) and the wrap
+    of chi, for 1 to 5 sub-steps, 1 to 70 UAVs, every wind model and a long closed trajectory."""
+    rng = np.random.default_rng(3)
+    limits = PlantLimits(10.0, 30.0, 0.5, np.full(3, 3.0), np.ones(3))
+    for wind in _winds():
+        for _ in range(60):
+            n = int(rng.integers(1, 71))
+            x = np.column_stack(
+                [
+                    rng.normal(0.0, 100.0, (n, 3)),
+                    rng.uniform(5.0, 35.0, n),  # beyond [v_min, v_max] on both sides
+                    rng.uniform(-4.0, 4.0, n),  # chi to be wrapped
+                    rng.uniform(-0.7, 0.7, n),  # beyond gamma_max
+                ]
+            )
+            u = rng.normal(0.0, 3.0, (n, 3))
+            t_s = float(rng.uniform(0.0, 50.0))
+            substeps = int(rng.integers(1, 6))
+            for _ in range(4):
+                args = {"t_s": t_s, "dt_s": 0.1, "substeps": substeps, "wind": wind}
+                fast = step_rk4(x, u, **args, limits=limits)  # type: ignore[arg-type]
+                reference = step_rk4_numpy(x, u, **args, limits=limits)  # type: ignore[arg-type]
+                np.testing.assert_array_equal(fast, reference)
+                x, t_s = fast, t_s + 0.1
+    x = np.array([[0.0, 0.0, 100.0, 20.0, 0.3, 0.05], [5.0, -3.0, 90.0, 18.0, -2.9, -0.1]])
+    u = np.array([[0.5, 2.0, -0.3], [-0.2, -1.5, 0.4]])
+    fast, reference = x, x
+    for k in range(600):
+        args = {"t_s": 0.1 * k, "dt_s": 0.1, "substeps": 4, "wind": PAPER, "limits": LIMITS}
+        fast = step_rk4(fast, u, **args)  # type: ignore[arg-type]
+        reference = step_rk4_numpy(reference, u, **args)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(fast, reference)
+
+
+def test_a_wind_that_is_not_uniform_takes_the_numpy_path() -> None:
+    class Shear:
+        """Wind growing with height: not one of world/wind.py's uniform models."""
+
+        def velocity(self, t_s: float, pos_m: np.ndarray) -> np.ndarray:
+            return np.column_stack([0.01 * pos_m[:, 2], np.zeros(len(pos_m)), np.zeros(len(pos_m))])
+
+    shear = Shear()
+    assert not is_uniform(shear)
+    assert all(is_uniform(w) for w in _winds())
+    x = np.array([[0.0, 0.0, 100.0, 20.0, 0.3, 0.05], [0.0, 5.0, 0.0, 20.0, 0.3, 0.05]])
+    args = {"t_s": 0.0, "dt_s": 0.1, "substeps": 4, "wind": shear, "limits": LIMITS}
+    out = step_rk4(x, np.zeros((2, 3)), **args)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(out, step_rk4_numpy(x, np.zeros((2, 3)), **args))  # type: ignore[arg-type]
+    assert out[0, 0] - out[1, 0] == pytest.approx(0.1 * 0.01 * 100.0, rel=1e-6)
+
+
+def test_compiled_rk4_does_not_write_into_its_inputs_and_checks_its_arguments() -> None:
+    x = np.array([[1.0, 2.0, 3.0, 8.0, 2.5, 0.2]])
+    u = np.array([[0.1, 0.2, 0.3]])
+    x_before, u_before = x.copy(), u.copy()
+    step_rk4(x, u, t_s=0.0, dt_s=0.1, substeps=4, wind=PAPER, limits=LIMITS)
+    np.testing.assert_array_equal(x, x_before)
+    np.testing.assert_array_equal(u, u_before)
+    with pytest.raises(ValueError):
+        step_rk4(x, u, t_s=0.0, dt_s=0.0, substeps=4, wind=PAPER, limits=LIMITS)

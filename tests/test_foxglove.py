@@ -96,7 +96,7 @@ def install_official_schemas(cache: Path, version: str = FOXGLOVE_SCHEMAS_VERSIO
 
 @pytest.fixture(scope="session")
 def official(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Json:
-    cache = request.config.cache
+    cache = getattr(request.config, "cache", None)  # None with -p no:cacheprovider
     directory = (
         Path(cache.mkdir("foxglove-schemas"))
         if cache is not None

@@ -15,6 +15,8 @@ from world.wind import (
     PaperWindField,
     SumWindField,
     build_wind,
+    is_uniform,
+    uniform_velocity,
 )
 
 POS = np.zeros((4, 3))
@@ -149,3 +151,28 @@ def test_build_wind_dryden_default_airspeed() -> None:
     implicit = build(DrydenWind(), 6.0)
     np.testing.assert_array_equal(implicit, build(DrydenWind(airspeed_mps=6.0), 99.0))
     assert not np.allclose(implicit, build(DrydenWind(), 12.0))
+
+
+def test_uniform_velocity_is_every_row_of_velocity() -> None:
+    """The integrator's per-time wind (world/dynamics.py) equals, to the last bit, the row each
+    position gets from ``velocity``, for every model and their sum."""
+    rng = np.random.default_rng(5)
+    paper = PaperWindField(np.array([0.7, 0.6, 0.9]), np.array([0.5, 0.7, 0.6]))
+    gust = GustWindField(start_s=1.0, duration_s=2.0, amplitude_mps=np.array([1.0, 2.0, -0.5]))
+    dryden = DrydenWindField.generate(
+        sigma_mps=(1.0, 1.0, 0.5),
+        length_m=(100.0, 100.0, 30.0),
+        airspeed_mps=15.0,
+        duration_s=10.0,
+        dt_s=0.05,
+        rng=rng,
+    )
+    constant = ConstantWindField(np.array([0.3, -0.2, 0.1]))
+    fields = [paper, gust, dryden, constant, SumWindField((paper, gust, dryden, constant))]
+    pos = rng.normal(0.0, 50.0, (5, 3))
+    for field in fields:
+        assert is_uniform(field)
+        for t in [*rng.uniform(-1.0, 12.0, 40), 0.0, 1.0, 2.0, 3.0]:
+            rows = field.velocity(float(t), pos)
+            for row in rows:
+                np.testing.assert_array_equal(uniform_velocity(field, float(t)), row)

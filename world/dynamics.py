@@ -8,17 +8,16 @@ Wind: shape (N, 3), m/s, inertial; it moves the position only (paper Assumption 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from swarm.config import VehicleConfig
 from swarm.frames import wrap_angle
-
-if TYPE_CHECKING:  # world.wind pulls in scipy.signal; the plant and sensors need only numpy
-    from world.wind import WindField
+from world.wind import WindField, is_uniform, uniform_velocity
 
 FloatArray = NDArray[np.float64]
 
@@ -133,8 +132,169 @@ def step_rk4(
     the stage times and stage positions, and is followed by the state projection: v clamped to
     [v_min, v_max], gamma to [-gamma_max, gamma_max], chi wrapped to (-pi, pi].
 
-    Internally the state is kept transposed, (6, N), so that every variable is one contiguous
-    row; the buffers are allocated once per call.
+    A wind uniform in space (every model of world/wind.py) depends on the stage times only: it
+    is evaluated once per stage time and the integration runs in one compiled call
+    (:func:`_rk4_kernel`), which repeats :func:`step_rk4_numpy` operation for operation and
+    gives the same states to the last bit (tests/test_dynamics.py). Any other wind field takes
+    :func:`step_rk4_numpy`.
+    """
+    if not is_uniform(wind):
+        return step_rk4_numpy(x, u, t_s=t_s, dt_s=dt_s, substeps=substeps, wind=wind, limits=limits)
+    if substeps < 1:
+        raise ValueError("substeps must be >= 1")
+    if not dt_s > 0.0:
+        raise ValueError("dt_s must be > 0")
+    h = dt_s / substeps
+    winds = np.empty((substeps, 3, 3))
+    for j in range(substeps):
+        t0 = t_s + j * h  # the stage times exactly as step_rk4_numpy computes them
+        winds[j, 0] = uniform_velocity(wind, t0)
+        winds[j, 1] = uniform_velocity(wind, t0 + 0.5 * h)
+        winds[j, 2] = uniform_velocity(wind, t0 + h)
+    out = np.empty((x.shape[0], 6))
+    _rk4_kernel(
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.ascontiguousarray(u, dtype=np.float64),
+        winds,
+        h,
+        limits.v_min_mps,
+        limits.v_max_mps,
+        limits.gamma_max_rad,
+        out,
+    )
+    return out
+
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip(a: float, lo: float, hi: float) -> float:  # pragma: no cover - compiled
+    """numpy's clip of one float: max, then min, a NaN passing through."""
+    if not math.isnan(a):
+        a = a if a > lo else lo
+    if not math.isnan(a):
+        a = a if a < hi else hi
+    return a
+
+
+@numba.njit(cache=True, nogil=True)
+def _wrap(a: float) -> float:  # pragma: no cover - compiled
+    """swarm.frames.wrap_angle of one float: pi - mod(pi - a, 2 pi), numpy's float mod."""
+    b = _PI - a
+    m: float = np.fmod(b, _TWO_PI)
+    if m != 0.0:
+        if (m < 0.0) != (_TWO_PI < 0.0):
+            m += _TWO_PI
+    else:
+        m = math.copysign(0.0, _TWO_PI)
+    return _PI - m
+
+
+@numba.njit(cache=True, nogil=True)
+def _rk4_kernel(
+    x: FloatArray,
+    u: FloatArray,
+    winds: FloatArray,
+    h: float,
+    v_min: float,
+    v_max: float,
+    gamma_max: float,
+    out: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`step_rk4_numpy` for a wind uniform in space, written into ``out`` (N, 6).
+
+    ``winds[j, 0..2]``: the wind at t0, t0 + h/2 and t0 + h of sub-step j. Every product, sum
+    and quotient is the numpy version's, in its order (the derivative of :func:`_derivative_rows`,
+    the stages k * (h/2) + x, the update x + ((((k2 + k3) * 2) + k1) + k4) * (h/6)), and the
+    UAVs are independent, so the states are equal to the last bit.
+    """
+    half = 0.5 * h
+    sixth = h / 6.0
+    k = np.empty((4, 6))
+    st = np.empty(6)
+    for i in range(x.shape[0]):
+        xi = x[i].copy()
+        u0, u1, u2 = u[i, 0], u[i, 1], u[i, 2]
+        for j in range(winds.shape[0]):
+            for stage in range(4):
+                if stage == 0:
+                    for c in range(6):
+                        st[c] = xi[c]
+                    w = winds[j, 0]
+                else:
+                    scale = h if stage == 3 else half
+                    for c in range(6):
+                        st[c] = k[stage - 1, c] * scale + xi[c]
+                    w = winds[j, 2] if stage == 3 else winds[j, 1]
+                c_chi = math.cos(st[4])
+                c_gamma = math.cos(st[5])
+                s_chi = math.sin(st[4])
+                s_gamma = math.sin(st[5])
+                v = st[3]
+                vcg = v * c_gamma
+                k[stage, 0] = vcg * c_chi + w[0]
+                k[stage, 1] = vcg * s_chi + w[1]
+                k[stage, 2] = v * s_gamma + w[2]
+                k[stage, 3] = u0
+                k[stage, 4] = u1 / vcg
+                k[stage, 5] = u2 / v
+            for c in range(6):
+                acc = (k[1, c] + k[2, c]) * 2.0
+                acc = acc + k[0, c]
+                acc = acc + k[3, c]
+                xi[c] = xi[c] + acc * sixth
+            xi[3] = _clip(xi[3], v_min, v_max)
+            xi[5] = _clip(xi[5], -gamma_max, gamma_max)
+            xi[4] = _wrap(xi[4])
+        for c in range(6):
+            out[i, c] = xi[c]
+
+
+_warmed_up = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the integrator now, not in the first step."""
+    global _warmed_up
+    if _warmed_up:
+        return
+    from world.wind import ConstantWindField
+
+    limits = PlantLimits(
+        v_min_mps=1.0,
+        v_max_mps=2.0,
+        gamma_max_rad=0.5,
+        a_max_mps2=np.ones(3),
+        da_max_mps2=np.ones(3),
+    )
+    x = np.array([[0.0, 0.0, 0.0, 1.5, 0.0, 0.0]])
+    wind = ConstantWindField(np.zeros(3))
+    step_rk4(x, np.zeros((1, 3)), t_s=0.0, dt_s=0.1, substeps=1, wind=wind, limits=limits)
+    _warmed_up = True
+
+
+def step_rk4_numpy(
+    x: FloatArray,
+    u: FloatArray,
+    *,
+    t_s: float,
+    dt_s: float,
+    substeps: int,
+    wind: WindField,
+    limits: PlantLimits,
+) -> FloatArray:
+    """Advance the plant from t_s to t_s + dt_s, shape (N, 6) -> (N, 6).
+
+    The input ``u`` (N, 3) is held constant over dt_s (zero-order hold; saturate it first with
+    :func:`saturate_input`). Each of the ``substeps`` classic RK4 sub-steps evaluates the wind at
+    the stage times and stage positions, and is followed by the state projection: v clamped to
+    [v_min, v_max], gamma to [-gamma_max, gamma_max], chi wrapped to (-pi, pi].
+
+    The numpy reference of :func:`step_rk4`, for any wind field. Internally the state is kept
+    transposed, (6, N), so that every variable is one contiguous row; the buffers are allocated
+    once per call.
     """
     if substeps < 1:
         raise ValueError("substeps must be >= 1")

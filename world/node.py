@@ -43,6 +43,10 @@ class WorldNode:
         self.late_commands = late_commands
         """Realtime mode: a command for an earlier step is applied when it arrives."""
         self._pub = Publisher(bus, WORLD)
+        # The keys the world publishes on every step, built once.
+        self._sensor_keys = {i: keys.sensors(run_id, i) for i in range(1, self.n_agents + 1)}
+        self._clock_key = keys.clock(run_id)
+        self._truth_key = keys.truth(run_id)
         self._cond = threading.Condition()
         self._commands: dict[int, np.ndarray] = {}
         """Inputs to apply at the next integration, by agent (after the command links)."""
@@ -148,7 +152,7 @@ class WorldNode:
         if self._started is None:
             self._started = now
         self._pub.send(
-            keys.clock(self.run_id),
+            self._clock_key,
             Clock(
                 publisher=WORLD,
                 step=self.model.step,
@@ -163,15 +167,16 @@ class WorldNode:
         m = self.model
         ref = m.reference.sample(m.t_s)
         self._pub.send(
-            keys.truth(self.run_id),
+            self._truth_key,
             Truth(
                 publisher=WORLD,
                 step=m.step,
                 seq=self._pub.next_seq(),
                 t_s=m.t_s,
-                states=[tuple(map(float, row)) for row in m.x],  # type: ignore[misc]
-                inputs_mps2=[tuple(map(float, row)) for row in m.u_applied],  # type: ignore[misc]
-                wind_mps=[tuple(map(float, row)) for row in m.wind_now()],  # type: ignore[misc]
+                # Lists of Python floats (tolist: one call per array); JSON has no tuples.
+                states=m.x.tolist(),
+                inputs_mps2=m.u_applied.tolist(),  # type: ignore[arg-type]
+                wind_mps=m.wind_now().tolist(),
                 reference_pos_m=(float(ref.pos_m[0]), float(ref.pos_m[1]), float(ref.pos_m[2])),
                 reference_state=(float(ref.state[0]), float(ref.state[1]), float(ref.state[2])),
             ),
@@ -196,7 +201,7 @@ class WorldNode:
                 with self._cond:
                     self._impairments.extend(impairments)
             stamped = msgspec.structs.replace(bundle, seq=self._pub.next_seq())
-            self._pub.send(keys.sensors(self.run_id, bundle.agent), stamped)
+            self._pub.send(self._sensor_keys[bundle.agent], stamped)
         self._publish_clock("running", stamp=began)
         self._publish_truth()
 

@@ -16,6 +16,7 @@ from swarm.config import GustWind, Scenario
 from swarm.frames import FloatArray
 from swarm.messages import Navigation, ReferenceSample, Sensors, VisionMeasurement
 from world.dynamics import PlantLimits, saturate_input, step_rk4
+from world.dynamics import warm_up as warm_up_dynamics
 from world.reference import ReferenceTrajectory
 from world.sensors import navigation, vision
 from world.wind import WindField, build_wind
@@ -71,6 +72,7 @@ class WorldModel:
         self.step = 0
         self.x = initial_states(scenario)
         self.u_applied = np.zeros((scenario.n_agents, 3))
+        warm_up_dynamics()  # the compiled integrator, before step 0 rather than in it
 
     def set_sensing(self, edges: Sequence[tuple[int, int]]) -> None:
         """Which UAV observes which (1-based (observer, observed) pairs), from now on."""
@@ -94,13 +96,23 @@ class WorldModel:
             self.x, self._observers, self._targets, self.scenario.sensors, self._sensor_rng
         )
         per_agent: list[list[VisionMeasurement]] = [[] for _ in range(self.scenario.n_agents)]
-        for e in np.flatnonzero(seen.visible):
-            per_agent[int(seen.observer[e])].append(
+        # Python floats via tolist() (the same values as float() of each element, converted in
+        # one call per array).
+        visible = np.flatnonzero(seen.visible)
+        observers: list[int] = seen.observer[visible].tolist()
+        targets: list[int] = seen.target[visible].tolist()
+        ranges: list[float] = seen.range_m[visible].tolist()
+        azimuths: list[float] = seen.azimuth_rad[visible].tolist()
+        elevations: list[float] = seen.elevation_rad[visible].tolist()
+        for observer, target, range_m, azimuth, elevation in zip(
+            observers, targets, ranges, azimuths, elevations, strict=True
+        ):
+            per_agent[observer].append(
                 VisionMeasurement(
-                    target=int(seen.target[e]) + 1,
-                    range_m=float(seen.range_m[e]),
-                    azimuth_rad=float(seen.azimuth_rad[e]),
-                    elevation_rad=float(seen.elevation_rad[e]),
+                    target=target + 1,
+                    range_m=range_m,
+                    azimuth_rad=azimuth,
+                    elevation_rad=elevation,
                     t_s=t,
                 )
             )
@@ -111,6 +123,11 @@ class WorldModel:
             state_rate=_vec3(ref.state_rate),
             input_mps2=_vec3(ref.input_mps2),
         )
+        positions: list[list[float]] = nav.pos_m.tolist()
+        velocities: list[list[float]] = nav.ground_velocity_mps.tolist()
+        airspeeds: list[float] = nav.airspeed_mps.tolist()
+        chis: list[float] = nav.chi_rad.tolist()
+        gammas: list[float] = nav.gamma_rad.tolist()
         bundles = []
         for i in range(self.scenario.n_agents):
             bundles.append(
@@ -121,11 +138,11 @@ class WorldModel:
                     agent=i + 1,
                     t_s=t,
                     nav=Navigation(
-                        pos_m=_vec3(nav.pos_m[i]),
-                        ground_velocity_mps=_vec3(nav.ground_velocity_mps[i]),
-                        airspeed_mps=float(nav.airspeed_mps[i]),
-                        chi_rad=float(nav.chi_rad[i]),
-                        gamma_rad=float(nav.gamma_rad[i]),
+                        pos_m=tuple(positions[i]),  # type: ignore[arg-type]
+                        ground_velocity_mps=tuple(velocities[i]),  # type: ignore[arg-type]
+                        airspeed_mps=airspeeds[i],
+                        chi_rad=chis[i],
+                        gamma_rad=gammas[i],
                     ),
                     vision=per_agent[i],
                     reference=reference if i == 0 else None,

@@ -27,6 +27,28 @@ class WindField(Protocol):
         ...
 
 
+_NOWHERE = np.zeros((1, 3))
+
+
+def uniform_velocity(field: WindField, t_s: float) -> FloatArray:
+    """The wind of a field that is uniform in space at time t_s, (3,) m/s: the row every
+    position gets from ``field.velocity`` (the models here have a cheaper method for it; any
+    other field is asked for one position)."""
+    method = getattr(field, "uniform_velocity", None)
+    if method is not None:
+        w: FloatArray = method(t_s)
+        return w
+    return np.asarray(field.velocity(t_s, _NOWHERE)[0], dtype=np.float64)
+
+
+def is_uniform(field: WindField) -> bool:
+    """Whether ``field`` is one of this module's models, all uniform in space (paper
+    Assumption 2), so that its wind depends on time only."""
+    if isinstance(field, SumWindField):
+        return all(is_uniform(c) for c in field.components)
+    return isinstance(field, ConstantWindField | PaperWindField | GustWindField | DrydenWindField)
+
+
 def _uniform(w: FloatArray, pos_m: FloatArray) -> FloatArray:
     return np.broadcast_to(w, (pos_m.shape[0], 3))
 
@@ -41,6 +63,10 @@ class ConstantWindField:
     def velocity(self, t_s: float, pos_m: FloatArray) -> FloatArray:
         return _uniform(self.velocity_mps, pos_m)
 
+    def uniform_velocity(self, t_s: float) -> FloatArray:
+        """The wind at time t_s, (3,) m/s (the same everywhere)."""
+        return self.velocity_mps
+
 
 @dataclass(frozen=True)
 class PaperWindField:
@@ -53,7 +79,12 @@ class PaperWindField:
     """(3,) rad/s."""
 
     def velocity(self, t_s: float, pos_m: FloatArray) -> FloatArray:
-        return _uniform(self.amplitude_mps * np.sin(self.omega_radps * t_s), pos_m)
+        return _uniform(self.uniform_velocity(t_s), pos_m)
+
+    def uniform_velocity(self, t_s: float) -> FloatArray:
+        """The wind at time t_s, (3,) m/s (the same everywhere)."""
+        w: FloatArray = self.amplitude_mps * np.sin(self.omega_radps * t_s)
+        return w
 
 
 @dataclass(frozen=True)
@@ -67,11 +98,16 @@ class GustWindField:
     """(3,) m/s, inertial."""
 
     def velocity(self, t_s: float, pos_m: FloatArray) -> FloatArray:
+        return _uniform(self.uniform_velocity(t_s), pos_m)
+
+    def uniform_velocity(self, t_s: float) -> FloatArray:
+        """The wind at time t_s, (3,) m/s (the same everywhere)."""
         tau = t_s - self.start_s
         if 0.0 <= tau <= self.duration_s and self.duration_s > 0.0:
             shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * tau / self.duration_s))
-            return _uniform(self.amplitude_mps * shape, pos_m)
-        return _uniform(np.zeros(3), pos_m)
+            w: FloatArray = self.amplitude_mps * shape
+            return w
+        return np.zeros(3)
 
 
 @dataclass(frozen=True)
@@ -86,14 +122,19 @@ class DrydenWindField:
     samples_mps: FloatArray
 
     def velocity(self, t_s: float, pos_m: FloatArray) -> FloatArray:
+        return _uniform(self.uniform_velocity(t_s), pos_m)
+
+    def uniform_velocity(self, t_s: float) -> FloatArray:
+        """The wind at time t_s, (3,) m/s (the same everywhere)."""
         last = self.samples_mps.shape[0] - 1
         if last == 0:
-            return _uniform(self.samples_mps[0], pos_m)
+            first: FloatArray = self.samples_mps[0]
+            return first
         pos = min(max(t_s / self.dt_s, 0.0), float(last))
         k = min(int(pos), last - 1)
         frac = pos - k
-        w = (1.0 - frac) * self.samples_mps[k] + frac * self.samples_mps[k + 1]
-        return _uniform(w, pos_m)
+        w: FloatArray = (1.0 - frac) * self.samples_mps[k] + frac * self.samples_mps[k + 1]
+        return w
 
     @classmethod
     def generate(
@@ -184,6 +225,14 @@ class SumWindField:
         total = np.zeros((pos_m.shape[0], 3))
         for component in self.components:
             total += component.velocity(t_s, pos_m)
+        return total
+
+    def uniform_velocity(self, t_s: float) -> FloatArray:
+        """The wind at time t_s, (3,) m/s: each row of :meth:`velocity`, summed in the same
+        order (0 + w_1 + w_2 + ..., so the values are equal to the last bit)."""
+        total = np.zeros(3)
+        for component in self.components:
+            total += uniform_velocity(component, t_s)
         return total
 
 
