@@ -399,3 +399,23 @@ def test_polynomial_track_predicts_a_late_lossy_neighbour_better_than_difference
     difference, polynomial = errors["difference"], errors["polynomial"]
     for name, d, p in zip(("position", "heading", "input"), difference, polynomial, strict=True):
         assert p < 0.2 * d, (name, d, p)
+
+
+def test_polynomial_track_recovers_one_measurement_after_a_long_gap() -> None:
+    """A neighbour circling at 1 rad/s, unseen for 5 s (a link down): the cubic's derivatives
+    at its newest sample are dominated by the newest samples, so from the second measurement
+    after the gap the heading is good again (the first, a chord across the gap, is not)."""
+    omega, v = 1.0, 3.0
+    times = np.round(np.concatenate([np.arange(0.0, 1.01, 0.1), np.arange(6.0, 6.31, 0.1)]), 10)
+    chi = omega * times
+    pos = np.stack([v / omega * np.sin(chi), -v / omega * np.cos(chi), 0 * chi], axis=1)
+    est = NeighbourEstimator(method="polynomial")
+    errors = []
+    for k, t in enumerate(times):
+        est.update(1, pos[k], float(t), np.zeros(3))
+        e = est.estimate(1, float(t), fallback_velocity_mps=np.zeros(3), own_wind_mps=np.zeros(3))
+        assert e is not None
+        errors.append(abs(float(wrap_angle(e.state[1] - chi[k]))))
+    first, after = errors[-4], errors[-3:]  # the measurements after the gap
+    assert first > 0.5  # what nobody could know
+    assert max(after) < 0.03, after
