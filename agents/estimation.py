@@ -9,9 +9,9 @@ estimate u_j = [v_dot, chi_dot v cos(gamma), gamma_dot v].
 Three track kinds: ``difference`` (backward differences over the true time between the two
 measurements used; eq. 5 is a forward, non-causal difference), ``kalman`` (a constant-velocity
 Kalman filter per axis) and ``polynomial`` (the cubic through the last four measurements, at
-their true, irregular times: velocity, acceleration and jerk at the newest one, so that a late
-neighbour is predicted to the present along its manoeuvre and its input with its trend - the
-backward difference lags half a gap and holds the input; docs/faults.md). Each predicts a
+their true, irregular times: velocity and acceleration at the newest one - the backward
+difference lags half a gap - and a late neighbour predicted to the present with them;
+docs/faults.md). Each predicts a
 stale neighbour forward by its age.
 """
 
@@ -54,15 +54,16 @@ POLYNOMIAL_POINTS = 4
 
 
 def end_derivatives(times_s: FloatArray, positions_m: FloatArray) -> FloatArray:
-    """Velocity, acceleration and jerk, (3, 3) rows, at the newest of n <= 4 samples (times
-    (n,), positions (n, 3)) of the polynomial of degree n - 1 through them (zero where the
-    degree is too low)."""
+    """Velocity and acceleration, (2, 3) rows, at the newest of n <= 4 samples (times (n,),
+    positions (n, 3)) of the polynomial of degree n - 1 through them (zero acceleration for
+    n = 2)."""
     n = times_s.shape[0]
     tau = times_s - times_s[-1]  # the newest sample at 0: a small, well-scaled system
     coefficients = np.linalg.solve(np.vander(tau, n, increasing=True), positions_m)
-    result = np.zeros((3, 3))
-    for order in range(1, min(n, 4)):
-        result[order - 1] = coefficients[order] * float(np.prod(np.arange(1, order + 1)))
+    result = np.zeros((2, 3))
+    result[0] = coefficients[1]
+    if n > 2:
+        result[1] = 2.0 * coefficients[2]
     return result
 
 
@@ -97,7 +98,7 @@ class _Track:
     state_rate: FloatArray = field(default_factory=lambda: np.zeros(3))
     covariance: FloatArray | None = None  # Kalman: (2, 2) shared by the three axes
     history: list[tuple[float, FloatArray]] = field(default_factory=list)  # polynomial
-    derivatives: FloatArray | None = None  # polynomial: (3, 3) velocity, acceleration, jerk
+    derivatives: FloatArray | None = None  # polynomial: (2, 3) velocity, acceleration
 
 
 class NeighbourEstimator:
@@ -188,15 +189,17 @@ class NeighbourEstimator:
             return None
         age = max(t_s - track.t_s, 0.0)
         if track.derivatives is not None:
-            vel, acc, jerk = track.derivatives
-            ground = vel + acc * age + 0.5 * jerk * age**2
-            ground_acc = acc + jerk * age
+            # Constant acceleration from the newest sample on: the cubic's third derivative
+            # (a third difference of four samples) is too noisy to extrapolate with
+            # (docs/faults.md: with it, 0.038 m instead of 0.020 m on paper-8 under faults).
+            vel, acc = track.derivatives
+            ground = vel + acc * age
             air = ground - np.asarray(own_wind_mps)
             wind_rate = np.zeros(3) if own_wind_rate_mps2 is None else own_wind_rate_mps2
             state = air_state(air)
-            rate = state_rate(air, ground_acc - wind_rate)
+            rate = state_rate(air, acc - wind_rate)
             return NeighbourEstimate(
-                pos_m=track.pos + vel * age + 0.5 * acc * age**2 + jerk * age**3 / 6.0,
+                pos_m=track.pos + vel * age + 0.5 * acc * age**2,
                 ground_velocity_mps=ground,
                 state=state,
                 state_rate=rate,

@@ -194,7 +194,7 @@ class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
     """'difference': the paper's eqs. 4-8 with a backward difference; beyond the paper,
     'kalman' (constant velocity, for noisy sensors) and 'polynomial' (delay-aware: a cubic
     through the last four measurements, the neighbour predicted to the present with its
-    acceleration and jerk; for exact, late or lost measurements, docs/faults.md)."""
+    velocity and acceleration; for exact, late or lost measurements, docs/faults.md)."""
     kalman_accel_std_mps2: float = 2.0
     """Process noise of the constant-velocity Kalman filter (white acceleration), m/s^2 (> 0)."""
     kalman_position_std_m: float = 0.1

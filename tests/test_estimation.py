@@ -325,8 +325,8 @@ def test_input_from_state_rate_inverts_the_plant(
 def test_end_derivatives_are_exact_for_a_polynomial_of_the_sample_degree(
     coefficients: np.ndarray, gaps: tuple[float, float, float], n: int
 ) -> None:
-    """Irregular gaps (lost measurements): velocity, acceleration and jerk at the newest sample
-    of a polynomial of degree n - 1 through n samples are exact; higher ones are zero."""
+    """Irregular gaps (lost measurements): velocity and acceleration at the newest sample of a
+    polynomial of degree n - 1 through n samples are exact (zero acceleration for n = 2)."""
     times = 5.0 + np.concatenate([[0.0], np.cumsum(gaps)])[:n]
     c = coefficients[:n]  # p(t) = sum_k c_k (t - 5)^k
     x = times - 5.0
@@ -334,11 +334,9 @@ def test_end_derivatives_are_exact_for_a_polynomial_of_the_sample_degree(
     end = x[-1]
     velocity = sum(k * c[k] * end ** (k - 1) for k in range(1, n))
     acceleration = sum(k * (k - 1) * c[k] * end ** (k - 2) for k in range(2, n)) + np.zeros(3)
-    jerk = 6.0 * c[3] if n == 4 else np.zeros(3)
     got = end_derivatives(times, positions)
     np.testing.assert_allclose(got[0], velocity, atol=1e-8)
     np.testing.assert_allclose(got[1], acceleration, atol=1e-7)
-    np.testing.assert_allclose(got[2], jerk, atol=1e-6)
 
 
 @settings(max_examples=200, deadline=None)
@@ -373,8 +371,8 @@ def _manoeuvring_neighbour(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def test_polynomial_track_predicts_a_late_lossy_neighbour_better_than_differences() -> None:
     """30 % of the measurements lost (a fixed pattern), the rest 0.2 s late: predicted to the
-    present, the polynomial track's position, state and input errors are a fraction of the
-    difference track's (the difference lags half a gap and holds the input)."""
+    present, the polynomial track's position, heading and input errors are a fraction of the
+    difference track's (the difference lags half a gap; both hold the acceleration)."""
     ts, latency = 0.1, 0.2
     times = np.round(np.arange(0.0, 20.0 + 1e-9, ts), 10)
     pos, state, inputs = _manoeuvring_neighbour(times)
@@ -397,8 +395,9 @@ def test_polynomial_track_predicts_a_late_lossy_neighbour_better_than_difference
             float(np.sqrt(np.mean(np.square(x)))) for x in (pos_err, state_err, input_err)
         ]
     difference, polynomial = errors["difference"], errors["polynomial"]
-    for name, d, p in zip(("position", "heading", "input"), difference, polynomial, strict=True):
-        assert p < 0.2 * d, (name, d, p)
+    bound = {"position": 0.1, "heading": 0.2, "input": 0.4}  # of the difference track's error
+    for name, d, p in zip(bound, difference, polynomial, strict=True):
+        assert p < bound[name] * d, (name, d, p)
 
 
 def test_polynomial_track_recovers_one_measurement_after_a_long_gap() -> None:
