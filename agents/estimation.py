@@ -67,11 +67,17 @@ def end_derivatives(times_s: FloatArray, positions_m: FloatArray) -> FloatArray:
     return result
 
 
+MIN_SPEED_MPS = 1e-3
+"""Below this horizontal air speed the rates of :func:`state_rate` are those at this speed."""
+
+
 def state_rate(air_velocity_mps: FloatArray, acceleration_mps2: FloatArray) -> FloatArray:
     """d/dt [v, chi, gamma] of an air velocity va with derivative a (eqs. 6-7 differentiated)."""
     vx, vy, vz = air_velocity_mps
     ax, ay, az = acceleration_mps2
-    h2 = vx * vx + vy * vy
+    # Floored: a fixed-wing never hovers or climbs vertically, but an estimate (a noisy
+    # measurement, a first fit) may come close; finite rates beat a NaN in the controller.
+    h2 = max(vx * vx + vy * vy, MIN_SPEED_MPS**2)
     v2 = h2 + vz * vz
     h = np.sqrt(h2)
     return np.array(

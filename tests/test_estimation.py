@@ -418,3 +418,12 @@ def test_polynomial_track_recovers_one_measurement_after_a_long_gap() -> None:
     first, after = errors[-4], errors[-3:]  # the measurements after the gap
     assert first > 0.5  # what nobody could know
     assert max(after) < 0.03, after
+
+
+@pytest.mark.parametrize("air", [(0.0, 0.0, 0.0), (0.0, 0.0, 3.0), (1e-9, 0.0, 0.0)])
+def test_state_rate_stays_finite_where_the_heading_is_undefined(
+    air: tuple[float, float, float],
+) -> None:
+    """No hover or vertical climb for a fixed-wing, but an estimate may come close."""
+    rate = state_rate(np.array(air), np.array([1.0, -2.0, 0.5]))
+    assert np.all(np.isfinite(rate))
