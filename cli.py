@@ -125,7 +125,8 @@ SetOpt = Annotated[
         "--set",
         metavar="KEY=VALUE",
         help="Any scenario field by its dotted path, VALUE in TOML: controller.dmpc.horizon=10, "
-        'estimator.method="polynomial" (repeatable; applied last).',
+        'estimator.method="polynomial" (repeatable; after the other options; in a sweep, '
+        "to the base scenario, under the grid).",
     ),
 ]
 

@@ -144,8 +144,7 @@ class NeighbourEstimator:
             track.derivatives = end_derivatives(
                 np.array([t for t, _ in track.history]), np.array([p for _, p in track.history])
             )
-            track.t_s, track.pos, track.velocity = t_s, pos, track.derivatives[0]
-            track.state = air_state(track.velocity - own_wind_mps)
+            track.t_s, track.pos = t_s, pos  # estimate() uses the derivatives from now on
             return
         if self._method == "difference":
             velocity = (pos - track.pos) / dt

@@ -262,6 +262,16 @@ class RecordingReader:
         self.message_bytes += len(data)
         return self._topics[channel_id], log_time, message, len(data)
 
+    def _data_record(self, record: Any) -> Entry | None:
+        """A message (its entry, None if skipped), schema or channel record (None)."""
+        if isinstance(record, mr.Message):
+            return self._message(record.channel_id, record.log_time, record.data)
+        if isinstance(record, mr.Schema):
+            self._schema(record)
+        elif isinstance(record, mr.Channel):
+            self._channel(record)
+        return None
+
     def entries(self) -> Iterator[Entry]:
         """Every message that can be read, in file order."""
         try:
@@ -297,14 +307,10 @@ class RecordingReader:
                 self._counting = None
                 if isinstance(record, mr.Chunk):
                     yield from self._chunk(record, start)
-                elif isinstance(record, mr.Message):
-                    entry = self._message(record.channel_id, record.log_time, record.data)
+                elif isinstance(record, (mr.Message, mr.Schema, mr.Channel)):
+                    entry = self._data_record(record)
                     if entry is not None:
                         yield entry
-                elif isinstance(record, mr.Schema):
-                    self._schema(record)
-                elif isinstance(record, mr.Channel):
-                    self._channel(record)
                 elif isinstance(record, mr.Attachment):
                     if record.name == CONFIG_ATTACHMENT and self.config_json is None:
                         self.config_json = bytes(record.data)
@@ -340,14 +346,9 @@ class RecordingReader:
             self.damage.corrupt_chunks.append(self._counting)
             return
         for record in inner:
-            if isinstance(record, mr.Message):
-                entry = self._message(record.channel_id, record.log_time, record.data)
-                if entry is not None:
-                    yield entry
-            elif isinstance(record, mr.Schema):
-                self._schema(record)
-            elif isinstance(record, mr.Channel):
-                self._channel(record)
+            entry = self._data_record(record)
+            if entry is not None:
+                yield entry
 
     def _cut(self, offset: int, record: str, exc: BaseException) -> None:
         self.damage.truncated = True
@@ -928,9 +929,10 @@ def _observers(scenario: cfg.Scenario) -> dict[int, list[int]]:
 
 
 def _links(acc: _Accumulator, scenario: cfg.Scenario) -> dict[str, Any]:
+    observers = _observers(scenario)
     for j, agent in acc.agents.items():
         if agent.plans:
-            for i in _observers(scenario).get(j, []):
+            for i in observers.get(j, []):
                 acc.link("plan", j, i).sent += agent.plans
     rows: list[dict[str, Any]] = []
     totals: dict[str, _Link] = {}

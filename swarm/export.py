@@ -42,17 +42,22 @@ FORMATS: Final = ("csv", "parquet")
 Column = tuple[str, str]
 """(name, type): type ``int``, ``float`` or ``str``."""
 
+_STATE: Final[tuple[Column, ...]] = (
+    ("x_m", "float"),
+    ("y_m", "float"),
+    ("z_m", "float"),
+    ("v_mps", "float"),
+    ("chi_rad", "float"),
+    ("gamma_rad", "float"),
+)
+"""The columns of a state (x, y, z, v, chi, gamma), a UAV's or the navigator's."""
+
 TABLES: Final[dict[str, tuple[Column, ...]]] = {
     "states": (
         ("step", "int"),
         ("t_s", "float"),
         ("uav", "int"),
-        ("x_m", "float"),
-        ("y_m", "float"),
-        ("z_m", "float"),
-        ("v_mps", "float"),
-        ("chi_rad", "float"),
-        ("gamma_rad", "float"),
+        *_STATE,
         ("ax_mps2", "float"),
         ("ay_mps2", "float"),
         ("az_mps2", "float"),
@@ -61,16 +66,7 @@ TABLES: Final[dict[str, tuple[Column, ...]]] = {
         ("wind_z_mps", "float"),
         ("formation_error_m", "float"),
     ),
-    "reference": (
-        ("step", "int"),
-        ("t_s", "float"),
-        ("x_m", "float"),
-        ("y_m", "float"),
-        ("z_m", "float"),
-        ("v_mps", "float"),
-        ("chi_rad", "float"),
-        ("gamma_rad", "float"),
-    ),
+    "reference": (("step", "int"), ("t_s", "float"), *_STATE),
     "telemetry": (
         ("step", "int"),
         ("uav", "int"),

@@ -451,14 +451,14 @@ def _label(anchor: Vector3, text: str) -> TextPrimitive:
     )
 
 
-def _segments(points_m: FloatArray, color: Color, px: float) -> LinePrimitive:
-    """A LINE_LIST in world (segments 0-1, 2-3, ... of the (2M, 3) array), ``px`` thick."""
+def _segments(points: list[Vector3], color: Color, px: float) -> LinePrimitive:
+    """A LINE_LIST in world (segments 0-1, 2-3, ... of the 2M points), ``px`` thick."""
     return LinePrimitive(
         type=_LINE_LIST,
         pose=_ORIGIN,
         thickness=px,
         scale_invariant=True,
-        points=_vectors(points_m),
+        points=points,
         color=color,
         colors=[],
         indices=[],
@@ -483,8 +483,8 @@ class FoxgloveDeriver:
             self._offsets_m = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
             if not scenario.faults.topology:
                 self._fixed_sensing = sensing_at(scenario, 0)
-        self._previous: tuple[int, FloatArray] | None = None
-        """(step, positions (N, 3)) of the last Truth, for the trail."""
+        self._previous: tuple[int, list[Vector3]] | None = None
+        """(step, rounded positions of its N UAVs) of the last Truth, for the trail."""
         self._static: list[tuple[str, list[KeyValuePair], Color, str, str]] = []
         """Per UAV: entity id, metadata, colour, label, frame id (built for the UAV count)."""
         self._mismatch_logged = False
@@ -539,14 +539,15 @@ class FoxgloveDeriver:
                 self._static, tails, quats, anchors, strict=True
             )
         ]
-        entities.append(self._reference(truth, stamp))
+        ref_pose = self._reference_pose(truth)
+        entities.append(self._reference(truth, ref_pose, stamp))
         pairs = self._sensing(truth.step, n)
         if pairs is not None:
-            entities.append(self._links(pairs, pos, stamp))
+            entities.append(self._links(pairs, positions, stamp))
         previous = self._previous
-        if previous is not None and previous[0] < truth.step and previous[1].shape == pos.shape:
-            entities.append(self._trail(truth.step, previous[1], pos, stamp))
-        self._previous = (truth.step, pos.copy())
+        if previous is not None and previous[0] < truth.step and len(previous[1]) == n:
+            entities.append(self._trail(truth.step, previous[1], positions, stamp))
+        self._previous = (truth.step, positions)
 
         poses = [Pose(position=p, orientation=q) for p, q in zip(positions, quats, strict=True)]
         transforms = [
@@ -559,7 +560,6 @@ class FoxgloveDeriver:
             )
             for (*_, frame), pose in zip(self._static, poses, strict=True)
         ]
-        ref_pose = self._reference_pose(truth)
         transforms.append(
             FrameTransform(
                 timestamp=stamp,
@@ -591,13 +591,17 @@ class FoxgloveDeriver:
         (q,) = _quaternions(attitude_quaternions([chi], [gamma]))
         return Pose(position=Vector3(x=x, y=y, z=z), orientation=q)
 
-    def _reference(self, truth: Truth, stamp: Time) -> SceneEntity:
-        """The reference point: a sphere, an arrow along its velocity, a label."""
+    @staticmethod
+    def _reference(truth: Truth, pose: Pose, stamp: Time) -> SceneEntity:
+        """The reference point (at ``pose``, :meth:`_reference_pose`): a sphere, an arrow along
+        its velocity, a label."""
         _, chi, gamma = truth.reference_state
         ref = np.asarray([truth.reference_pos_m], dtype=np.float64)
-        pose = self._reference_pose(truth)
-        (tail,) = _vectors(ref - (0.5 * _ARROW_LENGTH_M) * direction([chi], [gamma]))
-        (anchor,) = _vectors(ref + _LABEL_UP)
+        tail, anchor = _vectors(
+            np.concatenate(
+                [ref - (0.5 * _ARROW_LENGTH_M) * direction([chi], [gamma]), ref + _LABEL_UP]
+            )
+        )
         d = _REFERENCE_DIAMETER_M
         diameter = Vector3(x=d, y=d, z=d)
         return _entity(
@@ -615,20 +619,20 @@ class FoxgloveDeriver:
         )
 
     @staticmethod
-    def _links(pairs: list[tuple[int, int]], pos: FloatArray, stamp: Time) -> SceneEntity:
+    def _links(pairs: list[tuple[int, int]], positions: list[Vector3], stamp: Time) -> SceneEntity:
         """The sensing links: a segment observer -> observed per pair (metadata ``pairs``)."""
-        index = np.array([k - 1 for pair in pairs for k in pair], dtype=np.intp)
+        points = [positions[k - 1] for pair in pairs for k in pair]
         return _entity(
             stamp,
             "sensing",
             metadata=[KeyValuePair(key="pairs", value=" ".join(f"{o}>{t}" for o, t in pairs))],
-            lines=[_segments(pos[index], _LINK_COLOR, _LINK_PX)] if pairs else [],
+            lines=[_segments(points, _LINK_COLOR, _LINK_PX)] if pairs else [],
         )
 
     @staticmethod
-    def _trail(step: int, before: FloatArray, now: FloatArray, stamp: Time) -> SceneEntity:
+    def _trail(step: int, before: list[Vector3], now: list[Vector3], stamp: Time) -> SceneEntity:
         """Each UAV's move since the previous Truth, shown for TRAIL_S."""
-        segments = np.stack([before, now], axis=1).reshape(-1, 3)
+        segments = [p for pair in zip(before, now, strict=True) for p in pair]
         return _entity(
             stamp,
             f"trail/{step}",

@@ -184,12 +184,7 @@ class Damage:
     def loss_unknown(self) -> bool:
         """Messages were lost here, how many is not known (a cut file, an unreadable chunk)."""
         return self.messages_lost is None and (
-            self.kind == "truncated"
-            or self.record
-            in (
-                "Chunk",
-                "",
-            )
+            self.kind == "truncated" or self.record in ("Chunk", "")
         )
 
     def describe(self) -> str:
@@ -208,6 +203,16 @@ class Damage:
         elif self.loss_unknown:
             text += "; number of messages lost unknown"
         return text
+
+
+def _messages_lost(damage: list[Damage]) -> int:
+    """Messages known to be lost (damaged chunks whose message indexes survived)."""
+    return sum(d.messages_lost or 0 for d in damage)
+
+
+def _losses_unknown(damage: list[Damage]) -> bool:
+    """Some damage lost an unknown number of messages (a cut or unreadable chunk)."""
+    return any(d.loss_unknown for d in damage)
 
 
 @dataclass(frozen=True)
@@ -323,12 +328,12 @@ class ScanResult:
     @property
     def messages_lost(self) -> int:
         """Messages known to be lost (damaged chunks whose message indexes survived)."""
-        return sum(d.messages_lost or 0 for d in self.damage)
+        return _messages_lost(self.damage)
 
     @property
     def losses_unknown(self) -> bool:
         """Some damage lost an unknown number of messages (a cut or unreadable chunk)."""
-        return any(d.loss_unknown for d in self.damage)
+        return _losses_unknown(self.damage)
 
     @property
     def counts_by_topic(self) -> dict[str, int]:
@@ -453,6 +458,40 @@ def _chunk_check(chunk: Chunk) -> None:
     except Exception as exc:
         detail = f"cannot decompress its content: {type(exc).__name__}: {exc}"
         raise _MalformedError(detail) from None
+
+
+def _schema_info(s: Any) -> SchemaInfo:
+    """A schema record of the mcap library (from a chunk or the summary) as a SchemaInfo."""
+    return SchemaInfo(s.id, s.name, s.encoding, bytes(s.data))
+
+
+def _channel_info(c: Any, schemas: dict[int, SchemaInfo]) -> ChannelInfo:
+    """A channel record as a ChannelInfo, its schema named from ``schemas`` ("" for none,
+    ``?`` for one not among them)."""
+    if c.schema_id == 0:
+        name = ""
+    elif c.schema_id in schemas:
+        name = schemas[c.schema_id].name
+    else:
+        name = "?"
+    return ChannelInfo(
+        id=c.id,
+        topic=c.topic,
+        schema_id=c.schema_id,
+        schema_name=name,
+        message_encoding=c.message_encoding,
+        metadata=dict(c.metadata),
+    )
+
+
+def _lost_by_topic(counts: dict[int, int], channels: dict[int, ChannelInfo]) -> dict[str, int]:
+    """Messages per channel id summed per topic (``<channel id N>`` for an unknown channel)."""
+    by_topic: dict[str, int] = {}
+    for cid, n in counts.items():
+        channel = channels.get(cid)
+        topic = channel.topic if channel is not None else f"<channel id {cid}>"
+        by_topic[topic] = by_topic.get(topic, 0) + n
+    return by_topic
 
 
 class _File:
@@ -614,13 +653,9 @@ class _ChunkSeen:
     intact: bool
 
 
-@dataclass(frozen=True)
-class _DataEnd:
-    offset: int
-
-
-_Event = Header | SchemaInfo | ChannelInfo | _Msg | AttachmentInfo | MetadataInfo | Damage
-_AnyEvent = _Event | _ChunkSeen | _DataEnd
+_Event = (
+    Header | SchemaInfo | ChannelInfo | _Msg | AttachmentInfo | MetadataInfo | Damage | _ChunkSeen
+)
 
 
 @dataclass
@@ -673,25 +708,9 @@ class _Walker:
         """End of the data section: the walk stays before it."""
         if preload is not None:
             for s in preload.schemas.values():
-                self.schemas[s.id] = SchemaInfo(s.id, s.name, s.encoding, bytes(s.data))
+                self.schemas[s.id] = _schema_info(s)
             for c in preload.channels.values():
-                self.channels[c.id] = self._channel_info(c)
-
-    def _channel_info(self, c: Any) -> ChannelInfo:
-        if c.schema_id == 0:
-            name = ""
-        elif c.schema_id in self.schemas:
-            name = self.schemas[c.schema_id].name
-        else:
-            name = "?"
-        return ChannelInfo(
-            id=c.id,
-            topic=c.topic,
-            schema_id=c.schema_id,
-            schema_name=name,
-            message_encoding=c.message_encoding,
-            metadata=dict(c.metadata),
-        )
+                self.channels[c.id] = _channel_info(c, self.schemas)
 
     # -- emission of schemas and channels --
 
@@ -723,14 +742,12 @@ class _Walker:
 
     def _on_schema(self, record: Any) -> Iterator[Any]:
         if record.id not in self.schemas:
-            self.schemas[record.id] = SchemaInfo(
-                record.id, record.name, record.encoding, bytes(record.data)
-            )
+            self.schemas[record.id] = _schema_info(record)
         return iter(())
 
     def _on_channel(self, record: Any, offset: int) -> Iterator[Any]:
         if record.id not in self.channels:
-            self.channels[record.id] = self._channel_info(record)
+            self.channels[record.id] = _channel_info(record, self.schemas)
         yield from self._announce_channel(record.id, offset)
 
     def _on_message(self, record: Any, offset: int) -> Iterator[Any]:
@@ -755,11 +772,6 @@ class _Walker:
         pending, self._pending = self._pending, None
         if pending is None:
             return
-        by_topic: dict[str, int] = {}
-        for cid, n in pending.counts.items():
-            channel = self.channels.get(cid)
-            topic = channel.topic if channel is not None else f"<channel id {cid}>"
-            by_topic[topic] = by_topic.get(topic, 0) + n
         yield Damage(
             kind=pending.kind,
             offset=pending.offset,
@@ -771,12 +783,12 @@ class _Walker:
             messages_lost=sum(pending.counts.values())
             if pending.indexed and pending.exact
             else None,
-            lost_by_topic=by_topic,
+            lost_by_topic=_lost_by_topic(pending.counts, self.channels),
         )
 
     # -- the walk --
 
-    def events(self) -> Iterator[_AnyEvent]:
+    def events(self) -> Iterator[_Event]:
         f = self.f
         pos = len(MAGIC)
         data_end = False
@@ -855,9 +867,7 @@ class _Walker:
                 continue
             if opcode in (Opcode.DATA_END, Opcode.FOOTER):
                 if self._ends_data(opcode, pos, length):
-                    if opcode == Opcode.DATA_END:
-                        yield _DataEnd(pos)
-                        data_end = True
+                    data_end = opcode == Opcode.DATA_END
                     break
                 if self._pending is not None:
                     self._pending.indexed = False
@@ -1163,17 +1173,15 @@ def scan(path: str | Path, *, verify: bool = True, linear: bool = False) -> Scan
     path = Path(path)
     with _File(path) as f:
         tail = _read_tail(f)
-        problem = tail.problem
-        if tail.summary is not None:
-            problem = _summary_problem(f, tail.summary)
-        if tail.summary is not None and problem is None and not linear:
+        problem = tail.problem if tail.summary is None else _summary_problem(f, tail.summary)
+        usable = tail.summary is not None and problem is None
+        if usable and not linear:
             indexed = _scan_indexed(f, tail.summary, verify=verify)
             if indexed is not None:
                 return indexed
             problem = "a damaged chunk has no message indexes to count its loss"
         why = problem or "asked for"
         notes = [f"linear scan of every record ({why})"]
-        usable = tail.summary is not None and _summary_problem(f, tail.summary) is None
         return _scan_linear(
             f, tail, preload=tail.summary if usable else None, notes=notes, indexed=usable
         )
@@ -1276,18 +1284,8 @@ def _scan_indexed(f: _File, summary: Any, *, verify: bool) -> ScanResult | None:
         damage.append(
             Damage(kind="unreadable", offset=len(MAGIC), record="Header", detail=str(exc))
         )
-    schemas = {
-        s.id: SchemaInfo(s.id, s.name, s.encoding, bytes(s.data)) for s in summary.schemas.values()
-    }
-    channels: dict[int, ChannelInfo] = {}
-    for c in summary.channels.values():
-        if c.schema_id == 0:
-            name = ""
-        else:
-            name = schemas[c.schema_id].name if c.schema_id in schemas else "?"
-        channels[c.id] = ChannelInfo(
-            c.id, c.topic, c.schema_id, name, c.message_encoding, dict(c.metadata)
-        )
+    schemas = {s.id: _schema_info(s) for s in summary.schemas.values()}
+    channels = {c.id: _channel_info(c, schemas) for c in summary.channels.values()}
     metadata: list[MetadataInfo] = []
     for mi in summary.metadata_indexes:
         try:
@@ -1416,10 +1414,6 @@ def _check_indexed_chunk(f: _File, ci: Any, channels: dict[int, ChannelInfo]) ->
     except (CRCValidationError, _MalformedError) as exc:
         crc = isinstance(exc, CRCValidationError)
         lost = _index_counts(f, ci)
-        by_topic: dict[str, int] = {}
-        for cid, n in (lost or {}).items():
-            topic = channels[cid].topic if cid in channels else f"<channel id {cid}>"
-            by_topic[topic] = by_topic.get(topic, 0) + n
         return Damage(
             kind="crc_mismatch" if crc else "unreadable",
             offset=pos,
@@ -1433,7 +1427,7 @@ def _check_indexed_chunk(f: _File, ci: Any, channels: dict[int, ChannelInfo]) ->
             message_start_time=ci.message_start_time,
             message_end_time=ci.message_end_time,
             messages_lost=sum(lost.values()) if lost else None,
-            lost_by_topic=by_topic,
+            lost_by_topic=_lost_by_topic(lost or {}, channels),
         )
 
 
@@ -1531,11 +1525,11 @@ class RecoverResult:
 
     @property
     def messages_lost(self) -> int:
-        return sum(d.messages_lost or 0 for d in self.damage)
+        return _messages_lost(self.damage)
 
     @property
     def losses_unknown(self) -> bool:
-        return any(d.loss_unknown for d in self.damage)
+        return _losses_unknown(self.damage)
 
 
 _COMPRESSION: Final = {
@@ -1545,35 +1539,35 @@ _COMPRESSION: Final = {
 }
 
 
+def _stepped_records(f: _File) -> Iterator[tuple[int, int, int]]:
+    """(offset, opcode, length) of the records from the start, stepped over by their lengths
+    (nothing parsed), up to the end of the file or an unknown opcode."""
+    pos = len(MAGIC)
+    while (header := f.header_at(pos)) is not None and header[0] in _KNOWN_OPCODES:
+        opcode, length = header
+        yield pos, opcode, length
+        pos += _HEADER_SIZE + length
+
+
 def _is_chunked(f: _File, summary: Any | None) -> bool:
     """Whether the file keeps its messages in chunks: the summary says, or else the first
     records (stepped over by their lengths) do; True when in doubt (the recorder chunks)."""
     if summary is not None:
         stats = summary.statistics
         return bool(summary.chunk_indexes) or bool(stats is not None and stats.chunk_count)
-    pos = len(MAGIC)
-    while True:
-        header = f.header_at(pos)
-        if header is None or header[0] not in _KNOWN_OPCODES:
-            return True
-        opcode, length = header
+    for pos, opcode, length in _stepped_records(f):
         if opcode == Opcode.CHUNK:
             return True
         if opcode == Opcode.MESSAGE:
             return False
         if opcode == Opcode.DATA_END or pos + _HEADER_SIZE + length > f.size:
             return True
-        pos += _HEADER_SIZE + length
+    return True
 
 
 def _first_compression(f: _File) -> str:
     """Compression of the first chunk header found by stepping over records (zstd if none)."""
-    pos = len(MAGIC)
-    while True:
-        header = f.header_at(pos)
-        if header is None or header[0] not in _KNOWN_OPCODES:
-            return "zstd"
-        opcode, length = header
+    for pos, opcode, _length in _stepped_records(f):
         if opcode == Opcode.CHUNK:
             at = pos + _HEADER_SIZE + 28
             if at + 4 > f.size:
@@ -1581,7 +1575,7 @@ def _first_compression(f: _File) -> str:
             (n,) = struct.unpack_from("<I", f.buf, at)
             name = bytes(f.buf[at + 4 : at + 4 + n]).decode("ascii", "replace")
             return name if name in _COMPRESSION else "zstd"
-        pos += _HEADER_SIZE + length
+    return "zstd"
 
 
 def _make_writer(stream: IO[bytes], compression: str) -> Writer:
@@ -1721,8 +1715,8 @@ def _copy(f: _File, walker: _Walker, stream: IO[bytes], *, source: Path) -> _Cop
 def _recovered_record(
     source: Path, size: int, damage: list[Damage], *, messages: int, finalised: bool
 ) -> dict[str, str]:
-    lost = sum(d.messages_lost or 0 for d in damage)
-    unknown = any(d.loss_unknown for d in damage)
+    lost = _messages_lost(damage)
+    unknown = _losses_unknown(damage)
     details = [d.describe() for d in damage[:_DETAIL_LIMIT]]
     if len(damage) > _DETAIL_LIMIT:
         details.append(f"... and {len(damage) - _DETAIL_LIMIT} more")
@@ -1773,22 +1767,26 @@ def _faults_short(faults: Any) -> str:
     return "; ".join(parts) or "none"
 
 
+def _table(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """A table of the configuration ({} if it is missing or not a table)."""
+    value = config.get(name)
+    return value if isinstance(value, dict) else {}
+
+
 def config_summary(result: ScanResult) -> dict[str, Any] | None:
     """Scenario name, agents, steps, Ts, controller, seed and faults in short (None: no
     configuration attachment)."""
     config = result.config()
     if config is None:
         return None
-    time_table = config.get("time") if isinstance(config.get("time"), dict) else {}
-    formation = config.get("formation") if isinstance(config.get("formation"), dict) else {}
-    controller = config.get("controller") if isinstance(config.get("controller"), dict) else {}
-    offsets = formation.get("offsets_m") if isinstance(formation, dict) else None
+    time_table, controller = _table(config, "time"), _table(config, "controller")
+    offsets = _table(config, "formation").get("offsets_m")
     return {
         "scenario": config.get("name"),
         "agents": len(offsets) if isinstance(offsets, list) else None,
-        "steps": time_table.get("steps") if isinstance(time_table, dict) else None,
-        "ts_s": time_table.get("ts_s") if isinstance(time_table, dict) else None,
-        "controller": controller.get("kind") if isinstance(controller, dict) else None,
+        "steps": time_table.get("steps"),
+        "ts_s": time_table.get("ts_s"),
+        "controller": controller.get("kind"),
         "seed": config.get("seed"),
         "faults": _faults_short(config.get("faults")),
     }

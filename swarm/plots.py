@@ -543,7 +543,10 @@ def _finish(
     extra: Sequence[tuple[Artist, str]] = (),
     title: str = "",
 ) -> None:
-    """Legend (or colour bar) to the right of the axes, fault marks' legend, title."""
+    """Fault marks on every axis, then the legend (or colour bar) to the right of the axes,
+    the fault marks' legend, and the title."""
+    for ax in axes:
+        draw_fault_marks(ax, marks)
     entries: list[tuple[Artist, str]] = []
     if palette.legend:
         for line in axes[0].get_lines():
@@ -567,6 +570,24 @@ def _finish(
         )
     if title:
         fig.suptitle(title, fontsize=11)
+
+
+def _component_panels(
+    axes: Sequence[Axes],
+    t_s: FloatArray,
+    values: FloatArray,
+    labels: Sequence[str],
+    palette: UavPalette,
+) -> None:
+    """Component c of the telemetry ``values`` (M, N, C) against ``t_s`` (M,) on ``axes[c]``,
+    one line per UAV, labelled ``labels[c]``, with the zero line."""
+    for c, (ax, label) in enumerate(zip(axes, labels, strict=True)):
+        if t_s.size:
+            draw_uav_lines(ax, t_s, values[:, :, c], palette)
+        else:
+            _no_data(ax, "no telemetry")
+        ax.set_ylabel(label)
+        ax.axhline(0.0, color="0.6", linewidth=0.6, zorder=1)
 
 
 def _finite_range(values: FloatArray) -> tuple[float, float] | None:
@@ -622,22 +643,13 @@ def plot_position_error(
     ax.set_ylim(bottom=0.0)
     tel_t = telemetry_t_s if telemetry_t_s is not None else np.zeros(0)
     if with_e1 and e1_m is not None:
-        for c, name in enumerate("xyz"):
-            ax_c = axes[1 + c]
-            if tel_t.size:
-                draw_uav_lines(ax_c, tel_t, e1_m[:, :, c], palette)
-            else:
-                _no_data(ax_c, "no telemetry")
-            ax_c.set_ylabel(f"e1,{name} (m)")
-            ax_c.axhline(0.0, color="0.6", linewidth=0.6, zorder=1)
+        _component_panels(axes[1:], tel_t, e1_m, [f"e1,{c} (m)" for c in "xyz"], palette)
         axes[1].set_title(
             "e1 = p_ref - p, against the mean neighbour reference (agent telemetry)",
             fontsize=9,
             loc="left",
         )
     _set_time_limits(axes, t_s, tel_t)
-    for a in axes:
-        draw_fault_marks(a, marks)
     _finish(fig, axes, palette, marks, title=title)
     return fig
 
@@ -659,21 +671,13 @@ def plot_state_error(
         "e_chi, heading (rad)",
         "e_gamma, pitch (rad)",
     )
-    for c, (ax, label) in enumerate(zip(axes, labels, strict=True)):
-        if telemetry_t_s.size:
-            draw_uav_lines(ax, telemetry_t_s, e2[:, :, c], palette)
-        else:
-            _no_data(ax, "no telemetry")
-        ax.set_ylabel(label)
-        ax.axhline(0.0, color="0.6", linewidth=0.6, zorder=1)
+    _component_panels(axes, telemetry_t_s, e2, labels, palette)
     axes[0].set_title(
         "e2 = [v_ref - v, chi_ref - chi, gamma_ref - gamma] (agent telemetry)",
         fontsize=9,
         loc="left",
     )
     _set_time_limits(axes, telemetry_t_s)
-    for ax in axes:
-        draw_fault_marks(ax, marks)
     _finish(fig, axes, palette, marks, title=title)
     return fig
 
@@ -716,8 +720,6 @@ def plot_control_input(
         loc="left",
     )
     _set_time_limits(axes, t)
-    for ax in axes:
-        draw_fault_marks(ax, marks)
     limits = "/".join(dict.fromkeys(f"{float(a):g}" for a in a_max_mps2))
     handle = Line2D([], [], color="0.25", linestyle=(0, (4, 3)), linewidth=1.0)
     _finish(fig, axes, palette, marks, extra=[(handle, f"±a_max ({limits} m/s²)")], title=title)
@@ -755,7 +757,6 @@ def plot_cost(
             ax.set_ylim(bottom=0.0)
     ax.set_ylabel("cost J_i (-)")
     _set_time_limits(axes, telemetry_t_s)
-    draw_fault_marks(ax, marks)
     _finish(fig, axes, palette, marks, title=title)
     return fig
 
@@ -797,7 +798,6 @@ def plot_solve_time(
     ax.axhline(budget_ms, color="#b2182b", linewidth=1.5)
     ax.set_ylabel("solve time (ms)")
     _set_time_limits(axes, telemetry_t_s)
-    draw_fault_marks(ax, marks)
     handle = Line2D([], [], color="#b2182b", linewidth=1.5)
     _finish(
         fig, axes, palette, marks, extra=[(handle, f"budget Ts = {budget_ms:g} ms")], title=title

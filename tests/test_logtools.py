@@ -225,8 +225,9 @@ def test_iter_messages_yields_every_message_in_file_order(chunked_file: Path) ->
     got, damage = read_back(chunked_file)
     assert damage == []
     assert got == all_messages(chunked_file)
-    assert len(chunk_messages(chunked_file)) >= 8  # the fixture has several chunks
-    assert scan(chunked_file).chunk_count == len(chunk_messages(chunked_file))
+    chunks = chunk_messages(chunked_file)
+    assert len(chunks) >= 8  # the fixture has several chunks
+    assert scan(chunked_file).chunk_count == len(chunks)
 
 
 def test_info_of_a_complete_recording(sim_file: Path) -> None:
@@ -306,6 +307,9 @@ def test_a_truncated_recording_is_read_as_far_as_it_goes(
     data = original.read_bytes()
     everything = all_messages(original)
     chunks = chunk_messages(original)
+    ends = {r.offset: r.end for r in records(data)}
+    attachment_end = next(r for r in records(data) if r.opcode == OP_ATTACHMENT).end
+    config_json = scan(original).config_json
     for name, cut in cut_points(data).items():
         path = write(tmp_path / f"cut-{cut}.mcap", data[:cut])
         result = scan(path)
@@ -315,16 +319,11 @@ def test_a_truncated_recording_is_read_as_far_as_it_goes(
         got, damage = read_back(path)
         assert [d.kind for d in damage] == [d.kind for d in result.damage], name
         # Only whole messages, and exactly those of the chunks wholly before the cut.
-        whole = [m for offset, msgs in chunks.items() for m in msgs if offset < cut]
         complete_chunks = [
-            m
-            for offset, msgs in chunks.items()
-            for m in msgs
-            if next(r for r in records(data) if r.offset == offset).end <= cut
+            m for offset, msgs in chunks.items() for m in msgs if ends[offset] <= cut
         ]
         assert got == everything[: len(got)], name
         assert got == complete_chunks, name
-        assert len(got) <= len(whole)
         assert result.message_count == len(got), name
         format_info(result)  # does not crash
         info_dict(result)
@@ -334,8 +333,8 @@ def test_a_truncated_recording_is_read_as_far_as_it_goes(
         assert_complete_and_indexed(out, len(got))
         rec = read_recording(out)
         assert len(rec.messages) == sum(1 for m in got if m.schema.startswith("swarm."))
-        if cut > next(r for r in records(data) if r.opcode == OP_ATTACHMENT).end:
-            assert rec.config_json == scan(original).config_json, name
+        if cut > attachment_end:
+            assert rec.config_json == config_json, name
         assert scan(out).counts_by_topic == result.counts_by_topic, name
 
 

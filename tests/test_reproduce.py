@@ -56,9 +56,9 @@ def test_report_numbers_come_from_the_runs(tmp_path: Path) -> None:
     assert again["iae_m_s"] == b2.metrics["iae_m_s"]
     claims = check_claims(outcomes)
     assert len(claims) == 3 + 3 * 4
-    for claim in claims:
-        assert ("**holds**" if claim.holds else "**does not hold**") in report
-        assert claim.evidence in report
+    for claim in claims:  # each claim's row: its text, its own verdict, its numbers
+        verdict = "**holds**" if claim.holds else "**does not hold**"
+        assert f"| {claim.text} | {verdict} | {claim.evidence} |" in report
 
 
 def test_cli_reproduce_writes_the_report(tmp_path: Path) -> None:

@@ -285,14 +285,8 @@ def step_rk4_numpy(
     wind: WindField,
     limits: PlantLimits,
 ) -> FloatArray:
-    """Advance the plant from t_s to t_s + dt_s, shape (N, 6) -> (N, 6).
-
-    The input ``u`` (N, 3) is held constant over dt_s (zero-order hold; saturate it first with
-    :func:`saturate_input`). Each of the ``substeps`` classic RK4 sub-steps evaluates the wind at
-    the stage times and stage positions, and is followed by the state projection: v clamped to
-    [v_min, v_max], gamma to [-gamma_max, gamma_max], chi wrapped to (-pi, pi].
-
-    The numpy reference of :func:`step_rk4`, for any wind field. Internally the state is kept
+    """:func:`step_rk4` in numpy, the same contract, for any wind field (the reference the
+    compiled kernel is tested against). Internally the state is kept
     transposed, (6, N), so that every variable is one contiguous row; the buffers are allocated
     once per call.
     """
