@@ -154,7 +154,9 @@ def fault_options(
 
 
 def _fail(message: str, code: int = 2) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False)
+    # soft_wrap: an error names a path or a field; the terminal may wrap it, rich must not
+    # break it with newlines of its own (a path cut in two cannot be pasted back).
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 

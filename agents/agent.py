@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.controllers import ControlResult, input_limits, make_controller
-from agents.estimation import NeighbourEstimator
+from agents.estimation import NeighbourEstimate, NeighbourEstimator
+from agents.input_record import InputRecord, propagate
 from agents.prediction import TrackingProblem
 from swarm.config import Scenario, sensing_targets
 from swarm.frames import FloatArray, circular_mean, direction, wrap_angle
@@ -76,6 +77,14 @@ class AgentLogic:
         self._wind_prev: tuple[float, FloatArray] | None = None
         self._poses: dict[float, _Pose] = {}
         """Own pose and wind by bundle time, oldest first (for late measurements)."""
+        plan_use = scenario.controller.plan_use if scenario.controller.communication else None
+        self._plans_over_horizon = plan_use in ("horizon", "both")
+        self._records: dict[int, InputRecord] | None = (
+            {} if plan_use in ("record", "both") else None
+        )
+        """The inputs each neighbour applied, from its plans ('record' use only)."""
+        self._winds: dict[int, FloatArray] = {}
+        """Own wind estimate by step, oldest first ('record' use: the neighbours' wind)."""
 
     def _nearest_pose(self, t_s: float) -> _Pose:
         """The recorded pose closest in time to ``t_s`` (a measurement between bundles)."""
@@ -133,6 +142,10 @@ class AgentLogic:
         self._poses[sensors.t_s] = _Pose(own_pos, nav.chi_rad, nav.gamma_rad, own_wind)
         while len(self._poses) > POSE_HISTORY:
             del self._poses[next(iter(self._poses))]
+        if self._records is not None:
+            self._winds[sensors.step] = own_wind
+            while len(self._winds) > POSE_HISTORY:
+                del self._winds[next(iter(self._winds))]
         for m in sensors.vision:
             if m.target in self.targets:
                 pose = self._poses.get(m.t_s) or self._nearest_pose(m.t_s)
@@ -141,6 +154,10 @@ class AgentLogic:
                     m.elevation_rad,
                 )  # fmt: skip
                 self._estimator.update(m.target, np.asarray(pos), m.t_s, pose.wind_mps)
+
+        if self._records is not None and plans:
+            for target, plan in plans.items():
+                self._records.setdefault(target, InputRecord()).add(plan.step, plan.inputs_mps2)
 
         refs_pos, refs_state, refs_rate, refs_wind, refs_input = [], [], [], [], []
         plan_inputs: list[FloatArray] = []
@@ -164,12 +181,16 @@ class AgentLogic:
                 )
                 if est is None or est.age_s > self._lost_after_s:
                     continue
+                if self._records is not None and target in self._records:
+                    est = (
+                        self._through_record(target, est, sensors, ground_velocity, own_wind) or est
+                    )
                 refs_pos.append(est.pos_m + self._formation_offset(target, float(est.state[1])))
                 refs_state.append(est.state)
                 refs_rate.append(est.state_rate)
                 refs_wind.append(own_wind)
                 refs_input.append(est.input_mps2)
-                if plans:
+                if plans and self._plans_over_horizon:
                     plan_inputs.append(
                         self._plan_inputs(plans.get(target), sensors.step, est.input_mps2)
                     )
@@ -204,6 +225,60 @@ class AgentLogic:
         solve_ms = (time.perf_counter() - started) * 1e3  # estimation + control, not telemetry
         error = self._mean_error(problem)
         return AgentOutput(result.u_mps2, result, error, len(refs_pos), solve_ms)
+
+    def _through_record(
+        self,
+        target: int,
+        est: NeighbourEstimate,
+        sensors: Sensors,
+        fallback_velocity: FloatArray,
+        own_wind: FloatArray,
+    ) -> NeighbourEstimate | None:
+        """``est`` redone through the inputs ``target`` applied since its newest measurement
+        (agents/input_record.py); None when one of them is unknown (a plan lost or late).
+
+        The estimator gives the state at the measurement's time t_m; the record carries it to
+        the present, and the input applied over the last period is the input estimate (so a
+        fresh measurement, age 0, still needs the record of step k - 1).
+        """
+        record = self._records[target] if self._records is not None else None
+        ts = self._scenario.time.ts_s
+        taken = round((sensors.t_s - est.age_s) / ts)  # the step of the newest measurement
+        inputs = record.over(min(taken, sensors.step - 1), sensors.step) if record else None
+        if inputs is None:
+            return None
+        state, pos = est.state, est.pos_m
+        if taken < sensors.step:
+            winds = [self._winds.get(q) for q in range(taken, sensors.step + 1)]
+            if any(w is None for w in winds):
+                return None  # a bundle this agent never had (it was frozen or restarted)
+            wind_steps = np.array(winds)
+            then = self._estimator.estimate(
+                target,
+                taken * ts,
+                fallback_velocity_mps=fallback_velocity,
+                own_wind_mps=wind_steps[0],
+            )
+            assert then is not None  # est came from the same track
+
+            def wind_at(tau_s: float) -> FloatArray:  # linear between the bundles' winds
+                q = min(int(tau_s / ts), wind_steps.shape[0] - 2)
+                frac = tau_s / ts - q
+                w: FloatArray = (1.0 - frac) * wind_steps[q] + frac * wind_steps[q + 1]
+                return w
+
+            pos, state = propagate(then.pos_m, then.state, inputs, wind_at, ts)
+        u = inputs[-1]
+        v, gamma = float(state[0]), float(state[2])
+        rate = np.array([u[0], u[1] / (v * np.cos(gamma)), u[2] / v])
+        return NeighbourEstimate(
+            pos_m=pos,
+            ground_velocity_mps=v * direction(float(state[1]), gamma) + own_wind,
+            state=state,
+            state_rate=rate,
+            input_mps2=u.copy(),
+            age_s=est.age_s,
+        )
 
     @staticmethod
     def _mean_error(problem: TrackingProblem) -> FloatArray:

@@ -36,6 +36,10 @@ from swarm.messages import (
 
 _log = logging.getLogger(__name__)
 
+PLAN_WAIT_S = 0.2
+"""How long a bundle waits for a neighbour's plan of the previous step (communication mode,
+zenoh runtime): only a neighbour that crashed or froze makes it wait this long."""
+
 
 def _vec3(a: FloatArray) -> tuple[float, float, float]:
     return (float(a[0]), float(a[1]), float(a[2]))
@@ -72,13 +76,16 @@ class AgentNode:
         self._faults_key = keys.agent_faults(run_id, agent)
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._inline = inline
-        self._inline_lock = threading.Lock()
+        self._inline_lock = threading.Condition()  # a lock; plans notify a bundle waiting
         self._last_step = -1
         self.rejected = 0
         self.processed = 0
         # The last few plans of each neighbour: a step-k solve uses the newest made before k,
         # whichever order plans and sensors arrive in.
         self._plans: dict[int, deque[Plan]] = {}
+        self._plan_arrived: dict[int, int] = {}
+        """The step of the newest plan that reached this node from each neighbour (before its
+        link's faults): who is expected to have sent one for the previous step."""
         self._links = InboundLinks(
             LinkTable(scenario.faults, seed=scenario.seed), agent=agent, ts_s=scenario.time.ts_s
         )
@@ -131,6 +138,8 @@ class AgentNode:
         self._last_step = sensors.step
         if self._topology:  # the sensing graph of this step (swarm/faults/topology.py)
             self.logic.targets = targets_of(sensing_at(self._scenario, sensors.step), self.agent)
+        if self._inline and self._communication:
+            self._await_plans(sensors.step)
         if self._links.active:
             for plan in self._links.plans_due(sensors.t_s):
                 self._store_plan(plan)
@@ -144,6 +153,21 @@ class AgentNode:
         out = self.logic.step(sensors, usable)
         self.processed += 1
         step = sensors.step
+        result = out.result
+        # The plan first: a neighbour that records the inputs applied (plan_use 'record')
+        # then has it before the world, which waits for this command, sends the next bundle.
+        if self._communication:  # holding its input, the agent's plan is that input
+            inputs = result.plan_mps2 if result is not None else out.u_mps2[None, :]
+            self._pub.send(
+                self._plan_key,
+                Plan(
+                    publisher=self.name,
+                    step=step,
+                    seq=self._pub.next_seq(),
+                    agent=self.agent,
+                    inputs_mps2=[_vec3(u) for u in inputs],
+                ),
+            )
         self._pub.send(
             self._command_key,
             Command(
@@ -154,18 +178,6 @@ class AgentNode:
                 u_mps2=_vec3(out.u_mps2),
             ),
         )
-        result = out.result
-        if self._communication and result is not None:
-            self._pub.send(
-                self._plan_key,
-                Plan(
-                    publisher=self.name,
-                    step=step,
-                    seq=self._pub.next_seq(),
-                    agent=self.agent,
-                    inputs_mps2=[_vec3(u) for u in result.plan_mps2],
-                ),
-            )
         self._pub.send(
             self._telemetry_key,
             Telemetry(
@@ -195,6 +207,23 @@ class AgentNode:
                 ),
             )
 
+    def _await_plans(self, step: int) -> None:
+        """Wait (at most :data:`PLAN_WAIT_S`) for the plans of step ``step - 1`` still on their
+        way from neighbours that sent one for ``step - 2``.
+
+        Each plan goes out before its agent's command, so before the world can send this
+        bundle; but zenoh hands each subscription its samples on a thread of its own, and the
+        plan may be handed over a moment after the bundle. Waiting for it makes a lockstep run
+        over zenoh the in-process run (tests/test_input_record.py). A neighbour that crashed or
+        froze costs one wait; after it, it is no longer expected.
+        """
+
+        def arrived() -> bool:
+            return all(self._plan_arrived.get(t, -1) != step - 2 for t in self.logic.targets)
+
+        if not arrived() and not self._inline_lock.wait_for(arrived, PLAN_WAIT_S):
+            _log.info("%s: step %d without a plan of step %d", self.name, step, step - 1)
+
     def _handle_plan(self, key: str, payload: bytes) -> None:
         try:
             plan = decode(payload, Plan)
@@ -208,10 +237,13 @@ class AgentNode:
         if history and plan.step <= history[-1].step:
             self._reject(key, f"stale plan for step {plan.step}", step=plan.step)
             return
+        self._plan_arrived[plan.agent] = max(plan.step, self._plan_arrived.get(plan.agent, -1))
         if self._links.active:
             self._links.plan_arrived(plan)
         else:
             self._store_plan(plan)
+        if self._inline:
+            self._inline_lock.notify_all()  # a bundle may be waiting for it (_await_plans)
 
     def _store_plan(self, plan: Plan) -> None:
         history = self._plans.setdefault(plan.agent, deque(maxlen=3))

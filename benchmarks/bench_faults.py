@@ -1,8 +1,8 @@
 """How the DMPC degrades under the issue's faults, and why: paper-8, 30 % vision loss + 0.2 s.
 
 Run ``python -m benchmarks.bench_faults`` (``--seeds K``, default 12; ``--jobs J``; ``--quick``
-for two seeds and two configurations; ``--json``). Every figure of docs/faults.md, section "A
-delay-aware DMPC", is printed here:
+for two seeds and three configurations; ``--json``). Every figure of docs/faults.md, sections
+"A delay-aware DMPC" and "Plans as a record", is printed here:
 
 1. For each DMPC configuration, the last-5-s formation RMS (``formation_rms_last5_m``, as
    ``swarm sweep`` computes it) fault-free and under 30 % Bernoulli vision loss with 0.2 s of
@@ -12,6 +12,9 @@ delay-aware DMPC", is printed here:
    the leader's input - its change per step, and the RMS error of holding it (what the paper's
    estimator does with a late neighbour) or extrapolating it with its trend, over 3 steps (a
    0.2 s late measurement is about 3 steps old by the time it is used).
+3. Why a record of the applied inputs and not the plans' predictions (seed 0, fault-free,
+   communication mode): the RMS difference between the input an agent's plan of step k predicts
+   for step k + 1 and the one it applies then, beside the change of its applied input per step.
 
 Runs in-process (``swarm sim``'s runner, lockstep), in parallel worker processes.
 """
@@ -45,8 +48,24 @@ CONFIGS: dict[str, dict[str, object]] = {
         "estimator.method": "polynomial",
         "controller.dmpc.horizon": 10,
     },
+    "paper + plan record": {"controller.communication": True, "controller.plan_use": "record"},
+    "w=1, poly, N=10 + record": {
+        "controller.dmpc.gain_change_weight": 1.0,
+        "estimator.method": "polynomial",
+        "controller.dmpc.horizon": 10,
+        "controller.communication": True,
+        "controller.plan_use": "record",
+    },
+    "paper + record, plans late": {
+        "controller.communication": True,
+        "controller.plan_use": "record",
+    },
 }
-QUICK_CONFIGS = ("paper (w=0, difference, N=5)", "w=1, polynomial, N=10")
+PLANS_FAULTED_TOO = {"paper + record, plans late": {"faults.plan.loss_p": 0.3,
+                                                    "faults.plan.latency_s": 0.2}}  # fmt: skip
+"""Configurations whose faulted runs impair the plan links as well (as ``--dropout 0.3
+--latency 0.2`` does): the record then never covers a measurement's age."""
+QUICK_CONFIGS = ("paper (w=0, difference, N=5)", "w=1, polynomial, N=10", "paper + plan record")
 DELAY_STEPS = 3
 """Steps over which the leader's input is held or extrapolated in part 2."""
 
@@ -78,7 +97,8 @@ def robustness(configs: list[str], seeds: int, jobs: int, tmp: Path) -> list[dic
     for name in configs:
         for seed in range(seeds):
             for faulted in (False, True):
-                fields = {**CONFIGS[name], "seed": seed, **(FAULTS if faulted else {})}
+                faults = {**FAULTS, **PLANS_FAULTED_TOO.get(name, {})} if faulted else {}
+                fields = {**CONFIGS[name], "seed": seed, **faults}
                 jobs_list.append((fields, str(tmp / f"run{len(jobs_list)}.mcap")))
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         values = list(pool.map(_last5, jobs_list))
@@ -142,11 +162,42 @@ def causes(tmp: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def plan_consistency(tmp: Path) -> list[dict[str, Any]]:
+    """Part 3: for the leader and a follower of each row, the plan's one-step prediction error."""
+    from swarm.messages import Plan
+    from swarm.recorder import read_recording
+    from swarm.sim import run_sim
+
+    out = tmp / "plans.mcap"
+    run_sim(_scenario({**CONFIGS["paper + plan record"], "seed": 0}), out=out)
+    plans = {
+        (m.agent, m.step): np.asarray(m.inputs_mps2)
+        for _, _, m in read_recording(out).messages
+        if isinstance(m, Plan)
+    }
+    out.unlink()
+    steps = range(100, max(step for _, step in plans))  # the last 5 s
+    rows = []
+    for agent in (1, 3, 6):
+        ahead = [plans[agent, k][1] - plans[agent, k + 1][0] for k in steps]
+        change = [plans[agent, k + 1][0] - plans[agent, k][0] for k in steps]
+        rows.append(
+            {"agent": agent, "plan_ahead_error_mps2": _rms(np.array(ahead)),
+             "applied_change_mps2": _rms(np.array(change))}
+        )  # fmt: skip
+    return rows
+
+
 def _rms(x: np.ndarray) -> list[float]:
     return [float(v) for v in np.sqrt(np.mean(x**2, axis=0))]
 
 
-def _print(robust: list[dict[str, Any]], why: list[dict[str, Any]], seeds: int) -> None:
+def _print(
+    robust: list[dict[str, Any]],
+    why: list[dict[str, Any]],
+    plans: list[dict[str, Any]],
+    seeds: int,
+) -> None:
     print(
         f"{SCENARIO}, dmpc: last-5-s formation RMS (m), seeds 0-{seeds - 1}; faulted = 30 % "
         "Bernoulli vision loss + 0.2 s latency"
@@ -159,8 +210,8 @@ def _print(robust: list[dict[str, Any]], why: list[dict[str, Any]], seeds: int) 
             ratio = f" {row['ratio_of_means']:6.2f}" if key == "faulted_m" else ""
             name = row["config"] if key == "fault_free_m" else ""
             print(
-                f"{name:<30} {label:>8} {s['mean']:7.3f} {s['median']:7.3f} {s['min']:7.3f} "
-                f"{s['max']:7.3f}{ratio}"
+                f"{name:<30} {label:>8} {s['mean']:7.4f} {s['median']:7.4f} {s['min']:7.4f} "
+                f"{s['max']:7.4f}{ratio}"
             )
     print("(ratio = mean faulted / mean fault-free; issue 4 asks for <= 2)")
     print()
@@ -176,6 +227,15 @@ def _print(robust: list[dict[str, Any]], why: list[dict[str, Any]], seeds: int) 
             f"{row['config']:<30} gain step {row['follower_gain_step']:.3f} | du {fmt} | "
             f"hold {hold} | extrapolate {trend}"
         )
+    print()
+    print(
+        "plans, seed 0 fault-free, paper + plan record (x, y, z) m/s^2: the plan of step k's "
+        "input for k + 1 minus the one applied then | the applied input's change per step"
+    )
+    for row in plans:
+        ahead = " ".join(f"{v:.3f}" for v in row["plan_ahead_error_mps2"])
+        change = " ".join(f"{v:.3f}" for v in row["applied_change_mps2"])
+        print(f"agent {row['agent']}: plan ahead {ahead} | applied change {change}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -184,7 +244,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--seeds", type=int, default=12, help="seeds 0..K-1 (default 12)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--quick", action="store_true", help="2 seeds, 2 configurations")
+    parser.add_argument("--quick", action="store_true", help="2 seeds, 3 configurations")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
@@ -193,17 +253,18 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-faults-") as tmp:
         robust = robustness(configs, seeds, max(args.jobs, 1), Path(tmp))
         why = causes(Path(tmp))
+        plans = plan_consistency(Path(tmp))
     wall = time.perf_counter() - started
     if args.json:
         json.dump(
             {"benchmark": "faults", "seeds": seeds, "robustness": robust, "causes": why,
-             "wall_s": wall},
+             "plans": plans, "wall_s": wall},
             sys.stdout,
         )  # fmt: skip
         sys.stdout.write("\n")
         return
-    _print(robust, why, seeds)
-    print(f"({len(configs) * seeds * 2 + 2} runs, {wall:.0f} s)")
+    _print(robust, why, plans, seeds)
+    print(f"({len(configs) * seeds * 2 + 3} runs, {wall:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -260,7 +260,14 @@ class ControllerConfig(_Cfg, frozen=True, kw_only=True):
     backstepping: BacksteppingConfig = msgspec.field(default_factory=BacksteppingConfig)
     dmpc: DmpcConfig = msgspec.field(default_factory=DmpcConfig)
     communication: bool = False
-    """True: followers also use their neighbours' published plans (u_j over the horizon)."""
+    """True: every agent publishes its plan (its predicted inputs, the first the one it
+    applies) and hears the plans of the UAVs it observes; ``plan_use`` says what for."""
+    plan_use: Literal["horizon", "record", "both"] = "horizon"
+    """What a follower does with its neighbours' plans (communication mode): 'horizon', their
+    predicted inputs as u_j over the prediction horizon; 'record' (beyond the paper), the inputs
+    they applied, to predict a late vision measurement to the present through them and to
+    estimate their input (agents/input_record.py, docs/faults.md "Plans as a record");
+    'both'."""
 
 
 class Scenario(_Cfg, frozen=True, kw_only=True):
@@ -670,6 +677,12 @@ def _check_controller(s: Scenario, source: str) -> None:
     _ge(source, f"{p}.initial", d.initial, d.archive)
     _gt(source, f"{p}.q", d.q, 0.0)
     _gt(source, f"{p}.xi", d.xi, 0.0)
+    if s.controller.plan_use != "horizon" and not s.controller.communication:
+        raise _fail(
+            source,
+            "controller.plan_use",
+            f"{s.controller.plan_use!r} needs plans: set controller.communication = true",
+        )
 
 
 def _check_sensors(s: Scenario, source: str) -> None:

@@ -168,3 +168,8 @@ def test_bench_faults_quick(capsys: pytest.CaptureFixture[str]) -> None:
     paper, smooth = out["causes"]
     # the move suppression is what makes the leader's input predictable (docs/faults.md)
     assert smooth["follower_gain_step"] < paper["follower_gain_step"]
+    leader = out["plans"][0]
+    # a plan's next input is a worse guess than the input applied now (agents/input_record.py)
+    assert leader["agent"] == 1
+    ahead, change = leader["plan_ahead_error_mps2"], leader["applied_change_mps2"]
+    assert all(a > c for a, c in zip(ahead, change, strict=True)), (ahead, change)

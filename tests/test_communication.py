@@ -1,17 +1,27 @@
-"""Communication mode: neighbours' published plans give u_j along the DMPC horizon."""
+"""Communication mode: neighbours' plans give u_j along the DMPC horizon, and a bundle is not
+handled before the plans of the previous step it overtook (agents/node.py)."""
 
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import numpy as np
+import pytest
 
+import agents.node
 from agents.agent import AgentLogic
+from agents.node import PLAN_WAIT_S, AgentNode
 from swarm import config as cfg
-from swarm.messages import Plan
+from swarm import keys
+from swarm.bus import InMemoryBus
+from swarm.messages import Plan, Sensors, encode
 from swarm.recorder import read_recording
 from swarm.sim import run_sim
+from world.simulation import WorldModel
 
 
 def _with_communication(name: str = "paper-straight") -> cfg.Scenario:
@@ -51,3 +61,55 @@ def test_communication_run_publishes_plans_and_converges(tmp_path: Path) -> None
     assert result.summary["messages"]["published"] == result.summary["messages"]["recorded"]
     assert result.summary["metrics"]["settling_time_s"] is not None
     assert result.summary["metrics"]["formation_final_m"] < 0.5
+
+
+def _node_and_bundle(scenario: cfg.Scenario, step: int) -> tuple[Any, Any, list[int]]:
+    """Agent 2's node (inline, as in the zenoh runtime) and its bundle made at ``step``."""
+    bus = InMemoryBus()
+    node = AgentNode(bus, run_id="t", scenario=scenario, agent=2, inline=True)
+    used: list[int] = []
+    solve = node.logic.step
+
+    def spy(sensors: Sensors, plans: Any = None) -> Any:
+        used.append(plans[1].step if plans and 1 in plans else -1)
+        return solve(sensors, plans)
+
+    node.logic.step = spy  # type: ignore[method-assign]
+    bundle = WorldModel(scenario).sensor_bundles()[1]
+    bundle = msgspec.structs.replace(bundle, step=step, t_s=step * scenario.time.ts_s)
+    return node, bundle, used
+
+
+def _send_plan(node: Any, step: int) -> None:
+    node._on_message(keys.plan("t", 1), encode(_plan(step, [(0.1 * step, 0.0, 0.0)] * 5)))
+
+
+def test_a_bundle_waits_for_the_plan_of_the_previous_step_still_on_its_way(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """zenoh hands plans and bundles over on different threads: a bundle handled before the
+    neighbour's plan of the previous step (sent before it) waits for that plan."""
+    monkeypatch.setattr(agents.node, "PLAN_WAIT_S", 60.0)  # no timeout in this test
+    s = _with_communication()
+    node, bundle, used = _node_and_bundle(s, 2)
+    _send_plan(node, 0)  # the neighbour sent one for step 0: one for step 1 is expected
+    worker = threading.Thread(target=node._on_message, args=(keys.sensors("t", 2), encode(bundle)))
+    worker.start()
+    time.sleep(0.05)
+    assert worker.is_alive() and used == []  # waiting
+    _send_plan(node, 1)
+    worker.join(timeout=5)
+    assert not worker.is_alive() and used == [1]
+
+
+def test_a_neighbour_that_stops_sending_costs_one_bounded_wait() -> None:
+    s = _with_communication()
+    node, bundle, used = _node_and_bundle(s, 2)
+    _send_plan(node, 0)
+    started = time.monotonic()
+    node._on_message(keys.sensors("t", 2), encode(bundle))
+    assert time.monotonic() - started >= PLAN_WAIT_S * 0.9 and used == [0]
+    # Now not expected any more (its newest plan is older than the step before last).
+    later = msgspec.structs.replace(bundle, step=3, t_s=3 * s.time.ts_s)
+    node._on_message(keys.sensors("t", 2), encode(later))
+    assert used == [0, 0]
