@@ -455,6 +455,14 @@ def agent(
     incarnation: Annotated[
         int, typer.Option("--incarnation", help="0; 1, 2, ... for a restart after a crash.")
     ] = 0,
+    time_mode: Annotated[
+        str,
+        typer.Option(
+            "--time",
+            help="lockstep or realtime, as the world (lockstep: a bundle waits for the plans "
+            "it overtook, communication mode).",
+        ),
+    ] = "lockstep",
 ) -> None:
     """An agent process: estimator and controller of one UAV (or several, each its own zenoh
     participant)."""
@@ -466,6 +474,8 @@ def agent(
     bad = [i for i in ids if not 1 <= i <= resolved.n_agents]
     if bad:
         raise _fail(f"--id: {bad} not in 1..{resolved.n_agents}")
+    if time_mode not in ("lockstep", "realtime"):
+        raise _fail(f"--time: lockstep or realtime, got {time_mode!r}")
     _setup_logging()
     stop = StopFlag()
     stop.install()
@@ -477,6 +487,7 @@ def agent(
             options=_zenoh(mode, connect, listen),
             stop=stop,
             incarnation=incarnation,
+            lockstep=time_mode == "lockstep",
         )
     )
 

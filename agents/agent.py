@@ -94,6 +94,12 @@ class AgentLogic:
     def is_leader(self) -> bool:
         return self.agent == 1
 
+    def record_plan(self, plan: Plan) -> None:
+        """Note a neighbour's plan ('record' use: its first input is the one applied; the node
+        calls this for every plan that gets through its link, in any order)."""
+        if self._records is not None:
+            self._records.setdefault(plan.agent, InputRecord()).add(plan.step, plan.inputs_mps2)
+
     def _formation_offset(self, target: int, neighbour_chi: float) -> FloatArray:
         """d_i - d_j, inertial, or rotated with the neighbour's heading ('heading' frame)."""
         d: FloatArray = self._offsets[self._index] - self._offsets[target - 1]
@@ -122,8 +128,9 @@ class AgentLogic:
     def step(self, sensors: Sensors, plans: Mapping[int, Plan] | None = None) -> AgentOutput:
         """Process one sensor bundle (paper Steps 2-3) and return the input to apply.
 
-        ``plans``: the latest plan of each sensing neighbour (communication mode); only plans
-        made before this step are used, so the result does not depend on message timing.
+        ``plans``: the latest plan of each sensing neighbour (communication mode, 'horizon'
+        use); only plans made before this step are used, so the result does not depend on
+        message timing. The 'record' use is fed by :meth:`record_plan` instead.
         """
         started = time.perf_counter()
         nav = sensors.nav
@@ -154,10 +161,6 @@ class AgentLogic:
                     m.elevation_rad,
                 )  # fmt: skip
                 self._estimator.update(m.target, np.asarray(pos), m.t_s, pose.wind_mps)
-
-        if self._records is not None and plans:
-            for target, plan in plans.items():
-                self._records.setdefault(target, InputRecord()).add(plan.step, plan.inputs_mps2)
 
         refs_pos, refs_state, refs_rate, refs_wind, refs_input = [], [], [], [], []
         plan_inputs: list[FloatArray] = []
@@ -200,7 +203,7 @@ class AgentLogic:
             # hold the last input; once every neighbour is lost, fly on straight (zero input:
             # constant speed, heading and flight-path angle) rather than keep turning blind.
             lost_all = any(self._estimator.seen(t) for t in self.targets)
-            u = np.zeros(3) if lost_all else self._u_prev.copy()
+            u = self._reachable(np.zeros(3)) if lost_all else self._u_prev.copy()
             self._u_prev = u.copy()
             solve_ms = (time.perf_counter() - started) * 1e3
             return AgentOutput(u, None, np.zeros(6), 0, solve_ms)
@@ -225,6 +228,15 @@ class AgentLogic:
         solve_ms = (time.perf_counter() - started) * 1e3  # estimation + control, not telemetry
         error = self._mean_error(problem)
         return AgentOutput(result.u_mps2, result, error, len(refs_pos), solve_ms)
+
+    def _reachable(self, u_mps2: FloatArray) -> FloatArray:
+        """``u_mps2`` projected on U_i from the last input, as the plant does
+        (world/dynamics.saturate_input): the command is then the input applied, and so is
+        the plan that says so."""
+        lim = self._limits
+        step = np.clip(u_mps2, self._u_prev - lim.da_max_mps2, self._u_prev + lim.da_max_mps2)
+        reachable: FloatArray = np.clip(step, -lim.a_max_mps2, lim.a_max_mps2)
+        return reachable
 
     def _through_record(
         self,
@@ -267,7 +279,16 @@ class AgentLogic:
                 w: FloatArray = (1.0 - frac) * wind_steps[q] + frac * wind_steps[q + 1]
                 return w
 
-            pos, state = propagate(then.pos_m, then.state, inputs, wind_at, ts)
+            pos, state = propagate(
+                then.pos_m,
+                then.state,
+                inputs,
+                wind_at,
+                ts,
+                substeps=self._scenario.time.substeps,
+                state_bounds=(self._limits.v_min_mps, self._limits.v_max_mps,
+                              self._limits.gamma_max_rad),
+            )  # fmt: skip
         u = inputs[-1]
         v, gamma = float(state[0]), float(state[2])
         rate = np.array([u[0], u[1] / (v * np.cos(gamma)), u[2] / v])

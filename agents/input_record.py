@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm.frames import FloatArray
+from swarm.frames import FloatArray, wrap_angle
 
 RECORD_STEPS = 100
 """Applied inputs kept per neighbour: 10 s at Ts = 0.1 s, as the agent's own pose history."""
@@ -74,20 +74,31 @@ def propagate(
     inputs_mps2: FloatArray,
     wind_at: Callable[[float], FloatArray],
     ts_s: float,
+    *,
+    substeps: int = 1,
+    state_bounds: tuple[float, float, float] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Position (3,) and air state [v, chi, gamma] after len(inputs_mps2) periods of ``ts_s``.
 
     From ``pos_m``, ``air_state`` at time 0; row k of ``inputs_mps2`` (K, 3) is held over
-    [k Ts, (k + 1) Ts]; ``wind_at(t)`` is the wind at t s after the start. One classical RK4 step
-    per period, the world's integrator with one sub-step.
+    [k Ts, (k + 1) Ts]; ``wind_at(t)`` is the wind at t s after the start. Classical RK4 with
+    ``substeps`` steps per period and, with ``state_bounds`` = (v_min, v_max, gamma_max), the
+    plant's clamps after each: the world's integrator (world/dynamics.step_rk4).
     """
     x = np.concatenate([np.asarray(pos_m, dtype=np.float64), np.asarray(air_state, dtype=float)])
-    h = ts_s
+    h = ts_s / substeps
     for k, u in enumerate(np.asarray(inputs_mps2, dtype=np.float64)):
-        w0, w_mid, w1 = wind_at(k * h), wind_at((k + 0.5) * h), wind_at((k + 1) * h)
-        k1 = state_derivative(x, u, w0)
-        k2 = state_derivative(x + h / 2 * k1, u, w_mid)
-        k3 = state_derivative(x + h / 2 * k2, u, w_mid)
-        k4 = state_derivative(x + h * k3, u, w1)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        for j in range(substeps):
+            t = k * ts_s + j * h
+            w0, w_mid, w1 = wind_at(t), wind_at(t + h / 2), wind_at(t + h)
+            k1 = state_derivative(x, u, w0)
+            k2 = state_derivative(x + h / 2 * k1, u, w_mid)
+            k3 = state_derivative(x + h / 2 * k2, u, w_mid)
+            k4 = state_derivative(x + h * k3, u, w1)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if state_bounds is not None:
+                v_min, v_max, gamma_max = state_bounds
+                x[3] = min(max(x[3], v_min), v_max)
+                x[5] = min(max(x[5], -gamma_max), gamma_max)
+            x[4] = float(wrap_angle(x[4]))
     return x[:3], x[3:]

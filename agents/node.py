@@ -57,12 +57,16 @@ class AgentNode:
         agent: int,
         inline: bool = False,
         incarnation: int = 0,
+        wait_for_plans: bool = True,
     ) -> None:
         """``inline``: handle each message in the subscription callback itself (the zenoh
         runtime: one thread hand-off less per step); otherwise queue it for :meth:`spin_once`
         (the in-process runner, which must not react inside the world's publish).
         ``incarnation``: 0, then 1, 2, ... for an agent restarted after a crash; its publisher
-        name says it (``agent/3~1``), since its sequence numbers start again from 0."""
+        name says it (``agent/3~1``), since its sequence numbers start again from 0.
+        ``wait_for_plans`` (inline, communication mode): a bundle waits for the plans of the
+        previous step it overtook (:meth:`_await_plans`); off in realtime, where a late plan is
+        the network's latency and no bundle should wait for it."""
         self.logic = AgentLogic(scenario, agent)
         self.agent = agent
         self.run_id = run_id
@@ -77,6 +81,9 @@ class AgentNode:
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._inline = inline
         self._inline_lock = threading.Condition()  # a lock; plans notify a bundle waiting
+        self._wait_for_plans = inline and wait_for_plans and scenario.controller.communication
+        self._handling = False  # a bundle is being handled (it may be waiting for plans)
+        self._closing = False
         self._last_step = -1
         self.rejected = 0
         self.processed = 0
@@ -103,7 +110,16 @@ class AgentNode:
     def _on_message(self, key: str, payload: bytes) -> None:
         if self._inline:
             with self._inline_lock:  # sensors and plans may arrive on different threads
-                self._handle(key, payload)
+                if self._closing:
+                    return
+                is_bundle = not key.endswith("/plan")
+                self._handling = self._handling or is_bundle
+                try:
+                    self._handle(key, payload)
+                finally:
+                    if is_bundle:
+                        self._handling = False
+                        self._inline_lock.notify_all()  # close() may wait for it
         else:
             self._inbox.put((key, payload))
 
@@ -138,8 +154,10 @@ class AgentNode:
         self._last_step = sensors.step
         if self._topology:  # the sensing graph of this step (swarm/faults/topology.py)
             self.logic.targets = targets_of(sensing_at(self._scenario, sensors.step), self.agent)
-        if self._inline and self._communication:
+        if self._wait_for_plans:
             self._await_plans(sensors.step)
+            if self._closing:
+                return  # the node is being closed: nobody waits for this step any more
         if self._links.active:
             for plan in self._links.plans_due(sensors.t_s):
                 self._store_plan(plan)
@@ -219,7 +237,9 @@ class AgentNode:
         """
 
         def arrived() -> bool:
-            return all(self._plan_arrived.get(t, -1) != step - 2 for t in self.logic.targets)
+            return self._closing or all(
+                self._plan_arrived.get(t, -1) != step - 2 for t in self.logic.targets
+            )
 
         if not arrived() and not self._inline_lock.wait_for(arrived, PLAN_WAIT_S):
             _log.info("%s: step %d without a plan of step %d", self.name, step, step - 1)
@@ -246,6 +266,7 @@ class AgentNode:
             self._inline_lock.notify_all()  # a bundle may be waiting for it (_await_plans)
 
     def _store_plan(self, plan: Plan) -> None:
+        self.logic.record_plan(plan)  # every plan that got through, older ones included
         history = self._plans.setdefault(plan.agent, deque(maxlen=3))
         if not history or plan.step > history[-1].step:  # a reordered older plan adds nothing
             history.append(plan)
@@ -268,7 +289,12 @@ class AgentNode:
 
     def close(self) -> None:
         """Stop receiving, after the message being handled (if any) is fully answered: its
-        command, telemetry and faults are published before the session may close."""
+        command, telemetry and faults are published before the session may close. A bundle
+        waiting for plans (:meth:`_await_plans`) gives up at once and publishes nothing."""
         with self._inline_lock:
+            self._closing = True
+            self._inline_lock.notify_all()
+            # The handler releases the lock while it waits for plans: let it finish first.
+            self._inline_lock.wait_for(lambda: not self._handling, timeout=PLAN_WAIT_S + 5.0)
             for sub in self._subs:
                 sub.close()

@@ -308,7 +308,11 @@ def run_distributed(
             id_args = [a for i in group for a in ("--id", str(i))]
             role = f"agent-{group[0]}" if len(group) == 1 else f"agents-{group[0]}-{group[-1]}"
             child = _spawn(
-                role, _child_argv("agent", config_path, run_id, endpoint, *id_args), work
+                role,
+                _child_argv(
+                    "agent", config_path, run_id, endpoint, *id_args, "--time", options.time_mode
+                ),
+                work,
             )
             children.append(child)
             if len(group) == 1:

@@ -335,9 +335,11 @@ def run_agents(
     options: ZenohOptions,
     stop: StopFlag,
     incarnation: int = 0,
+    lockstep: bool = True,
 ) -> int:
     """One process hosting one or more agents, each its own zenoh participant and thread
-    (``incarnation`` > 0: a restart after a crash, see :class:`agents.node.AgentNode`)."""
+    (``incarnation`` > 0: a restart after a crash, see :class:`agents.node.AgentNode`;
+    ``lockstep``: the world's time mode, see its ``wait_for_plans``)."""
     done = threading.Event()
     buses: list[ZenohBus] = []
     nodes: list[AgentNode] = []
@@ -353,6 +355,7 @@ def run_agents(
                 agent=agent,
                 inline=True,
                 incarnation=incarnation,
+                wait_for_plans=lockstep,
             )
             nodes.append(node)
             if len(buses) == 1:

@@ -113,3 +113,15 @@ def test_a_neighbour_that_stops_sending_costs_one_bounded_wait() -> None:
     later = msgspec.structs.replace(bundle, step=3, t_s=3 * s.time.ts_s)
     node._on_message(keys.sensors("t", 2), encode(later))
     assert used == [0, 0]
+
+
+def test_every_plan_that_gets_through_is_recorded_even_late_and_out_of_order() -> None:
+    """plan_use = "record": plans released together by a jittery link, or after a newer one
+    (reordering), each give their step's applied input; only the newest is the plan store's."""
+    s = cfg.set_fields(_with_communication(), {"controller.plan_use": "record"}, source="test")
+    node = AgentNode(InMemoryBus(), run_id="t", scenario=s, agent=2)
+    for step in (3, 4, 2):
+        node._store_plan(_plan(step, [(float(step), 0.0, 0.0)] * 5))
+    record = node.logic._records[1]  # type: ignore[index]
+    assert {q: u[0] for q, u in record.applied.items()} == {2: 2.0, 3: 3.0, 4: 4.0}
+    assert [p.step for p in node._plans[1]] == [3, 4]
