@@ -36,7 +36,25 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_world", bench_world.main, ["--reps", "50", "--warmup", "5"] if quick else []),
         ("bench_solve", bench_solve.main, ["--quick"] if quick else []),
         ("bench_aco_gap", bench_aco_gap.main, ["--quick"] if quick else []),
-        ("bench_runtime", bench_runtime.main, ["--quick"] if quick else []),
+        (
+            "bench_runtime",
+            bench_runtime.main,
+            # Real processes: the smallest sizes that still show each kind of run.
+            [
+                "--quick",
+                "--sizes",
+                "2",
+                "4",
+                "--pack",
+                "2",
+                "--steps",
+                "10",
+                "--realtime-steps",
+                "5",
+            ]
+            if quick
+            else [],
+        ),
         ("bench_analysis", bench_analysis.main, ["--quick"] if quick else []),
         ("bench_transport", bench_transport.main, ["--steps", "200"] if quick else []),
         ("bench_faults", bench_faults.main, ["--quick"] if quick else []),

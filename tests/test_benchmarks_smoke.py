@@ -23,7 +23,6 @@ from benchmarks import (
     bench_aco_gap,
     bench_analysis,
     bench_faults,
-    bench_runtime,
     bench_solve,
     bench_transport,
     bench_world,
@@ -108,10 +107,27 @@ def test_bench_aco_gap_quick(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.integration
-def test_bench_runtime_quick(capsys: pytest.CaptureFixture[str]) -> None:
+def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
+    """``python -m benchmarks --quick --json``: every benchmark, one object; the runtime's and
+    the faults' short runs are checked here (the others have tests of their own, shorter)."""
+    out = _run_json(run_all.main, ["--quick"], capsys)
+    names = [b["benchmark"] for b in out["benchmarks"]]
+    assert names == [
+        "world_step",
+        "controller_solve",
+        "aco_gap",
+        "runtime",
+        "analysis",
+        "transport",
+        "faults",
+    ]
+    by_name = {b["benchmark"]: b for b in out["benchmarks"]}
+    _check_runtime_quick(by_name["runtime"])
+    _check_faults_quick(by_name["faults"])
+
+
+def _check_runtime_quick(out: dict[str, Any]) -> None:
     # Real processes over zenoh; tiny sizes: N = 2 and 4 (4 also packed 2 per process).
-    argv = ["--quick", "--sizes", "2", "4", "--pack", "2", "--steps", "10"]
-    out = _run_json(bench_runtime.main, [*argv, "--realtime-steps", "5"], capsys)
     assert {"runs", "breakdown", "realtime", "targets", "checks"} <= out.keys()
     configs = [(r["config"], r["controller"]) for r in out["runs"]]
     assert configs == [(c, k) for c in ("N=2", "N=4", "N=4 x2/proc") for k in ("dmpc", "none")]
@@ -124,20 +140,6 @@ def test_bench_runtime_quick(capsys: pytest.CaptureFixture[str]) -> None:
     assert all(b["step_ms"] > 0 and b["floor_step_ms"] > 0 for b in out["breakdown"])
     assert out["realtime"]["periods"] == 4
     assert all(isinstance(v, bool) for v in out["checks"].values())
-
-
-def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
-    out = _run_json(run_all.main, ["--quick"], capsys)
-    names = [b["benchmark"] for b in out["benchmarks"]]
-    assert names == [
-        "world_step",
-        "controller_solve",
-        "aco_gap",
-        "runtime",
-        "analysis",
-        "transport",
-        "faults",
-    ]
 
 
 def test_bench_analysis_quick(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -158,8 +160,7 @@ def test_bench_transport_quick(capsys: pytest.CaptureFixture[str]) -> None:
     assert math.isfinite(out["steps_per_s"]) and out["steps_per_s"] > 0
 
 
-def test_bench_faults_quick(capsys: pytest.CaptureFixture[str]) -> None:
-    out = _run_json(bench_faults.main, ["--quick"], capsys)
+def _check_faults_quick(out: dict[str, Any]) -> None:
     assert out["seeds"] == 2
     assert [r["config"] for r in out["robustness"]] == list(bench_faults.QUICK_CONFIGS)
     for row in out["robustness"]:
