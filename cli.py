@@ -209,6 +209,7 @@ def _print_summary(summary: dict[str, Any]) -> None:
         ("agents x steps", f"{summary['agents']} x {summary['steps']} (Ts = {summary['dt']} s)"),
         ("seed", str(summary["seed"])),
         ("formation error RMS", f"{m['formation_rms_m']:.3f} m"),
+        ("formation error RMS, last 5 s", f"{m['formation_rms_last5_m']:.3f} m"),
         ("formation error, final (max)", f"{m['formation_final_m']:.3f} m"),
         ("leader tracking RMS", f"{m['leader_tracking_rms_m']:.3f} m"),
         ("settling time (< 0.5 m)", "never" if settle is None else f"{settle:.1f} s"),

@@ -1179,6 +1179,7 @@ def recording_labels(analyses: Sequence[RunAnalysis]) -> list[str]:
 
 COMPARED: Final = (
     ("formation_rms_m", "formation error RMS (m)", "{:.3f}"),
+    ("formation_rms_last5_m", "formation error RMS, last 5 s (m)", "{:.3f}"),
     ("formation_final_m", "formation error, final max (m)", "{:.3f}"),
     ("leader_tracking_rms_m", "leader tracking RMS (m)", "{:.3f}"),
     ("settling_time_s", "settling time < 0.5 m (s)", "{:.1f}"),
@@ -1316,6 +1317,7 @@ def report_tables(report: dict[str, Any]) -> list[Table]:
     if m:
         rows += [
             ("formation error RMS", f"{m['formation_rms_m']:.3f} m"),
+            ("formation error RMS, last 5 s", _fmt(m.get("formation_rms_last5_m"), "{:.3f} m")),
             ("formation error, final (max)", f"{m['formation_final_m']:.3f} m"),
             ("leader tracking RMS", f"{m['leader_tracking_rms_m']:.3f} m"),
             ("settling time (< 0.5 m)", _fmt(m["settling_time_s"], "{:.1f} s")),

@@ -59,6 +59,21 @@ def min_separation(positions_m: FloatArray) -> float:
     return best
 
 
+LAST_WINDOW_S = 5.0
+"""Window of ``formation_rms_last5_m``: the last 5 s of the run (the steady state of the paper's
+15-s experiments, docs/faults.md)."""
+
+
+def window_rms(errors_m: FloatArray, times_s: FloatArray, window_s: float) -> float:
+    """RMS of the followers' errors (columns 1:, m) over the samples with
+    ``t >= t_end - window_s``; the whole run if it is shorter. 0.0 without followers."""
+    followers = errors_m[:, 1:]
+    if followers.size == 0:
+        return 0.0
+    keep = times_s >= times_s[-1] - window_s - 1e-9
+    return float(np.sqrt(np.mean(followers[keep] ** 2)))
+
+
 def percentiles_ms(samples: list[float]) -> dict[str, float]:
     if not samples:
         return {"p50": 0.0, "p99": 0.0, "max": 0.0}
@@ -83,8 +98,10 @@ def compute_metrics(
     err = formation_errors(positions_m, reference_m, offsets_m)
     followers = err[:, 1:]
     du = np.diff(inputs_mps2, axis=0)
+    times_s: FloatArray = np.arange(err.shape[0], dtype=np.float64) * ts_s
     return {
         "formation_rms_m": float(np.sqrt(np.mean(followers**2))) if followers.size else 0.0,
+        "formation_rms_last5_m": window_rms(err, times_s, LAST_WINDOW_S),
         "formation_final_m": float(followers[-1].max()) if followers.size else 0.0,
         "leader_tracking_rms_m": float(np.sqrt(np.mean(err[:, 0] ** 2))),
         "settling_time_s": settling_time(err, ts_s),

@@ -43,7 +43,7 @@ from swarm import config as cfg
 from swarm.faults.options import FaultOptions, fault_fields
 from swarm.frames import FloatArray
 from swarm.messages import Truth
-from swarm.metrics import formation_errors
+from swarm.metrics import LAST_WINDOW_S, formation_errors, window_rms
 from swarm.recorder import read_recording
 
 FAULT_SHORTHANDS: tuple[str, ...] = ("dropout", "burst", "latency", "jitter")
@@ -51,8 +51,6 @@ FAULT_SHORTHANDS: tuple[str, ...] = ("dropout", "burst", "latency", "jitter")
 CONTROLLER = "controller"
 """The shorthand for ``controller.kind``."""
 SHORTHANDS: tuple[str, ...] = (CONTROLLER, *FAULT_SHORTHANDS)
-LAST_WINDOW_S = 5.0
-"""Window of ``formation_rms_last5_m``: the last 5 s of the run."""
 PLOT_METRICS: tuple[str, ...] = (
     "formation_rms_m",
     "formation_rms_last5_m",
@@ -378,16 +376,6 @@ def load_record(spec: RunSpec) -> Record | None:
 # The formation error over the last seconds, from a recording
 
 
-def window_rms(errors_m: FloatArray, times_s: FloatArray, window_s: float) -> float:
-    """RMS of the followers' errors (columns 1:, m) over the samples with
-    ``t >= t_end - window_s``; the whole run if it is shorter. 0.0 without followers."""
-    followers = errors_m[:, 1:]
-    if followers.size == 0:
-        return 0.0
-    keep = times_s >= times_s[-1] - window_s - 1e-9
-    return float(np.sqrt(np.mean(followers[keep] ** 2)))
-
-
 def truth_arrays(messages: Iterable[object]) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(times (K+1,) s, positions (K+1, N, 3) m, reference (K+1, 3) m) from Truth messages,
     in step order (other messages ignored)."""
@@ -456,7 +444,7 @@ def execute_run(spec: RunSpec) -> Record:
     record = _base_record(spec)
     try:
         result = run_sim(spec.scenario, out=spec.mcap, progress=_check_stop)
-        last = formation_rms_last(spec.mcap, spec.scenario)
+        last = result.summary["metrics"]["formation_rms_last5_m"]
         record |= {"status": "ok", "summary": result.summary, "formation_rms_last5_m": last}
     except _StopRequestedError:
         spec.mcap.unlink(missing_ok=True)

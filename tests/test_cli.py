@@ -30,6 +30,7 @@ SUMMARY_KEYS = {
 }
 METRIC_KEYS = {
     "formation_rms_m",
+    "formation_rms_last5_m",
     "formation_final_m",
     "leader_tracking_rms_m",
     "settling_time_s",

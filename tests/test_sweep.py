@@ -213,6 +213,8 @@ def test_formation_rms_last_from_the_recording_matches_the_true_states(tmp_path:
     assert sw.formation_rms_last(mcap, scenario, window_s=60.0) == pytest.approx(
         result.summary["metrics"]["formation_rms_m"], rel=1e-12
     )
+    # The run's own summary has it too (what the sweep's column is, and `swarm sim` prints).
+    assert result.summary["metrics"]["formation_rms_last5_m"] == pytest.approx(expected, rel=1e-12)
 
 
 def test_a_run_that_raises_is_recorded_as_failed(tmp_path: Path) -> None:
