@@ -13,12 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.controllers import ControlResult, input_limits, make_controller
-from agents.estimation import NeighbourEstimate, NeighbourEstimator
+from agents.estimation import NeighbourEstimate, NeighbourEstimator, state_rate_from_input
 from agents.input_record import InputRecord, propagate
 from agents.prediction import TrackingProblem
 from swarm.config import Scenario, sensing_targets
 from swarm.frames import FloatArray, circular_mean, direction, wrap_angle
 from swarm.messages import Plan, Sensors
+from world.dynamics import PlantLimits, saturate_input
 from world.sensors import reconstruct_position
 
 POSE_HISTORY = 100
@@ -33,6 +34,7 @@ class _Pose:
     chi_rad: float
     gamma_rad: float
     wind_mps: FloatArray
+    step: int
 
 
 def agent_rng(seed: int, agent: int) -> np.random.Generator:
@@ -65,6 +67,8 @@ class AgentLogic:
         """1-based ids of the UAVs this agent observes."""
         self._offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
         self._limits = input_limits(scenario.vehicle)
+        self._plant = PlantLimits.from_config(scenario.vehicle)
+        """The plant's U_i and state clamps (the fallback's command, the record's model)."""
         est = scenario.estimator
         self._estimator = NeighbourEstimator(
             method=est.method,
@@ -83,8 +87,6 @@ class AgentLogic:
             {} if plan_use in ("record", "both") else None
         )
         """The inputs each neighbour applied, from its plans ('record' use only)."""
-        self._winds: dict[int, FloatArray] = {}
-        """Own wind estimate by step, oldest first ('record' use: the neighbours' wind)."""
 
     def _nearest_pose(self, t_s: float) -> _Pose:
         """The recorded pose closest in time to ``t_s`` (a measurement between bundles)."""
@@ -146,13 +148,11 @@ class AgentLogic:
         # A measurement is relative to the observer's pose when it was taken: a late one
         # (link latency) is reconstructed from the navigation of that time.
         # The same for the wind that turns the neighbour's ground velocity into its air state.
-        self._poses[sensors.t_s] = _Pose(own_pos, nav.chi_rad, nav.gamma_rad, own_wind)
+        self._poses[sensors.t_s] = _Pose(
+            own_pos, nav.chi_rad, nav.gamma_rad, own_wind, sensors.step
+        )
         while len(self._poses) > POSE_HISTORY:
             del self._poses[next(iter(self._poses))]
-        if self._records is not None:
-            self._winds[sensors.step] = own_wind
-            while len(self._winds) > POSE_HISTORY:
-                del self._winds[next(iter(self._winds))]
         for m in sensors.vision:
             if m.target in self.targets:
                 pose = self._poses.get(m.t_s) or self._nearest_pose(m.t_s)
@@ -184,10 +184,9 @@ class AgentLogic:
                 )
                 if est is None or est.age_s > self._lost_after_s:
                     continue
-                if self._records is not None and target in self._records:
-                    est = (
-                        self._through_record(target, est, sensors, ground_velocity, own_wind) or est
-                    )
+                record = self._records.get(target) if self._records is not None else None
+                if record is not None:
+                    est = self._through_record(target, record, est, sensors, ground_velocity) or est
                 refs_pos.append(est.pos_m + self._formation_offset(target, float(est.state[1])))
                 refs_state.append(est.state)
                 refs_rate.append(est.state_rate)
@@ -203,7 +202,12 @@ class AgentLogic:
             # hold the last input; once every neighbour is lost, fly on straight (zero input:
             # constant speed, heading and flight-path angle) rather than keep turning blind.
             lost_all = any(self._estimator.seen(t) for t in self.targets)
-            u = self._reachable(np.zeros(3)) if lost_all else self._u_prev.copy()
+            # The zero input as the plant will apply it (rate-limited from the last): the
+            # command is then the input applied, as a neighbour's record of it assumes.
+            if lost_all:
+                u = saturate_input(np.zeros(3), self._u_prev, self._plant)
+            else:
+                u = self._u_prev.copy()
             self._u_prev = u.copy()
             solve_ms = (time.perf_counter() - started) * 1e3
             return AgentOutput(u, None, np.zeros(6), 0, solve_ms)
@@ -229,22 +233,22 @@ class AgentLogic:
         error = self._mean_error(problem)
         return AgentOutput(result.u_mps2, result, error, len(refs_pos), solve_ms)
 
-    def _reachable(self, u_mps2: FloatArray) -> FloatArray:
-        """``u_mps2`` projected on U_i from the last input, as the plant does
-        (world/dynamics.saturate_input): the command is then the input applied, and so is
-        the plan that says so."""
-        lim = self._limits
-        step = np.clip(u_mps2, self._u_prev - lim.da_max_mps2, self._u_prev + lim.da_max_mps2)
-        reachable: FloatArray = np.clip(step, -lim.a_max_mps2, lim.a_max_mps2)
-        return reachable
+    def _winds_over(self, first_step: int, last_step: int) -> FloatArray | None:
+        """Own wind estimates of steps first_step .. last_step, (K + 1, 3), from the pose
+        history; None if a bundle of them is missing (the agent was frozen or restarted)."""
+        winds = {p.step: p.wind_mps for p in self._poses.values() if p.step >= first_step}
+        steps = range(first_step, last_step + 1)
+        if any(q not in winds for q in steps):
+            return None
+        return np.array([winds[q] for q in steps])
 
     def _through_record(
         self,
         target: int,
+        record: InputRecord,
         est: NeighbourEstimate,
         sensors: Sensors,
         fallback_velocity: FloatArray,
-        own_wind: FloatArray,
     ) -> NeighbourEstimate | None:
         """``est`` redone through the inputs ``target`` applied since its newest measurement
         (agents/input_record.py); None when one of them is unknown (a plan lost or late).
@@ -253,50 +257,39 @@ class AgentLogic:
         the present, and the input applied over the last period is the input estimate (so a
         fresh measurement, age 0, still needs the record of step k - 1).
         """
-        record = self._records[target] if self._records is not None else None
         ts = self._scenario.time.ts_s
         taken = round((sensors.t_s - est.age_s) / ts)  # the step of the newest measurement
-        inputs = record.over(min(taken, sensors.step - 1), sensors.step) if record else None
+        inputs = record.over(min(taken, sensors.step - 1), sensors.step)
         if inputs is None:
             return None
         state, pos = est.state, est.pos_m
         if taken < sensors.step:
-            winds = [self._winds.get(q) for q in range(taken, sensors.step + 1)]
-            if any(w is None for w in winds):
-                return None  # a bundle this agent never had (it was frozen or restarted)
-            wind_steps = np.array(winds)
+            winds = self._winds_over(taken, sensors.step)
+            if winds is None:
+                return None
             then = self._estimator.estimate(
-                target,
-                taken * ts,
-                fallback_velocity_mps=fallback_velocity,
-                own_wind_mps=wind_steps[0],
+                target, taken * ts, fallback_velocity_mps=fallback_velocity, own_wind_mps=winds[0]
             )
             assert then is not None  # est came from the same track
 
             def wind_at(tau_s: float) -> FloatArray:  # linear between the bundles' winds
-                q = min(int(tau_s / ts), wind_steps.shape[0] - 2)
+                q = min(int(tau_s / ts), winds.shape[0] - 2)
                 frac = tau_s / ts - q
-                w: FloatArray = (1.0 - frac) * wind_steps[q] + frac * wind_steps[q + 1]
+                w: FloatArray = (1.0 - frac) * winds[q] + frac * winds[q + 1]
                 return w
 
             pos, state = propagate(
-                then.pos_m,
-                then.state,
-                inputs,
-                wind_at,
-                ts,
-                substeps=self._scenario.time.substeps,
-                state_bounds=(self._limits.v_min_mps, self._limits.v_max_mps,
-                              self._limits.gamma_max_rad),
+                then.pos_m, then.state, inputs, wind_at, ts,
+                limits=self._plant, substeps=self._scenario.time.substeps,
             )  # fmt: skip
         u = inputs[-1]
         v, gamma = float(state[0]), float(state[2])
-        rate = np.array([u[0], u[1] / (v * np.cos(gamma)), u[2] / v])
         return NeighbourEstimate(
             pos_m=pos,
-            ground_velocity_mps=v * direction(float(state[1]), gamma) + own_wind,
+            ground_velocity_mps=v * direction(float(state[1]), gamma)
+            + self._poses[sensors.t_s].wind_mps,
             state=state,
-            state_rate=rate,
+            state_rate=state_rate_from_input(state, u),
             input_mps2=u.copy(),
             age_s=est.age_s,
         )

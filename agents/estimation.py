@@ -95,6 +95,14 @@ def input_from_state_rate(state: FloatArray, state_rate: FloatArray) -> FloatArr
     return np.array([state_rate[0], state_rate[1] * v * np.cos(gamma), state_rate[2] * v])
 
 
+def state_rate_from_input(state: FloatArray, input_mps2: FloatArray) -> FloatArray:
+    """d/dt [v, chi, gamma] = [a_x, a_y / (v cos(gamma)), a_z / v]: the plant's kinematics
+    (MODEL.md section 2), the inverse of :func:`input_from_state_rate`."""
+    v, gamma = state[0], state[2]
+    u = input_mps2
+    return np.array([u[0], u[1] / (v * np.cos(gamma)), u[2] / v])
+
+
 @dataclass
 class _Track:
     t_s: float

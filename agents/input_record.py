@@ -11,8 +11,8 @@ replaces the estimator's extrapolation with j's own record, and the last input j
 estimate of its input u_j (docs/faults.md, "Plans as a record").
 
 The rest of a plan - j's prediction of its inputs to come - is not used here: with the paper's
-gain-sequence DMPC it differs from what j then applies by 0.2 m/s^2 one step ahead (10 times
-the change of the applied input per step; docs/faults.md).
+gain-sequence DMPC the leader's plan misses the input it applies one step later by 0.10-0.29
+m/s^2 per axis, more than that input changes per step (0.07-0.12; bench_faults, part 3).
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm.frames import FloatArray, wrap_angle
+from swarm.frames import FloatArray
+from world.dynamics import PlantLimits, step_rk4_numpy
 
 RECORD_STEPS = 100
 """Applied inputs kept per neighbour: 10 s at Ts = 0.1 s, as the agent's own pose history."""
@@ -52,20 +53,14 @@ class InputRecord:
         return np.array([self.applied[q] for q in steps], dtype=np.float64).reshape(-1, 3)
 
 
-def state_derivative(x: FloatArray, u_mps2: FloatArray, wind_mps: FloatArray) -> FloatArray:
-    """d/dt [p (3), v, chi, gamma] of one point mass (world/dynamics.state_derivative, one row)."""
-    v, chi, gamma = x[3], x[4], x[5]
-    vcg = v * np.cos(gamma)
-    return np.array(
-        [
-            vcg * np.cos(chi) + wind_mps[0],
-            vcg * np.sin(chi) + wind_mps[1],
-            v * np.sin(gamma) + wind_mps[2],
-            u_mps2[0],
-            u_mps2[1] / vcg,
-            u_mps2[2] / v,
-        ]
-    )
+@dataclass(frozen=True)
+class _SampledWind:
+    """A uniform wind known as a function of time (a WindField for the world's integrator)."""
+
+    wind_at: Callable[[float], FloatArray]
+
+    def velocity(self, t_s: float, positions_m: FloatArray) -> FloatArray:
+        return np.broadcast_to(self.wind_at(t_s), (positions_m.shape[0], 3))
 
 
 def propagate(
@@ -75,30 +70,21 @@ def propagate(
     wind_at: Callable[[float], FloatArray],
     ts_s: float,
     *,
+    limits: PlantLimits,
     substeps: int = 1,
-    state_bounds: tuple[float, float, float] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Position (3,) and air state [v, chi, gamma] after len(inputs_mps2) periods of ``ts_s``.
 
     From ``pos_m``, ``air_state`` at time 0; row k of ``inputs_mps2`` (K, 3) is held over
-    [k Ts, (k + 1) Ts]; ``wind_at(t)`` is the wind at t s after the start. Classical RK4 with
-    ``substeps`` steps per period and, with ``state_bounds`` = (v_min, v_max, gamma_max), the
-    plant's clamps after each: the world's integrator (world/dynamics.step_rk4).
+    [k Ts, (k + 1) Ts]; ``wind_at(t)`` is the wind at t s after the start. The world's own
+    integrator (world/dynamics.step_rk4_numpy: RK4, ``substeps`` per period, the clamps of
+    ``limits``), one UAV.
     """
     x = np.concatenate([np.asarray(pos_m, dtype=np.float64), np.asarray(air_state, dtype=float)])
-    h = ts_s / substeps
+    x = x[None, :]
+    wind = _SampledWind(wind_at)
     for k, u in enumerate(np.asarray(inputs_mps2, dtype=np.float64)):
-        for j in range(substeps):
-            t = k * ts_s + j * h
-            w0, w_mid, w1 = wind_at(t), wind_at(t + h / 2), wind_at(t + h)
-            k1 = state_derivative(x, u, w0)
-            k2 = state_derivative(x + h / 2 * k1, u, w_mid)
-            k3 = state_derivative(x + h / 2 * k2, u, w_mid)
-            k4 = state_derivative(x + h * k3, u, w1)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if state_bounds is not None:
-                v_min, v_max, gamma_max = state_bounds
-                x[3] = min(max(x[3], v_min), v_max)
-                x[5] = min(max(x[5], -gamma_max), gamma_max)
-            x[4] = float(wrap_angle(x[4]))
-    return x[:3], x[3:]
+        x = step_rk4_numpy(
+            x, u[None, :], t_s=k * ts_s, dt_s=ts_s, substeps=substeps, wind=wind, limits=limits
+        )
+    return x[0, :3].copy(), x[0, 3:].copy()

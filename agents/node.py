@@ -113,7 +113,8 @@ class AgentNode:
                 if self._closing:
                     return
                 is_bundle = not key.endswith("/plan")
-                self._handling = self._handling or is_bundle
+                if is_bundle:
+                    self._handling = True
                 try:
                     self._handle(key, payload)
                 finally:

@@ -81,14 +81,11 @@ def _scenario(fields: dict[str, object]) -> Any:
 def _last5(job: tuple[dict[str, object], str]) -> float:
     """formation_rms_last5_m of one run (in a worker process)."""
     from swarm.sim import run_sim
-    from swarm.sweep import formation_rms_last
 
     fields, out = job
-    scenario = _scenario(fields)
-    run_sim(scenario, out=Path(out))
-    value = formation_rms_last(Path(out), scenario)
+    value = run_sim(_scenario(fields), out=Path(out)).summary["metrics"]["formation_rms_last5_m"]
     Path(out).unlink()
-    return value
+    return float(value)
 
 
 def robustness(configs: list[str], seeds: int, jobs: int, tmp: Path) -> list[dict[str, Any]]:

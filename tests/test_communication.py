@@ -105,14 +105,21 @@ def test_a_bundle_waits_for_the_plan_of_the_previous_step_still_on_its_way(
 def test_a_neighbour_that_stops_sending_costs_one_bounded_wait() -> None:
     s = _with_communication()
     node, bundle, used = _node_and_bundle(s, 2)
+    waits: list[float | None] = []
+    wait_for = node._inline_lock.wait_for
+
+    def counted(predicate: Any, timeout: float | None = None) -> bool:
+        waits.append(timeout)
+        return wait_for(predicate, 0.01)  # the outcome of the full wait, without its time
+
+    node._inline_lock.wait_for = counted  # type: ignore[method-assign]
     _send_plan(node, 0)
-    started = time.monotonic()
     node._on_message(keys.sensors("t", 2), encode(bundle))
-    assert time.monotonic() - started >= PLAN_WAIT_S * 0.9 and used == [0]
+    assert waits == [PLAN_WAIT_S] and used == [0]  # one bounded wait, then on without it
     # Now not expected any more (its newest plan is older than the step before last).
     later = msgspec.structs.replace(bundle, step=3, t_s=3 * s.time.ts_s)
     node._on_message(keys.sensors("t", 2), encode(later))
-    assert used == [0, 0]
+    assert waits == [PLAN_WAIT_S] and used == [0, 0]
 
 
 def test_every_plan_that_gets_through_is_recorded_even_late_and_out_of_order() -> None:

@@ -20,7 +20,6 @@ from swarm.launcher import RunOptions, run_distributed
 from swarm.messages import Plan, Sensors
 from swarm.recorder import read_recording
 from swarm.sim import run_sim
-from swarm.sweep import formation_rms_last
 from world.dynamics import PlantLimits, step_rk4_numpy
 from world.simulation import WorldModel
 from world.wind import PaperWindField, uniform_velocity
@@ -69,12 +68,14 @@ def test_propagation_is_the_worlds_integration_of_the_same_inputs(substeps: int)
     assert x[0, 3] == limits.v_min_mps and x[0, 5] == limits.gamma_max_rad
     pos, state = propagate(
         x0[0, :3], x0[0, 3:], inputs, lambda tau: uniform_velocity(wind, t0 + tau), 0.1,
-        substeps=substeps, state_bounds=(3.5, 40.0, 0.2),
+        limits=limits, substeps=substeps,
     )  # fmt: skip
     np.testing.assert_allclose(pos, x[0, :3], atol=1e-12)
     np.testing.assert_allclose(state, x[0, 3:], atol=1e-12)
     # With no inputs it stays where it was.
-    pos0, state0 = propagate(x0[0, :3], x0[0, 3:], np.zeros((0, 3)), lambda _t: np.zeros(3), 0.1)
+    pos0, state0 = propagate(
+        x0[0, :3], x0[0, 3:], np.zeros((0, 3)), lambda _t: np.zeros(3), 0.1, limits=limits
+    )
     np.testing.assert_array_equal(np.concatenate([pos0, state0]), x0[0])
 
 
@@ -88,9 +89,8 @@ def _paper8(**fields: object) -> cfg.Scenario:
 
 
 def _last5(tmp_path: Path, name: str, scenario: cfg.Scenario) -> float:
-    out = tmp_path / f"{name}.mcap"
-    run_sim(scenario, out=out)
-    return formation_rms_last(out, scenario)
+    value = run_sim(scenario, out=tmp_path / f"{name}.mcap").summary["metrics"]
+    return float(value["formation_rms_last5_m"])
 
 
 def test_paper8_dmpc_with_a_record_of_plans_meets_the_fault_ratio(tmp_path: Path) -> None:
@@ -178,13 +178,14 @@ def test_the_record_carries_a_late_neighbour_to_where_the_world_has_it() -> None
     follower._estimator.estimate = exact_estimate  # type: ignore[method-assign]
     through = follower._through_record
 
-    def spy(target: int, est: NeighbourEstimate, *args: Any) -> NeighbourEstimate | None:
-        result = through(target, est, *args)
-        step = round(args[0].t_s / ts)
+    def spy(
+        target: int, record: Any, est: NeighbourEstimate, sensors: Sensors, *args: Any
+    ) -> NeighbourEstimate | None:
+        result = through(target, record, est, sensors, *args)
         if result is not None and est.age_s > 0:
             compared.append(float(np.abs(result.pos_m - world.x[target - 1, :3]).max()))
             np.testing.assert_allclose(result.state, world.x[target - 1, 3:], atol=1e-5)
-            assert step == args[0].step
+            assert round(sensors.t_s / ts) == sensors.step
         return result
 
     follower._through_record = spy  # type: ignore[method-assign]
