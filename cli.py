@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from swarm import config as cfg
+from swarm.core import config as cfg
 
 app = typer.Typer(
     name="swarm",
@@ -274,7 +274,7 @@ def sim(
     set_: SetOpt = None,
 ) -> None:
     """Run world, agents and recorder in one process (in-memory bus, lockstep)."""
-    from swarm.sim import run_sim
+    from swarm.run.sim import run_sim
 
     resolved = resolve_scenario(
         scenario,
@@ -374,7 +374,7 @@ def _setup_logging() -> None:
 
 
 def _zenoh(mode: str, connect: list[str] | None, listen: list[str] | None) -> Any:
-    from swarm.zenoh_bus import ZenohOptions
+    from swarm.transport.zenoh_bus import ZenohOptions
 
     if mode not in ("peer", "client", "router"):
         raise _fail(f"--mode: one of peer, client, router, got {mode!r}")
@@ -410,7 +410,7 @@ def world(
 ) -> None:
     """The world process: truth, wind, sensors and the clock; waits for every agent and the
     recorder before step 0."""
-    from swarm.runtime import StopFlag, WorldSettings, run_world
+    from swarm.run.runtime import StopFlag, WorldSettings, run_world
 
     resolved = resolve_scenario(
         scenario, controller=controller, seed=seed, steps=steps, agents=agents
@@ -467,7 +467,7 @@ def agent(
 ) -> None:
     """An agent process: estimator and controller of one UAV (or several, each its own zenoh
     participant)."""
-    from swarm.runtime import StopFlag, run_agents
+    from swarm.run.runtime import StopFlag, run_agents
 
     resolved = resolve_scenario(
         scenario, controller=controller, seed=seed, steps=steps, agents=agents
@@ -509,8 +509,8 @@ def record(
     agents: AgentsOpt = None,
 ) -> None:
     """The recorder process: every key of the run into one MCAP file, finalised on exit."""
-    from swarm.runtime import StopFlag, run_recorder
-    from swarm.sim import run_metadata
+    from swarm.run.runtime import StopFlag, run_recorder
+    from swarm.run.sim import run_metadata
 
     resolved = resolve_scenario(
         scenario, controller=controller, seed=seed, steps=steps, agents=agents
@@ -535,8 +535,8 @@ def router(
     connect: ConnectOpt = None,
 ) -> None:
     """A zenoh router for runs that span machines (others connect to it)."""
-    from swarm.runtime import StopFlag
-    from swarm.zenoh_bus import ZenohBus, ZenohOptions
+    from swarm.run.runtime import StopFlag
+    from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
     stop = StopFlag()
     stop.install()
@@ -594,7 +594,7 @@ def run(
     import signal
     import threading
 
-    from swarm.launcher import RunOptions, run_distributed
+    from swarm.run.launcher import RunOptions, run_distributed
 
     resolved = resolve_scenario(
         scenario,
@@ -675,7 +675,7 @@ _SWEEP_COLUMNS = (
 
 
 def _print_sweep_table(rows: list[dict[str, Any]], axes: Any, title: str) -> None:
-    from swarm.sweep import point_means
+    from swarm.run.sweep import point_means
 
     means = point_means(rows, axes, [metric for metric, _, _ in _SWEEP_COLUMNS])
     table = Table(
@@ -742,7 +742,8 @@ def sweep(
 
     from rich.markup import escape
 
-    from swarm import sweep as sw
+    from swarm.present.sweep_plots import make_plots
+    from swarm.run import sweep as sw
 
     try:
         axes = sw.parse_grid(grid or [])
@@ -792,7 +793,7 @@ def sweep(
             raise typer.Exit(130) from None
     rows = [sw.summary_row(r, axes) for r in outcome.records]
     csv_path, json_path = sw.write_summary(out, rows)
-    plots = sw.make_plots(rows, axes, out, scenario=base.name)
+    plots = make_plots(rows, axes, out, scenario=base.name)
     if as_json:
         report = {
             "runs": len(plan.runs),
@@ -831,7 +832,7 @@ def reproduce(
     the QP), plot every run, and write report.md with each claim checked."""
     import time
 
-    from swarm.reproduce import plan, run_all, write_report
+    from swarm.present.reproduce import plan, run_all, write_report
 
     if what != "paper":
         raise _fail(f"reproduce: only 'paper' is known, got {what!r}")
@@ -870,7 +871,7 @@ def plot(
     from mcap.exceptions import McapError
     from rich.markup import escape
 
-    from swarm.plots import plot_recording
+    from swarm.present.plots import plot_recording
 
     if not recording.is_file():
         raise _fail(f"{escape(str(recording))}: no such file")
@@ -903,7 +904,8 @@ def analyze(recording: RecordingArg, as_json: JsonOpt = False) -> None:
     goes, with a warning)."""
     from rich.markup import escape
 
-    from swarm.analysis import AnalysisError, analyze_recording, report_tables
+    from swarm.present.analysis_view import report_tables
+    from swarm.results.analysis import AnalysisError, analyze_recording
 
     try:
         result = analyze_recording(recording)
@@ -930,7 +932,8 @@ def compare(
     formation error and the leader tracking error against time."""
     from rich.markup import escape
 
-    from swarm.analysis import AnalysisError, compare_recordings, comparison_table, plot_comparison
+    from swarm.present.analysis_view import comparison_table, plot_comparison
+    from swarm.results.analysis import AnalysisError, compare_recordings
 
     if len(recordings) < 2:
         raise _fail("compare: give at least two recordings")
@@ -974,7 +977,7 @@ def export(
     events, impairments (one file each, CSV or Parquet) and config.json."""
     from rich.markup import escape
 
-    from swarm.export import ExportError, export_recording
+    from swarm.results.export import ExportError, export_recording
 
     out_dir = out if out is not None else recording.with_name(f"{recording.stem}-export")
     try:
@@ -1027,7 +1030,7 @@ def log_info(
     recording; truncation and corrupted chunks reported (a damaged file is read linearly)."""
     from rich.markup import escape
 
-    from swarm.logtools import NotMcapError, format_info, info_dict, scan
+    from swarm.recording.logtools import NotMcapError, format_info, info_dict, scan
 
     if not recording.is_file():
         raise _fail(f"{escape(str(recording))}: no such file")
@@ -1055,7 +1058,7 @@ def log_recover(
     saying what was lost."""
     from rich.markup import escape
 
-    from swarm.logtools import format_recover, recover, recover_dict
+    from swarm.recording.logtools import format_recover, recover, recover_dict
 
     if not source.is_file():
         raise _fail(f"{escape(str(source))}: no such file")

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from swarm.frames import FloatArray
+from swarm.core.frames import FloatArray
 
 BatchCost = Callable[[FloatArray], FloatArray]
 """Cost of a batch of candidates: (m, d) -> (m,)."""
@@ -29,7 +29,7 @@ BatchCost = Callable[[FloatArray], FloatArray]
 
 @dataclass(frozen=True)
 class AcoSettings:
-    """ACO_R parameters (the DMPC's come from swarm.config.DmpcConfig, their one source)."""
+    """ACO_R parameters (the DMPC's come from swarm.core.config.DmpcConfig, their one source)."""
 
     ants: int
     archive: int

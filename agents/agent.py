@@ -1,6 +1,6 @@
 """One agent's pipeline, free of transport: sensors -> estimate -> problem -> solve -> command.
 
-:class:`AgentLogic` turns a :class:`~swarm.messages.Sensors` bundle into an input and the
+:class:`AgentLogic` turns a :class:`~swarm.core.messages.Sensors` bundle into an input and the
 telemetry that explains it. The process loop (agents/node.py) feeds it messages from a Bus.
 """
 
@@ -12,15 +12,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.controllers import ControlResult, input_limits, make_controller
+from agents.controllers import input_limits, make_controller
 from agents.estimation import NeighbourEstimate, NeighbourEstimator, state_rate_from_input
 from agents.input_record import InputRecord, propagate
+from agents.interface import ControlResult
 from agents.prediction import TrackingProblem
-from swarm.config import Scenario, sensing_targets
-from swarm.frames import FloatArray, circular_mean, direction, wrap_angle
-from swarm.messages import Plan, Sensors
-from world.dynamics import PlantLimits, saturate_input
-from world.sensors import reconstruct_position
+from swarm.core.config import Scenario, sensing_targets
+from swarm.core.dynamics import PlantLimits, saturate_input
+from swarm.core.frames import FloatArray, circular_mean, direction, wrap_angle
+from swarm.core.messages import Plan, Sensors
+from swarm.core.vision import reconstruct_position
 
 POSE_HISTORY = 100
 """Own poses kept for late measurements: 10 s at Ts = 0.1 s."""

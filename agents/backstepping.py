@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarm.frames import FloatArray
+from swarm.core.frames import FloatArray
 
 
 def backstepping_input(

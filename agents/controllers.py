@@ -10,14 +10,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
-
 import numpy as np
 
 from agents import gain_search
 from agents.aco import AcoSettings, draw
 from agents.gain_search import gain_sequences, search_gains
+from agents.interface import Controller, ControlResult
 from agents.prediction import (
     CostWeights,
     InputLimits,
@@ -26,22 +24,8 @@ from agents.prediction import (
     rollout,
     warm_up,
 )
-from swarm.config import ControllerConfig, DmpcConfig, VehicleConfig
-from swarm.frames import FloatArray
-
-
-@dataclass(frozen=True)
-class ControlResult:
-    u_mps2: FloatArray  # (3,) input to apply now
-    cost: float  # predicted eq. 12 cost of the plan
-    gains: FloatArray  # (N, 2) (k1, k2) per horizon step; the fixed pair for backstepping
-    plan_mps2: FloatArray  # (N, 3) predicted inputs, plan[0] == u
-
-
-class Controller(Protocol):
-    name: str
-
-    def solve(self, problem: TrackingProblem) -> ControlResult: ...
+from agents.qp import QpController
+from swarm.core.config import ControllerConfig, DmpcConfig, VehicleConfig
 
 
 def input_limits(vehicle: VehicleConfig) -> InputLimits:
@@ -184,6 +168,4 @@ def make_controller(config: ControllerConfig, *, rng: np.random.Generator) -> Co
         return DmpcController(config=config.dmpc, fixed_gains=gains, weights=weights, rng=rng)
     if config.kind == "none":
         return NullController(horizon=config.dmpc.horizon)
-    from agents.qp import QpController
-
     return QpController(horizon=config.dmpc.horizon, weights=weights)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm.frames import FloatArray, velocity_to_inertial
+from swarm.core.frames import FloatArray, velocity_to_inertial
 
 
 def jacobian(state: FloatArray) -> FloatArray:

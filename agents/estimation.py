@@ -1,6 +1,6 @@
 """Neighbour state estimation from vision (MODEL.md section 5; paper eqs. 4-8).
 
-Each vision measurement is first turned into a position (world/sensors.reconstruct_position,
+Each vision measurement is first turned into a position (swarm/core/vision.reconstruct_position,
 the generalisation of eq. 4/8 to a rotated observer). A track per neighbour then gives its
 ground velocity, its state s_j = [v, chi, gamma] from the air velocity va = vg - w_hat (eqs. 6-7
 in a form that is correct in every quadrant), the rate of that state and the neighbour's input
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm.frames import FloatArray, wrap_angle
+from swarm.core.frames import FloatArray, wrap_angle
 
 
 @dataclass(frozen=True)

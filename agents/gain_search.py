@@ -4,7 +4,8 @@ The DMPC minimises eq. 12 along the nonlinear prediction over the gains (k1, k2)
 (paper section III.C). :func:`search_gains` runs the whole search - first batch, iterations,
 archive - in one compiled function: the ACO_R steps of agents/aco.py and the rollout kernel of
 agents/prediction.py, with no Python between them. It replays :func:`agents.aco.minimise` over
-:func:`agents.prediction.rollout` bit for bit (same draws, same steps; tests/test_gain_search.py),
+:func:`agents.prediction.rollout` bit for bit (same draws, same steps;
+tests/unit/test_controllers.py, test_compiled_search_replays_aco_over_rollout),
 at a fraction of the cost: the search's per-iteration numpy bookkeeping cost several times the
 rollouts themselves (docs/decisions.md).
 """
@@ -28,7 +29,7 @@ from agents.prediction import (
     predict,
     rollout_constants,
 )
-from swarm.frames import FloatArray
+from swarm.core.frames import FloatArray
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm.frames import FloatArray
-from world.dynamics import PlantLimits, step_rk4_numpy
+from swarm.core.dynamics import PlantLimits, step_rk4_numpy
+from swarm.core.frames import FloatArray
 
 RECORD_STEPS = 100
 """Applied inputs kept per neighbour: 10 s at Ts = 0.1 s, as the agent's own pose history."""

@@ -16,14 +16,10 @@ from collections import deque
 import msgspec
 
 from agents.agent import AgentLogic
-from swarm import keys
-from swarm.bus import Bus, Publisher
-from swarm.config import Scenario
-from swarm.faults.inbound import InboundLinks
-from swarm.faults.links import LinkTable
-from swarm.faults.topology import sensing_at, targets_of
-from swarm.frames import FloatArray
-from swarm.messages import (
+from swarm.core import keys
+from swarm.core.config import Scenario
+from swarm.core.frames import FloatArray
+from swarm.core.messages import (
     Command,
     Event,
     Faults,
@@ -33,6 +29,10 @@ from swarm.messages import (
     Telemetry,
     decode,
 )
+from swarm.faults.inbound import InboundLinks
+from swarm.faults.links import LinkTable
+from swarm.faults.topology import sensing_at, targets_of
+from swarm.transport.bus import Bus, Publisher
 
 _log = logging.getLogger(__name__)
 
@@ -233,7 +233,7 @@ class AgentNode:
         Each plan goes out before its agent's command, so before the world can send this
         bundle; but zenoh hands each subscription its samples on a thread of its own, and the
         plan may be handed over a moment after the bundle. Waiting for it makes a lockstep run
-        over zenoh the in-process run (tests/test_input_record.py). A neighbour that crashed or
+        over zenoh the in-process run (tests/unit/test_input_record.py). A neighbour that crashed or
         froze costs one wait; after it, it is no longer expected.
         """
 

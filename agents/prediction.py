@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from swarm.frames import FloatArray
+from swarm.core.frames import FloatArray
 
 
 @dataclass(frozen=True)
@@ -336,7 +336,7 @@ def _rollout_kernel(
             u[2] = D[2] * (rate[2] + a * e[5]) + (D[2] * D[2] + b) * q2 + t2
             for k in range(3):
                 # Rate window, then the amplitude box (the box wins when they do not meet),
-                # exactly as world.dynamics.saturate_input.
+                # exactly as swarm.core.dynamics.saturate_input.
                 lo = max(up[k] - da_max[k], -a_max[k])
                 hi = min(up[k] + da_max[k], a_max[k])
                 u[k] = min(max(min(max(u[k], lo), hi), -a_max[k]), a_max[k])

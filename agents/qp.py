@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
-from agents.controllers import ControlResult
 from agents.error_model import discretise
+from agents.interface import ControlResult
 from agents.prediction import CostWeights, TrackingProblem
-from swarm.frames import FloatArray, wrap_angle
+from swarm.core.frames import FloatArray, wrap_angle
 
 _HARD = 0
 _SOFT = 8

@@ -42,8 +42,8 @@ from benchmarks.problems import (
     record,
     sample,
 )
-from swarm.config import DmpcConfig
-from swarm.frames import FloatArray
+from swarm.core.config import DmpcConfig
+from swarm.core.frames import FloatArray
 
 GRID = 160
 """Grid points per gain of the reference search (GRID^2 rollouts in one batch). The cost is

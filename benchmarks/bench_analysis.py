@@ -5,7 +5,8 @@ Run ``python -m benchmarks.bench_analysis`` (``--json`` for one JSON object, ``-
 formation, backstepping; about 80 s for 64 x 3,000) and cached in the temporary directory;
 ``--fresh`` makes it again. Each timed analysis runs in a fresh child process (so that its peak
 resident memory is the analysis's own, not the simulation's): the figure is the wall time of
-:func:`swarm.analysis.analyze_recording` after the imports, best of ``--reps``; beside it the
+:func:`~swarm.results.analysis.analyze_recording` after the imports, best of ``--reps``; beside
+it the
 file's size, its messages and their payload bytes, throughput, and the child's peak RSS before
 and after the analysis (bounded memory: the increase stays far below the decoded size).
 Target (issue 5): under 10 s for 64 x 3,000 on this machine.
@@ -28,7 +29,7 @@ TARGET_S = 10.0
 # fork + exec, so a child of the process that ran the simulation would report its peak.
 _CHILD = """
 import json, sys, time
-from swarm.analysis import analyze_recording
+from swarm.results.analysis import analyze_recording
 def peak_kb():
     with open("/proc/self/status") as f:
         return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:"))
@@ -54,9 +55,9 @@ print(json.dumps({
 
 def recording(agents: int, steps: int, controller: str, cache: Path, *, fresh: bool) -> Path:
     """The cached recording for these settings, made with run_sim if missing or damaged."""
-    from swarm import config as cfg
-    from swarm.analysis import AnalysisError, RecordingReader
-    from swarm.sim import run_sim
+    from swarm.core import config as cfg
+    from swarm.results.analysis import AnalysisError, RecordingReader
+    from swarm.run.sim import run_sim
 
     path = cache / f"sim-{agents}x{steps}-{controller}.mcap"
     if path.exists() and not fresh:

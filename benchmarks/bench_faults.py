@@ -71,7 +71,7 @@ DELAY_STEPS = 3
 
 
 def _scenario(fields: dict[str, object]) -> Any:
-    from swarm import config as cfg
+    from swarm.core import config as cfg
 
     return cfg.set_fields(
         cfg.load_scenario(SCENARIO), {"controller.kind": "dmpc", **fields}, source="bench"
@@ -80,7 +80,7 @@ def _scenario(fields: dict[str, object]) -> Any:
 
 def _last5(job: tuple[dict[str, object], str]) -> float:
     """formation_rms_last5_m of one run (in a worker process)."""
-    from swarm.sim import run_sim
+    from swarm.run.sim import run_sim
 
     fields, out = job
     value = run_sim(_scenario(fields), out=Path(out)).summary["metrics"]["formation_rms_last5_m"]
@@ -126,9 +126,9 @@ def _stats(values: list[float]) -> dict[str, Any]:
 
 def causes(tmp: Path) -> list[dict[str, Any]]:
     """Part 2, on seed 0 without faults, for the paper's DMPC and with w = 1."""
-    from swarm.messages import Telemetry, Truth
-    from swarm.recorder import read_recording
-    from swarm.sim import run_sim
+    from swarm.core.messages import Telemetry, Truth
+    from swarm.recording.writer import read_recording
+    from swarm.run.sim import run_sim
 
     rows = []
     for name in ("paper (w=0, difference, N=5)", "w=1"):
@@ -161,9 +161,9 @@ def causes(tmp: Path) -> list[dict[str, Any]]:
 
 def plan_consistency(tmp: Path) -> list[dict[str, Any]]:
     """Part 3: for the leader and a follower of each row, the plan's one-step prediction error."""
-    from swarm.messages import Plan
-    from swarm.recorder import read_recording
-    from swarm.sim import run_sim
+    from swarm.core.messages import Plan
+    from swarm.recording.writer import read_recording
+    from swarm.run.sim import run_sim
 
     out = tmp / "plans.mcap"
     run_sim(_scenario({**CONFIGS["paper + plan record"], "seed": 0}), out=out)

@@ -1,7 +1,7 @@
 """Distributed runtime: lockstep throughput, startup and realtime pacing over zenoh on loopback.
 
 Run ``python -m benchmarks.bench_runtime`` (``--json`` for one JSON object, ``--quick`` for a
-short version). Every run is ``swarm.launcher.run_distributed``: real world, recorder and agent
+short version). Every run is ``swarm.run.launcher.run_distributed``: real world, recorder and agent
 processes over zenoh on loopback, one run at a time (two at once would share the cores and skew
 both). Measured:
 
@@ -44,9 +44,8 @@ from typing import Any
 import numpy as np
 
 from benchmarks.problems import progress_printer
-from swarm import config as cfg
-from swarm.launcher import Child, RunOptions, run_distributed
-from swarm.messages import (
+from swarm.core import config as cfg
+from swarm.core.messages import (
     Clock,
     Command,
     Event,
@@ -58,7 +57,8 @@ from swarm.messages import (
     decode,
     encode,
 )
-from swarm.recorder import read_recording
+from swarm.recording.writer import read_recording
+from swarm.run.launcher import Child, RunOptions, run_distributed
 from world.simulation import WorldModel
 
 SCENARIO = "paper-straight"
@@ -449,7 +449,7 @@ def codec_costs(
     ``world``: what the world process encodes (clock, truth, sensors) and decodes (commands);
     ``recorder``: decoding every message; ``all``: every process, each message encoded once
     and decoded by each receiver (recorder, addressee, and the clock by the launcher and every
-    agent process). ``decode`` is the validating :func:`swarm.messages.decode`.
+    agent process). ``decode`` is the validating :func:`swarm.core.messages.decode`.
     """
     stamped = [m for _k, _t, m in messages if not isinstance(m, Event)]
     if not stamped:
@@ -505,10 +505,10 @@ def world_model_ms(agents: int, *, reps: int = WORLD_REPS, warmup: int = WORLD_W
 _PROBE = textwrap.dedent(
     """
     import sys, time
-    import cli, swarm.runtime
+    import cli, swarm.run.runtime
     from agents.agent import AgentLogic
-    from swarm import config as cfg
-    from swarm.zenoh_bus import ZenohBus, ZenohOptions
+    from swarm.core import config as cfg
+    from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
     s = cfg.apply_overrides(
         cfg.load_scenario(sys.argv[1]), source=sys.argv[1], agents=int(sys.argv[2])
     )

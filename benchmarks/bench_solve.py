@@ -10,7 +10,7 @@ version). Two measurements:
    one fresh controller per agent, fed that agent's problems in step order, so the DMPC replays
    its closed-loop warm starts exactly; a few untimed solves warm up each controller kind first.
 2. The whole ``AgentLogic.step`` (estimation + problem + solve), from the telemetry of
-   ``swarm.sim.run_sim`` (``summary["metrics"]["solve_ms"]``) on paper-straight and paper-8 with
+   ``swarm.run.sim.run_sim`` (``summary["metrics"]["solve_ms"]``) on paper-straight and paper-8 with
    each controller in the loop.
 
 Wall-clock ms on this machine, with whatever else it is running; the garbage collector is left on.
@@ -31,7 +31,8 @@ import msgspec
 import numpy as np
 
 from agents.agent import agent_rng
-from agents.controllers import Controller, make_controller
+from agents.controllers import make_controller
+from agents.interface import Controller
 from benchmarks.problems import (
     PAPER_SCENARIOS,
     RecordedProblem,
@@ -39,8 +40,8 @@ from benchmarks.problems import (
     record,
     scenario_for,
 )
-from swarm import config as cfg
-from swarm.sim import run_sim
+from swarm.core import config as cfg
+from swarm.run.sim import run_sim
 
 CONTROLLERS = ("backstepping", "dmpc", "qp")
 SIM_SCENARIOS = ("paper-straight", "paper-8")
@@ -208,7 +209,7 @@ def _print_table(out: dict[str, Any]) -> None:
         " costs identical"
     )
     print()
-    print("AgentLogic.step (estimation + solve) per agent-step, ms, from swarm.sim.run_sim")
+    print("AgentLogic.step (estimation + solve) per agent-step, ms, from swarm.run.sim.run_sim")
     head = f"{'scenario':<15} {'controller':<13} {'n':>5} {'p50':>8} {'p99':>8} {'max':>8}"
     print(f"{head} {'wall s':>7}")
     for row in out["agent_step"]:

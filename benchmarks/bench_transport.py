@@ -22,7 +22,7 @@ from typing import Any
 
 import zenoh
 
-from swarm.launcher import free_port
+from swarm.run.launcher import free_port
 
 PAYLOAD = b"x" * 400
 

@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from swarm.config import SensorConfig, VehicleConfig
-from world.dynamics import PlantLimits, saturate_input, step_rk4
+from swarm.core.config import SensorConfig, VehicleConfig
+from swarm.core.dynamics import PlantLimits, saturate_input, step_rk4
 from world.sensors import navigation, vision
 from world.wind import PaperWindField
 

@@ -1,11 +1,11 @@
 """Recorded controller problem instances: every TrackingProblem an agent solved in a real run.
 
 The benchmarks time and audit the controllers on the problems the closed loop really poses, not
-on synthetic ones. :func:`fly` runs a scenario in-process exactly as ``swarm.sim.run_sim`` does
+on synthetic ones. :func:`fly` runs a scenario in-process exactly as ``swarm.run.sim.run_sim`` does
 (the same :class:`~world.simulation.WorldModel` and :class:`~agents.agent.AgentLogic`, in
 lockstep: sensors of step k, every agent's step, integrate to k + 1) but without the bus, the
 recorder or the metrics; the trajectory is bit-for-bit the one ``run_sim`` produces (the test
-``tests/test_benchmarks_smoke.py`` checks it). :func:`record` puts a :class:`RecordingController`
+``tests/integration/test_benchmarks_smoke.py`` checks it). :func:`record` puts a :class:`RecordingController`
 in front of each agent's controller (``AgentLogic.controller`` is a public attribute; no code is
 patched) and keeps every problem with the result the controller returned in closed loop.
 
@@ -22,10 +22,10 @@ from typing import TypeVar
 import numpy as np
 
 from agents.agent import AgentLogic
-from agents.controllers import Controller, ControlResult
+from agents.interface import Controller, ControlResult
 from agents.prediction import TrackingProblem
-from swarm import config as cfg
-from swarm.frames import FloatArray
+from swarm.core import config as cfg
+from swarm.core.frames import FloatArray
 from world.simulation import WorldModel
 
 PAPER_SCENARIOS = ("paper-straight", "paper-turn", "paper-8")
@@ -83,7 +83,7 @@ def fly(
     ``prepare`` may replace the agents' controllers before the first step; ``observe`` is called
     after each step. No bus and no recorder: in-process every command arrives, so the world's
     missing-command policy never acts, and the messages' float round trips are exact, so this
-    is the loop of ``swarm.sim.run_sim`` minus its I/O.
+    is the loop of ``swarm.run.sim.run_sim`` minus its I/O.
     """
     world = WorldModel(scenario)
     agents = [AgentLogic(scenario, agent) for agent in range(1, scenario.n_agents + 1)]

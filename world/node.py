@@ -1,7 +1,8 @@
 """The world process loop against a Bus (ARCHITECTURE.md: world, Time).
 
 Per step k: publish every agent's sensors, the clock and the truth; collect the agents' step-k
-commands; integrate to k+1. The node is written against :class:`swarm.bus.Bus` only, so the
+commands; integrate to k+1. The node is written against
+:class:`swarm.transport.bus.Bus` only, so the
 in-process runner (``swarm sim``) and the zenoh world process drive the same code.
 
 Commands arrive on any thread (zenoh callbacks). Each one is validated: a payload that does not
@@ -19,13 +20,22 @@ import time
 import msgspec
 import numpy as np
 
-from swarm import keys
-from swarm.bus import Bus, Publisher
-from swarm.config import Scenario
+from swarm.core import keys
+from swarm.core.config import Scenario
+from swarm.core.messages import (
+    Clock,
+    Command,
+    Event,
+    Faults,
+    Impairment,
+    MessageError,
+    Truth,
+    decode,
+)
 from swarm.faults.links import DelayLine, LinkTable
 from swarm.faults.sensors import SensorFaultLayer
 from swarm.faults.topology import change_steps, sensing_at
-from swarm.messages import Clock, Command, Event, Faults, Impairment, MessageError, Truth, decode
+from swarm.transport.bus import Bus, Publisher
 from world.simulation import WORLD, WorldModel
 
 _log = logging.getLogger(__name__)

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.config import ReferenceConfig
-from swarm.frames import wrap_angle
+from swarm.core.config import ReferenceConfig
+from swarm.core.frames import wrap_angle
 
 FloatArray = NDArray[np.float64]
 

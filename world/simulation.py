@@ -12,14 +12,15 @@ from collections.abc import Sequence
 import msgspec
 import numpy as np
 
-from swarm.config import GustWind, Scenario
-from swarm.frames import FloatArray
-from swarm.messages import Navigation, ReferenceSample, Sensors, VisionMeasurement
-from world.dynamics import PlantLimits, saturate_input, step_rk4
-from world.dynamics import warm_up as warm_up_dynamics
+from swarm.core.config import GustWind, Scenario
+from swarm.core.dynamics import PlantLimits, saturate_input, step_rk4
+from swarm.core.dynamics import warm_up as warm_up_dynamics
+from swarm.core.frames import FloatArray
+from swarm.core.messages import Navigation, ReferenceSample, Sensors, VisionMeasurement
+from swarm.core.wind_field import WindField
 from world.reference import ReferenceTrajectory
 from world.sensors import navigation, vision
-from world.wind import WindField, build_wind
+from world.wind import build_wind
 
 WORLD = "world"
 

@@ -9,44 +9,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.config import ConstantWind, DrydenWind, GustWind, PaperWind, WindConfig
+from swarm.core.config import ConstantWind, DrydenWind, GustWind, PaperWind, WindConfig
+from swarm.core.wind_field import WindField, is_uniform, uniform_velocity
 
 FloatArray = NDArray[np.float64]
-
-
-class WindField(Protocol):
-    """A wind velocity field."""
-
-    def velocity(self, t_s: float, pos_m: FloatArray) -> FloatArray:
-        """Wind at time t_s (s) and positions pos_m (N, 3) m inertial: (N, 3) m/s inertial."""
-        ...
-
-
-_NOWHERE = np.zeros((1, 3))
-
-
-def uniform_velocity(field: WindField, t_s: float) -> FloatArray:
-    """The wind of a field that is uniform in space at time t_s, (3,) m/s: the row every
-    position gets from ``field.velocity`` (the models here have a cheaper method for it; any
-    other field is asked for one position)."""
-    method = getattr(field, "uniform_velocity", None)
-    if method is not None:
-        w: FloatArray = method(t_s)
-        return w
-    return np.asarray(field.velocity(t_s, _NOWHERE)[0], dtype=np.float64)
-
-
-def is_uniform(field: WindField) -> bool:
-    """Whether ``field`` is one of this module's models, all uniform in space (paper
-    Assumption 2), so that its wind depends on time only."""
-    if isinstance(field, SumWindField):
-        return all(is_uniform(c) for c in field.components)
-    return isinstance(field, ConstantWindField | PaperWindField | GustWindField | DrydenWindField)
 
 
 def _uniform(w: FloatArray, pos_m: FloatArray) -> FloatArray:
@@ -56,6 +27,8 @@ def _uniform(w: FloatArray, pos_m: FloatArray) -> FloatArray:
 @dataclass(frozen=True)
 class ConstantWindField:
     """w = velocity_mps, constant, inertial, m/s."""
+
+    uniform_in_space: ClassVar[bool] = True
 
     velocity_mps: FloatArray
     """(3,) m/s, where the air moves to."""
@@ -72,6 +45,8 @@ class ConstantWindField:
 class PaperWindField:
     """w = A * sin(omega t) per axis; the paper's section IV uses A = (0.7, 0.6, 0.9) m/s and
     omega = (0.5, 0.7, 0.6) rad/s."""
+
+    uniform_in_space: ClassVar[bool] = True
 
     amplitude_mps: FloatArray
     """(3,) m/s."""
@@ -91,6 +66,8 @@ class PaperWindField:
 class GustWindField:
     """Discrete 1-cosine gust: w = A/2 (1 - cos(2 pi (t - t0) / T)) for t0 <= t <= t0 + T,
     else 0; peak A at t0 + T/2 (MIL-F-8785C discrete gust shape, in time)."""
+
+    uniform_in_space: ClassVar[bool] = True
 
     start_s: float
     duration_s: float
@@ -117,6 +94,8 @@ class DrydenWindField:
     ``samples_mps`` (K, 3) holds w at t = k * dt_s, k = 0..K-1, inertial; beyond the last
     sample the last value is held, before t = 0 the first. Build it with :meth:`generate`.
     """
+
+    uniform_in_space: ClassVar[bool] = True
 
     dt_s: float
     samples_mps: FloatArray
@@ -220,6 +199,11 @@ class SumWindField:
     """The sum of several wind fields."""
 
     components: tuple[WindField, ...] = field(default_factory=tuple)
+
+    @property
+    def uniform_in_space(self) -> bool:
+        """Uniform when every component is (paper Assumption 2)."""
+        return all(is_uniform(c) for c in self.components)
 
     def velocity(self, t_s: float, pos_m: FloatArray) -> FloatArray:
         total = np.zeros((pos_m.shape[0], 3))

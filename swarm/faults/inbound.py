@@ -13,8 +13,8 @@ the simulated clock runs at the wall clock times the speed, so at speed 1 the de
 
 from __future__ import annotations
 
+from swarm.core.messages import Impairment, Plan, VisionMeasurement
 from swarm.faults.links import DelayLine, LinkTable
-from swarm.messages import Impairment, Plan, VisionMeasurement
 
 
 class InboundLinks:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from swarm.config import Scenario, ScenarioError, parse_value
+from swarm.core.config import Scenario, ScenarioError, parse_value
 
 SHORTHAND_LINKS = ("vision", "plan")
 """The links the shorthands impair."""

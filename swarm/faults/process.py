@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from swarm.config import Scenario
+from swarm.core.config import Scenario
 
 Action = Literal["kill", "restart", "freeze", "thaw"]
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import msgspec
 import numpy as np
 
-from swarm.faults.config import SensorFault
-from swarm.messages import Impairment, Sensors, VisionMeasurement
+from swarm.core.fault_config import SensorFault
+from swarm.core.messages import Impairment, Sensors, VisionMeasurement
 
 Vec3 = tuple[float, float, float]
 

@@ -6,7 +6,7 @@ effect at the same step on both sides of the link, in every runner.
 
 from __future__ import annotations
 
-from swarm.config import Scenario
+from swarm.core.config import Scenario
 from swarm.faults.process import step_at
 
 

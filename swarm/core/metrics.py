@@ -1,0 +1,107 @@
+"""Run metrics (the ``metrics`` object of the run summary), from truth and telemetry alone.
+
+Formation error of follower i: |p_i - p_1 - d_i| (offsets relative to UAV 1, as in the paper's
+tables); the leader's: |p_1 - p_ref|. These are pure functions of arrays, so
+the in-process runner (swarm/run/collector.py gathers the arrays from a bus), the distributed
+runtime and offline analysis compute the same numbers the same way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from swarm.core.frames import FloatArray
+
+SETTLING_THRESHOLD_M = 0.5
+
+
+def formation_errors(
+    positions_m: FloatArray, reference_m: FloatArray, offsets_m: FloatArray
+) -> FloatArray:
+    """Errors (K+1, N), m: column 0 the leader's tracking error, then each follower's.
+
+    positions_m (K+1, N, 3), reference_m (K+1, 3), offsets_m (N, 3).
+    """
+    leader = positions_m[:, :1, :]
+    err: FloatArray = np.linalg.norm(positions_m - leader - offsets_m[None, :, :], axis=-1)
+    err[:, 0] = np.linalg.norm(positions_m[:, 0, :] - reference_m, axis=-1)
+    return err
+
+
+def settling_time(
+    errors: FloatArray, ts_s: float, threshold_m: float = SETTLING_THRESHOLD_M
+) -> float | None:
+    """First time after which every error stays below ``threshold_m``; None if never."""
+    above = np.flatnonzero((errors >= threshold_m).any(axis=1))
+    if above.size == 0:
+        return 0.0
+    last = int(above[-1])
+    if last == errors.shape[0] - 1:
+        return None
+    return round((last + 1) * ts_s, 9)  # k * Ts without float noise (4.8, not 4.800000000000001)
+
+
+def min_separation(positions_m: FloatArray) -> float:
+    """Smallest distance between any two UAVs over the run, m (inf for one UAV)."""
+    if positions_m.shape[1] < 2:
+        return float("inf")
+    best = np.inf
+    for frame in positions_m:
+        d, _ = cKDTree(frame).query(frame, k=2)
+        best = min(best, float(d[:, 1].min()))
+    return best
+
+
+LAST_WINDOW_S = 5.0
+"""Window of ``formation_rms_last5_m``: the last 5 s of the run (the steady state of the paper's
+15-s experiments, docs/faults.md)."""
+
+
+def window_rms(errors_m: FloatArray, times_s: FloatArray, window_s: float) -> float:
+    """RMS of the followers' errors (columns 1:, m) over the samples with
+    ``t >= t_end - window_s``; the whole run if it is shorter. 0.0 without followers."""
+    followers = errors_m[:, 1:]
+    if followers.size == 0:
+        return 0.0
+    keep = times_s >= times_s[-1] - window_s - 1e-9
+    return float(np.sqrt(np.mean(followers[keep] ** 2)))
+
+
+def percentiles_ms(samples: list[float]) -> dict[str, float]:
+    if not samples:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    a = np.asarray(samples)
+    return {
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
+
+
+def compute_metrics(
+    *,
+    positions_m: FloatArray,
+    reference_m: FloatArray,
+    inputs_mps2: FloatArray,
+    offsets_m: FloatArray,
+    ts_s: float,
+    solve_ms: list[float],
+) -> dict[str, object]:
+    """The summary metrics. inputs_mps2 (K, N, 3) are the inputs applied over each period."""
+    err = formation_errors(positions_m, reference_m, offsets_m)
+    followers = err[:, 1:]
+    du = np.diff(inputs_mps2, axis=0)
+    times_s: FloatArray = np.arange(err.shape[0], dtype=np.float64) * ts_s
+    return {
+        "formation_rms_m": float(np.sqrt(np.mean(followers**2))) if followers.size else 0.0,
+        "formation_rms_last5_m": window_rms(err, times_s, LAST_WINDOW_S),
+        "formation_final_m": float(followers[-1].max()) if followers.size else 0.0,
+        "leader_tracking_rms_m": float(np.sqrt(np.mean(err[:, 0] ** 2))),
+        "settling_time_s": settling_time(err, ts_s),
+        "iae_m_s": float(np.trapezoid(err.sum(axis=1), dx=ts_s)),
+        "control_tv": float(np.abs(du).sum()),
+        "control_effort": float((inputs_mps2**2).sum() * ts_s),
+        "min_separation_m": min_separation(positions_m),
+        "solve_ms": percentiles_ms(solve_ms),
+    }

@@ -1,0 +1,512 @@
+"""The recorder: every message of a run into one MCAP file (ARCHITECTURE.md, recorder).
+
+Layout of a recording (profile ``swarm``), written in zstd-compressed chunks of 1 MiB (the mcap
+writer holds a chunk in memory until it is full, so a recorder killed mid-run loses its last,
+unwritten chunk - a few seconds of a 64-UAV run; ``swarm log recover`` saves the rest):
+
+- one channel per concrete key (topic = the key, created on the key's first message),
+  ``message_encoding`` ``json``, channel metadata ``{"message_type": "<type name>"}``;
+- one schema per message type, named ``swarm.<TypeName>`` (e.g. ``swarm.Sensors``), encoding
+  ``jsonschema``, data = :func:`swarm.core.messages.json_schema`;
+- an attachment ``config.json`` (``application/json``): the resolved configuration of the run;
+- a metadata record ``run`` (``run_id`` and the caller's metadata), written at start, and a
+  metadata record ``run_end`` (``status``, ``recorded``, ``rejected``, ...) written at close.
+
+Each message's ``log_time`` is the injected clock read at receipt (under the write lock, so log
+times follow file order for a monotonic clock); ``publish_time`` is the same value, because the
+Bus seam carries no sender timestamp. ``sequence`` is the message's ``seq`` modulo 2**32 (the
+MCAP field is a uint32; the full value stays in the payload).
+
+A payload that is not a valid message for its key is never written on a data channel: it is
+counted in ``rejected``, logged, and an :class:`~swarm.core.messages.Event` of kind
+``rejected_message`` (publisher ``recorder``) is written on the run's events channel instead.
+So the swarm channels hold ``recorded + rejected`` messages.
+
+Derived channels (swarm/recording/foxglove.py): after each recorded :class:`~swarm.core.messages.Truth`, the
+recorder writes its Foxglove views, with the Truth's log time:
+
+- ``/foxglove/scene`` (schema ``foxglove.SceneUpdate``), ``/foxglove/poses``
+  (``foxglove.PosesInFrame``), ``/foxglove/transforms`` (``foxglove.FrameTransforms``) and, when
+  ``config.json`` is a scenario with as many UAVs as the Truth, ``/foxglove/formation_errors``
+  (``uav_swarm_sil.FormationErrors``);
+- ``message_encoding`` ``json``, schema encoding ``jsonschema`` (this project's own minimal
+  schema of the emitted fields), channel metadata ``{"derived_from": "<truth key>"}``;
+  ``sequence`` counts per derived channel from 0.
+
+They are counted in ``derived`` (run_end ``derived``), never in ``recorded``: the file holds
+``recorded + rejected + derived`` messages. A failure while deriving is logged and counted in
+``derive_failures``; it never costs a swarm message. :func:`read_recording` returns only the
+``swarm.`` channels in ``messages``/``channels`` and lists the others in ``other_channels``.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import logging
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, Final
+
+from mcap.exceptions import UnsupportedCompressionError
+from mcap.records import Attachment, Channel, Metadata, Schema
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from swarm.core import keys
+from swarm.core.messages import (
+    MESSAGE_TYPES,
+    Clock,
+    Event,
+    Message,
+    MessageError,
+    Truth,
+    decode,
+    encode,
+    json_schema,
+)
+from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
+from swarm.recording.foxglove import FoxgloveDeriver
+from swarm.transport.bus import Bus, Subscription
+
+__all__ = [
+    "CONFIG_ATTACHMENT",
+    "PROFILE",
+    "RUN_END_METADATA",
+    "RUN_METADATA",
+    "Recorder",
+    "Recording",
+    "read_recording",
+    "schema_name",
+]
+
+_log = logging.getLogger(__name__)
+
+PROFILE: Final = "swarm"
+SCHEMA_PREFIX: Final = "swarm."
+CONFIG_ATTACHMENT: Final = "config.json"
+RUN_METADATA: Final = "run"
+RUN_END_METADATA: Final = "run_end"
+RECORDER_PUBLISHER: Final = "recorder"
+REJECTED_KIND: Final = "rejected_message"
+
+_UINT32 = 1 << 32
+_LOG_FIRST = 10
+"""Rejections logged one by one; after that, one log line per 100."""
+
+try:
+    _VERSION = version("uav-swarm-sil")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    _VERSION = "0+unknown"
+LIBRARY: Final = f"uav-swarm-sil/{_VERSION} recorder ({LIBRARY_IDENTIFIER})"
+
+_TYPES_BY_NAME: dict[str, type[Message]] = {t.__name__: t for t in MESSAGE_TYPES}
+
+
+def schema_name(message_type: type[Message]) -> str:
+    """The MCAP schema name of a message type: ``swarm.<TypeName>``."""
+    return SCHEMA_PREFIX + message_type.__name__
+
+
+@functools.cache
+def _compression() -> CompressionType:
+    # mcap 1.6 depends on both zstandard and lz4, so zstd is the normal case; the fallbacks only
+    # matter for an installation that dropped them.
+    for candidate in (CompressionType.ZSTD, CompressionType.LZ4):
+        try:
+            Writer(io.BytesIO(), compression=candidate)
+        except UnsupportedCompressionError:
+            continue
+        return candidate
+    return CompressionType.NONE
+
+
+class Recorder:
+    """Writes every message it is given into one MCAP stream.
+
+    ``output`` is a binary stream that supports ``tell()`` (a file opened ``"wb"``, a BytesIO);
+    the recorder never closes it. ``log_time_ns`` is the clock stamped on every record
+    (e.g. ``time.time_ns``; tests pass a counter). Thread-safe: callbacks may arrive from any
+    thread. Use as a context manager, or call :meth:`close` (idempotent) when done.
+    """
+
+    def __init__(
+        self,
+        output: IO[bytes],
+        *,
+        run_id: str,
+        config_json: bytes,
+        metadata: Mapping[str, str],
+        log_time_ns: Callable[[], int],
+        chunk_size: int = 1 << 20,
+    ) -> None:
+        self.run_id = keys.check_run_id(run_id)
+        self._prefix = keys.run_prefix(run_id) + "/"
+        self._events_key = keys.events(run_id)
+        self._log_time_ns = log_time_ns
+        self._lock = threading.RLock()
+        self._closed = False
+        self._closing = False
+        """Set first thing by close(): from then on messages are ignored without the lock."""
+        self._subscriptions: list[Subscription] = []
+        self._schemas: dict[type[Message], int] = {}
+        self._channels: dict[str, int] = {}
+        self._event_seq = 0
+        self._last_step = 0
+        self._last_t_s = 0.0
+
+        self.recorded = 0
+        """Valid messages received and written on their channels."""
+        self.rejected = 0
+        """Payloads that were not valid messages for their key (each noted by an Event)."""
+        self.ignored_after_close = 0
+        """Payloads received after close (not written)."""
+        self.counts: dict[str, int] = {}
+        """Valid messages recorded, per key."""
+        self.derived = 0
+        """Messages written on the derived ``/foxglove/*`` channels (not in ``recorded``)."""
+        self.derived_counts: dict[str, int] = {}
+        """Derived messages written, per topic."""
+        self.derive_failures = 0
+        """Truth messages whose Foxglove views could not be derived (each logged)."""
+        self._foxglove = FoxgloveDeriver.from_config_json(bytes(config_json))
+        self._derived_schemas: dict[str, int] = {}
+        self._derived_channels: dict[str, int] = {}
+
+        # mcap wraps a raw (unbuffered) stream in a BufferedWriter that it never flushes (the
+        # file stays empty until that wrapper is collected, which also closes the caller's
+        # file); wrap it ourselves so that close() can flush and detach it.
+        self._own_buffer: io.BufferedWriter | None = None
+        stream: IO[bytes] = output
+        if isinstance(output, io.RawIOBase):
+            self._own_buffer = io.BufferedWriter(output)
+            stream = self._own_buffer
+        self._output = stream
+        self._writer = Writer(stream, chunk_size=chunk_size, compression=_compression())
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        now = log_time_ns()
+        self._writer.add_attachment(
+            create_time=now,
+            log_time=now,
+            name=CONFIG_ATTACHMENT,
+            media_type="application/json",
+            data=bytes(config_json),
+        )
+        run_metadata = {str(k): str(v) for k, v in metadata.items()}
+        run_metadata["run_id"] = run_id  # the recorder's own run id wins over the caller's
+        self._writer.add_metadata(RUN_METADATA, run_metadata)
+
+    # -- subscription ------------------------------------------------------------------------
+
+    def attach(self, bus: Bus) -> None:
+        """Subscribe to every key of the run (``swarm/<run>/**``) on ``bus``."""
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("attach on a closed recorder")
+            self._subscriptions.append(bus.subscribe(keys.all_keys(self.run_id), self.on_message))
+
+    # -- recording ---------------------------------------------------------------------------
+
+    def on_message(self, key: str, payload: bytes) -> None:
+        """Validate one publication and write it (or an Event saying why it was rejected)."""
+        if self._closing:
+            # Checked before the lock: a thread delivering a backlog would otherwise win the
+            # lock again and again and starve close() (seen: a recorder interrupted mid-run
+            # then missed its shutdown deadline and left its file unfinished).
+            self.ignored_after_close += 1
+            if self.ignored_after_close == 1:
+                _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
+            return
+        with self._lock:
+            if self._closed:
+                self.ignored_after_close += 1
+                if self.ignored_after_close == 1:
+                    _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
+                return
+            log_time = self._log_time_ns()
+            message_type = keys.message_type_for(key) if key.startswith(self._prefix) else None
+            if message_type is None:
+                self._reject(key, "not a message key of this run", len(payload), log_time)
+                return
+            try:
+                message = decode(payload, message_type)
+            except MessageError as exc:
+                self._reject(key, str(exc), len(payload), log_time)
+                return
+            self._write(key, message_type, message.seq, bytes(payload), log_time)
+            self.recorded += 1
+            self.counts[key] = self.counts.get(key, 0) + 1
+            if isinstance(message, Clock):
+                self._last_step, self._last_t_s = message.step, message.t_s
+            elif isinstance(message, Truth):
+                self._derive(key, message, log_time)
+
+    def _derive(self, key: str, truth: Truth, log_time: int) -> None:
+        """Write the Foxglove views of one recorded Truth (swarm/recording/foxglove.py)."""
+        try:
+            derived = self._foxglove.derive(truth, log_time)
+        except Exception:
+            self.derive_failures += 1
+            if self.derive_failures <= _LOG_FIRST or self.derive_failures % 100 == 0:
+                _log.exception(
+                    "recorder: deriving the Foxglove views of %r step %d failed (%d so far)",
+                    key,
+                    truth.step,
+                    self.derive_failures,
+                )
+            return
+        for topic, data in derived:
+            channel_id = self._derived_channels.get(topic)
+            if channel_id is None:
+                channel_id = self._register_derived(topic, key)
+            count = self.derived_counts.get(topic, 0)
+            self._writer.add_message(
+                channel_id=channel_id,
+                log_time=log_time,
+                data=data,
+                publish_time=log_time,
+                sequence=count % _UINT32,
+            )
+            self.derived_counts[topic] = count + 1
+            self.derived += 1
+
+    def _register_derived(self, topic: str, source_key: str) -> int:
+        name, schema = DERIVED_SCHEMAS[topic]
+        schema_id = self._derived_schemas.get(name)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(
+                name=name, encoding=SchemaEncoding.JSONSchema, data=schema
+            )
+            self._derived_schemas[name] = schema_id
+        channel_id: int = self._writer.register_channel(
+            topic=topic,
+            message_encoding=MessageEncoding.JSON,
+            schema_id=schema_id,
+            metadata={"derived_from": source_key},
+        )
+        self._derived_channels[topic] = channel_id
+        return channel_id
+
+    def _reject(self, key: str, reason: str, size: int, log_time: int) -> None:
+        self.rejected += 1
+        if self.rejected <= _LOG_FIRST or self.rejected % 100 == 0:
+            _log.warning(
+                "recorder rejected a payload on %r (%d rejected so far): %s",
+                key,
+                self.rejected,
+                reason,
+            )
+        event = Event(
+            publisher=RECORDER_PUBLISHER,
+            step=self._last_step,
+            seq=self._event_seq,
+            t_s=self._last_t_s,
+            kind=REJECTED_KIND,
+            detail=f"rejected {size}-byte payload on {key!r}: {reason}",
+            source=key,
+        )
+        self._event_seq += 1
+        self._write(self._events_key, Event, event.seq, encode(event), log_time)
+
+    def _write(
+        self, key: str, message_type: type[Message], seq: int, data: bytes, log_time: int
+    ) -> None:
+        channel_id = self._channels.get(key)
+        if channel_id is None:
+            channel_id = self._writer.register_channel(
+                topic=key,
+                message_encoding=MessageEncoding.JSON,
+                schema_id=self._schema_id(message_type),
+                metadata={"message_type": message_type.__name__},
+            )
+            self._channels[key] = channel_id
+        self._writer.add_message(
+            channel_id=channel_id,
+            log_time=log_time,
+            data=data,
+            publish_time=log_time,
+            sequence=seq % _UINT32,
+        )
+
+    def _schema_id(self, message_type: type[Message]) -> int:
+        schema_id = self._schemas.get(message_type)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(
+                name=schema_name(message_type),
+                encoding=SchemaEncoding.JSONSchema,
+                data=json_schema(message_type),
+            )
+            self._schemas[message_type] = schema_id
+        return schema_id
+
+    # -- closing -----------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self, *, status: str = "ok", error: str | None = None) -> None:
+        """Unsubscribe, write the ``run_end`` metadata and finish the file. Idempotent.
+
+        The output stream is flushed, not closed.
+        """
+        self._closing = True
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            subscriptions, self._subscriptions = self._subscriptions, []
+        # Outside the lock: a bus may hold its own lock while delivering to on_message.
+        for sub in subscriptions:
+            try:
+                sub.close()
+            except Exception:
+                _log.exception("recorder: closing a subscription failed")
+        with self._lock:
+            end = {
+                "status": status,
+                "recorded": str(self.recorded),
+                "rejected": str(self.rejected),
+                "channels": str(len(self._channels)),
+                "derived": str(self.derived),
+            }
+            if self.derive_failures:
+                end["derive_failures"] = str(self.derive_failures)
+            if error is not None:
+                end["error"] = error
+            try:
+                self._writer.add_metadata(RUN_END_METADATA, end)
+            finally:
+                self._writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
+                if self._own_buffer is not None:
+                    self._own_buffer.flush()
+                    self._own_buffer.detach()
+                else:
+                    self._output.flush()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc is None:
+            self.close(status="ok")
+        else:
+            self.close(status="failed", error=f"{type(exc).__name__}: {exc}")
+
+
+# -- reading ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A whole recording in memory (for tests and small analyses)."""
+
+    config_json: bytes | None
+    """The ``config.json`` attachment, or None if absent."""
+    metadata: dict[str, dict[str, str]]
+    """Metadata records by name (``run``, ``run_end``)."""
+    messages: list[tuple[str, int, Message]]
+    """(key, log_time ns, decoded message) of every ``swarm.`` channel, in file order."""
+    channels: dict[str, str]
+    """Key -> schema name, of the ``swarm.`` channels only."""
+    other_channels: dict[str, str] = field(default_factory=dict)
+    """Topic -> schema name ("" without a schema) of the channels that are not the project's
+    messages (the derived ``/foxglove/*`` ones, anything foreign); their messages are skipped."""
+    other_counts: dict[str, int] = field(default_factory=dict)
+    """Messages skipped, per topic of ``other_channels``."""
+
+
+def read_recording(source: IO[bytes] | str | Path) -> Recording:
+    """Read a finished recording in one linear pass.
+
+    Only the channels whose schema is one of the project's messages (``swarm.<TypeName>``)
+    are decoded into ``messages``; every other channel (``/foxglove/*``, anything foreign) is
+    skipped and listed in ``other_channels`` with its message count in ``other_counts``.
+
+    Raises :class:`~swarm.core.messages.MessageError` if a message does not decode against its
+    channel's schema, ValueError for a ``swarm.`` schema that is not a known message type or a
+    ``swarm/`` topic without a schema, and the mcap library's errors for a malformed file.
+    """
+    if isinstance(source, str | Path):
+        with open(source, "rb") as f:
+            return _read(f)
+    return _read(source)
+
+
+def _read(stream: IO[bytes]) -> Recording:
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    config_json: bytes | None = None
+    metadata: dict[str, dict[str, str]] = {}
+    messages: list[tuple[str, int, Message]] = []
+    types: dict[int, type[Message] | None] = {}
+    """Channel id -> its message type, None for a channel that is not ours (skipped); set at
+    the channel's first message, so a bad channel without messages is no error (as before)."""
+    other_counts: dict[str, int] = {}
+    record: Any
+    for record in StreamReader(stream).records:
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, McapMessage):
+            channel = channels[record.channel_id]
+            if record.channel_id not in types:
+                types[record.channel_id] = _type_of_channel(channel, schemas.get(channel.schema_id))
+            message_type = types[record.channel_id]
+            if message_type is None:
+                other_counts[channel.topic] = other_counts.get(channel.topic, 0) + 1
+                continue
+            messages.append((channel.topic, record.log_time, decode(record.data, message_type)))
+        elif isinstance(record, Attachment):
+            if record.name == CONFIG_ATTACHMENT:
+                config_json = bytes(record.data)
+        elif isinstance(record, Metadata):
+            metadata[record.name] = dict(record.metadata)
+    return Recording(
+        config_json=config_json,
+        metadata=metadata,
+        messages=messages,
+        channels={
+            c.topic: _schema_name(c, schemas) for c in channels.values() if _is_ours(c, schemas)
+        },
+        other_channels={
+            c.topic: _schema_name(c, schemas) for c in channels.values() if not _is_ours(c, schemas)
+        },
+        other_counts=other_counts,
+    )
+
+
+def _schema_name(channel: Channel, schemas: Mapping[int, Schema]) -> str:
+    schema = schemas.get(channel.schema_id)
+    return "" if schema is None else schema.name
+
+
+def _is_ours(channel: Channel, schemas: Mapping[int, Schema]) -> bool:
+    """Whether a channel carries the project's messages (its schema is ``swarm.*``)."""
+    return _schema_name(channel, schemas).startswith(SCHEMA_PREFIX)
+
+
+def _type_of_channel(channel: Channel, schema: Schema | None) -> type[Message] | None:
+    """The message type of one of our channels; None for a channel that is not ours."""
+    if schema is None:
+        if channel.topic.startswith(keys.ROOT + "/"):
+            raise ValueError(f"channel {channel.topic!r} has no schema")
+        return None
+    if not schema.name.startswith(SCHEMA_PREFIX):
+        return None
+    message_type = _TYPES_BY_NAME.get(schema.name.removeprefix(SCHEMA_PREFIX))
+    if message_type is None:
+        raise ValueError(f"unknown schema {schema.name!r} in recording")
+    return message_type

@@ -1,0 +1,157 @@
+"""The single-process runner behind ``swarm sim``: world + agents + recorder on an in-memory bus.
+
+The same :class:`~world.node.WorldNode`, :class:`~agents.node.AgentNode` and
+:class:`~swarm.recording.writer.Recorder` that the distributed runtime runs in separate
+processes are joined here by :class:`~swarm.transport.bus.InMemoryBus`, in lockstep: the world
+publishes step k, every agent handles its bundle, the world integrates to k+1. Everything is
+deterministic for a seed except the measured solve and wall times.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.node import AgentNode
+from swarm.core import config as cfg
+from swarm.core.metrics import compute_metrics
+from swarm.faults.process import ProcessAction, process_schedule
+from swarm.recording.writer import Recorder
+from swarm.run.collector import RunCollector
+from swarm.transport.bus import InMemoryBus
+from world.node import WorldNode
+
+Progress = Callable[[int, int], None]
+"""Called with (steps done, steps in all) after each step."""
+
+
+@dataclass(frozen=True)
+class SimResult:
+    summary: dict[str, Any]
+    states: np.ndarray  # (K+1, N, 6) true states, for tests and analysis
+
+
+def _package_version() -> str:
+    try:
+        return version("uav-swarm-sil")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def run_metadata(scenario: cfg.Scenario, *, mode: str) -> dict[str, str]:
+    """The ``run`` metadata record of a recording."""
+    return {
+        "scenario": scenario.name,
+        "controller": scenario.controller.kind,
+        "agents": str(scenario.n_agents),
+        "steps": str(scenario.time.steps),
+        "seed": str(scenario.seed),
+        "ts_s": repr(scenario.time.ts_s),
+        "mode": mode,
+        "version": _package_version(),
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def _emulate(
+    action: ProcessAction,
+    agents: dict[int, AgentNode],
+    frozen: set[int],
+    world: WorldNode,
+    bus: InMemoryBus,
+    run_id: str,
+    scenario: cfg.Scenario,
+) -> None:
+    """A process fault in one process (swarm/faults/process.py): what the distributed runtime
+    does to the agent's process, done to its node."""
+    i = action.agent
+    if action.action == "kill":
+        agents.pop(i).close()
+    elif action.action == "restart":
+        agents[i] = AgentNode(bus, run_id=run_id, scenario=scenario, agent=i, incarnation=1)
+    elif action.action == "freeze":
+        frozen.add(i)
+    else:
+        frozen.discard(i)
+    world.set_live(i, action.action in ("restart", "thaw"))
+    world.event(f"fault_{action.action}", f"agent {i}", source=f"agent/{i}")
+
+
+def run_sim(
+    scenario: cfg.Scenario,
+    *,
+    out: Path,
+    run_id: str = "sim",
+    progress: Progress | None = None,
+) -> SimResult:
+    """Run ``scenario`` in one process, record it to ``out`` and return its summary."""
+    started = time.perf_counter()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    bus = InMemoryBus()
+    world = WorldNode(bus, run_id=run_id, scenario=scenario)
+    steps = scenario.time.steps
+    with open(out, "wb") as stream:
+        recorder = Recorder(
+            stream,
+            run_id=run_id,
+            config_json=cfg.to_json(scenario),
+            metadata=run_metadata(scenario, mode="sim"),
+            log_time_ns=lambda: round(world.model.t_s * 1e9),
+        )
+        with recorder:
+            recorder.attach(bus)
+            collector = RunCollector(scenario.n_agents)
+            collector.attach(bus, run_id)
+            agents: dict[int, AgentNode] = {
+                i: AgentNode(bus, run_id=run_id, scenario=scenario, agent=i)
+                for i in range(1, scenario.n_agents + 1)
+            }
+            frozen: set[int] = set()
+            schedule = process_schedule(scenario)
+            try:
+                for k in range(steps):
+                    for action in schedule.get(k, ()):
+                        _emulate(action, agents, frozen, world, bus, run_id, scenario)
+                    world.publish_step()
+                    for i, agent in agents.items():
+                        if i not in frozen:
+                            agent.spin_once()
+                    world.advance()
+                    if progress is not None:
+                        progress(k + 1, steps)
+                world.finish("done")
+            except BaseException:
+                world.finish("failed")
+                raise
+            finally:
+                published = bus.published
+                bus.close()
+    positions, reference, inputs = collector.arrays()
+    metrics = compute_metrics(
+        positions_m=positions,
+        reference_m=reference,
+        inputs_mps2=inputs,
+        offsets_m=np.asarray(scenario.formation.offsets_m, dtype=np.float64),
+        ts_s=scenario.time.ts_s,
+        solve_ms=collector.solve_ms,
+    )
+    summary: dict[str, Any] = {
+        "scenario": scenario.name,
+        "controller": scenario.controller.kind,
+        "agents": scenario.n_agents,
+        "steps": steps,
+        "seed": scenario.seed,
+        "dt": scenario.time.ts_s,
+        "mcap": str(out),
+        "wall_time_s": time.perf_counter() - started,
+        "metrics": metrics,
+        "messages": {"published": published, "recorded": recorder.recorded},
+    }
+    return SimResult(summary=summary, states=collector.states())

@@ -1,0 +1,179 @@
+"""The zenoh implementation of :class:`~swarm.transport.bus.Bus` (the only module that imports
+zenoh).
+
+Sessions are context managers. Multicast scouting is always off: peers find each other only
+through the endpoints they are given (``--connect``/``--listen``) and zenoh's gossip over those
+links. Publishers are declared once per key and reused. Quality of service (docs/decisions.md):
+every message is reliable with congestion control BLOCK, so a slow recorder slows the run rather
+than losing data - the recording must hold everything that was published. Liveliness tokens give
+presence; a crashed process shows as the deletion of its token.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any, Literal
+
+import zenoh
+
+from swarm.transport.bus import Callback, Subscription, check_key
+
+_log = logging.getLogger(__name__)
+
+Mode = Literal["peer", "client", "router"]
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """How a process joins the zenoh network."""
+
+    mode: Mode = "peer"
+    listen: Sequence[str] = field(default_factory=tuple)
+    """Endpoints to listen on, e.g. ``tcp/127.0.0.1:7447``; peers that others must reach."""
+    connect: Sequence[str] = field(default_factory=tuple)
+    """Endpoints to connect to (the world's, or a router's)."""
+    connect_timeout_s: float | None = None
+    """How long opening may wait for the first connection; None: keep retrying (the processes
+    of a run start in any order, and the launcher bounds the whole startup)."""
+
+    def to_config(self) -> zenoh.Config:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        listen = list(self.listen)
+        if not listen and self.mode == "peer":
+            # A peer must be reachable by the peers gossip tells about it: loopback, any port.
+            listen = ["tcp/127.0.0.1:0"]
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+        conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        if self.connect:
+            timeout_ms = (
+                -1 if self.connect_timeout_s is None else int(self.connect_timeout_s * 1000)
+            )
+            conf.insert_json5("connect/timeout_ms", str(timeout_ms))
+            conf.insert_json5("connect/exit_on_failure", "true")
+            # Retry often: the world may come up a moment after the others (zenoh's default
+            # back-off grows to seconds, longer than a whole short run).
+            conf.insert_json5(
+                "connect/retry",
+                '{"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}',
+            )
+        return conf
+
+
+class _ZenohSubscription:
+    def __init__(self, handle: Any) -> None:
+        self._handle = handle
+        self._closed = False
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            try:
+                self._handle.undeclare()
+            except Exception:  # the session may already be closed
+                _log.debug("undeclare after close", exc_info=True)
+
+
+class ZenohBus:
+    """A :class:`~swarm.transport.bus.Bus` over one zenoh session."""
+
+    def __init__(self, options: ZenohOptions) -> None:
+        self.options = options
+        self._session = zenoh.open(options.to_config())
+        self._publishers: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._subscriptions: list[_ZenohSubscription] = []
+        self._tokens: list[Any] = []
+        self._closed = False
+        self.published = 0
+
+    # -- Bus ------------------------------------------------------------------------------
+    def publish(self, key: str, payload: bytes) -> None:
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("publish on a closed bus")
+            pub = self._publishers.get(key)
+            if pub is None:
+                check_key(key)  # once per key: the key of a declared publisher is known good
+                pub = self._session.declare_publisher(
+                    key,
+                    congestion_control=zenoh.CongestionControl.BLOCK,
+                    reliability=zenoh.Reliability.RELIABLE,
+                )
+                self._publishers[key] = pub
+            self.published += 1
+        pub.put(payload)
+
+    def subscribe(self, key_expr: str, callback: Callback) -> Subscription:
+        def on_sample(sample: Any) -> None:
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception:
+                _log.exception("subscriber of %r raised", key_expr)
+
+        # zenoh-python's default: the callback runs on a Python thread of its own, fed by zenoh's
+        # network thread. Running it on the network thread itself (indirect=False) was ~5 %
+        # faster but lost the tail of large messages in a busy recorder (docs/decisions.md).
+        handle = self._session.declare_subscriber(key_expr, on_sample)
+        sub = _ZenohSubscription(handle)
+        with self._lock:
+            self._subscriptions.append(sub)
+        return sub
+
+    # -- presence -------------------------------------------------------------------------
+    def declare_alive(self, key: str) -> None:
+        """Declare a liveliness token on ``key`` for the lifetime of the session."""
+        self._tokens.append(self._session.liveliness().declare_token(key))
+
+    def watch_alive(self, key_expr: str, on_change: Callable[[str, bool], None]) -> Subscription:
+        """Call ``on_change(key, alive)`` for every token matching ``key_expr`` (with history)."""
+
+        def on_sample(sample: Any) -> None:
+            try:
+                on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            except Exception:
+                _log.exception("liveliness watcher of %r raised", key_expr)
+
+        handle = self._session.liveliness().declare_subscriber(key_expr, on_sample, history=True)
+        sub = _ZenohSubscription(handle)
+        with self._lock:
+            self._subscriptions.append(sub)
+        return sub
+
+    # -- lifetime -------------------------------------------------------------------------
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            subs, self._subscriptions = self._subscriptions, []
+        for sub in subs:
+            sub.close()
+        for token in self._tokens:
+            try:
+                token.undeclare()
+            except Exception:
+                _log.debug("token undeclare failed", exc_info=True)
+        for pub in self._publishers.values():
+            try:
+                pub.undeclare()
+            except Exception:
+                _log.debug("publisher undeclare failed", exc_info=True)
+        self._session.close()  # type: ignore[no-untyped-call]
+
+    def __enter__(self) -> ZenohBus:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

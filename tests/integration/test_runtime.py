@@ -1,0 +1,306 @@
+"""The distributed runtime over real zenoh on loopback: processes, lockstep, supervision.
+
+Every run here starts real world, recorder and agent processes (zenoh, multicast scouting off,
+an endpoint on a port the kernel picked, so concurrent runs cannot collide) and stops them all.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from swarm.core import config as cfg
+from swarm.core import keys
+from swarm.core.messages import Clock, Command, encode
+from swarm.recording.writer import read_recording
+from swarm.run.launcher import Child, RunOptions, run_distributed
+from swarm.run.sim import run_sim
+from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
+
+pytestmark = pytest.mark.integration
+
+
+def _truth_states(path: Path) -> list[Any]:
+    truth = [m for k, _t, m in read_recording(path).messages if k.endswith("world/truth")]
+    return [m.states for m in sorted(truth, key=lambda m: m.step)]  # type: ignore[attr-defined]
+
+
+def _scenario(
+    name: str, *, steps: int, controller: str = "dmpc", agents: int | None = None
+) -> cfg.Scenario:
+    return cfg.apply_overrides(
+        cfg.load_scenario(name), source=name, steps=steps, controller=controller, agents=agents
+    )
+
+
+@pytest.mark.parametrize(
+    ("name", "controller", "agents", "per_process"),
+    [
+        ("paper-straight", "dmpc", None, 1),
+        ("paper-straight", "backstepping", None, 1),
+        ("paper-straight", "qp", None, 1),
+        ("paper-8", "dmpc", None, 2),
+        ("paper-straight", "dmpc", 16, 4),
+    ],
+)
+def test_lockstep_run_records_exactly_the_trajectory_of_sim(
+    tmp_path: Path, name: str, controller: str, agents: int | None, per_process: int
+) -> None:
+    s = _scenario(name, steps=25, controller=controller, agents=agents)
+    sim = run_sim(s, out=tmp_path / "sim.mcap")
+    result = run_distributed(
+        s,
+        out=tmp_path / "run.mcap",
+        options=RunOptions(agents_per_process=per_process, startup_timeout_s=120),
+    )
+    assert result.exit_code == 0, result.summary["exit"]
+    summary = result.summary
+    assert summary["steps"] == 25
+    assert summary["messages"]["lost"] == 0
+    assert summary["messages"]["duplicated"] == 0
+    assert summary["messages"]["published"] == summary["messages"]["recorded"]
+    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    for key in ("formation_rms_m", "iae_m_s", "control_tv", "settling_time_s"):
+        assert summary["metrics"][key] == sim.summary["metrics"][key]
+    assert summary["startup_s"] > 0 and summary["steps_per_s"] > 0
+    assert set(summary["exit"]["processes"].values()) == {0}
+
+
+def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path: Path) -> None:
+    s = _scenario("paper-straight", steps=400)
+    spawned: list[Child] = []
+    killed = threading.Event()
+
+    def progress(step: int, _total: int) -> None:
+        if step >= 20 and not killed.is_set():
+            killed.set()
+            victim = next(c for c in spawned if c.role == "agent-3")
+            os.kill(victim.pid, signal.SIGKILL)
+
+    result = run_distributed(
+        s,
+        out=tmp_path / "kill.mcap",
+        options=RunOptions(),
+        progress=progress,
+        on_spawned=spawned.extend,
+    )
+    assert killed.is_set()
+    assert result.exit_code == 3  # degraded
+    assert result.summary["degraded"] is True
+    assert result.summary["lost_agents"] == [3]
+    assert result.summary["events"].get("agent_lost") == 1
+    assert result.summary["steps"] == 400  # the world went on without it
+    rec = read_recording(tmp_path / "kill.mcap")
+    assert rec.metadata["run_end"]["status"] == "ok"
+    lost = next(m for _k, _t, m in rec.messages if getattr(m, "kind", "") == "agent_lost")
+    # Noticed through liveliness within a second of the kill (< 10 steps at ~200 steps/s is
+    # not asserted: that is speed); after it, agent 3 holds its last command.
+    truth = sorted(
+        (m for k, _t, m in rec.messages if k.endswith("world/truth")), key=lambda m: m.step
+    )
+    after = [t.inputs_mps2[2] for t in truth if t.step > lost.step + 1]  # type: ignore[attr-defined]
+    assert after and all(u == after[0] for u in after)
+
+
+def test_bad_input_from_the_network_is_rejected_and_changes_nothing(tmp_path: Path) -> None:
+    s = _scenario("paper-straight", steps=60)
+    sim = run_sim(s, out=tmp_path / "sim.mcap")
+    run_id = "badinput"
+    endpoint_holder: dict[str, str] = {}
+    injected = threading.Event()
+
+    def spawned(children: list[Child]) -> None:
+        world = next(c for c in children if c.role == "world")
+        endpoint_holder["endpoint"] = world.argv[world.argv.index("--listen") + 1]
+
+    def progress(step: int, _total: int) -> None:
+        if step >= 10 and not injected.is_set():
+            injected.set()
+            threading.Thread(target=inject, args=(step,), daemon=True).start()
+
+    def inject(step: int) -> None:
+        with ZenohBus(ZenohOptions(mode="client", connect=(endpoint_holder["endpoint"],))) as bus:
+            cmd = keys.command(run_id, 1)
+            bus.publish(cmd, b"\x00\xff garbage")
+            bus.publish(cmd, json.dumps({"hello": "world"}).encode())
+            bus.publish(
+                cmd, b'{"publisher":"agent/1","step":1,"seq":1,"agent":1,"u_mps2":[NaN,0,0]}'
+            )
+            for bad_step in (0, 10_000):  # from the past, from the future
+                bus.publish(
+                    cmd,
+                    encode(
+                        Command(
+                            publisher="x", step=bad_step, seq=0, agent=1, u_mps2=(5.0, 5.0, 5.0)
+                        )
+                    ),
+                )
+            bus.publish(
+                keys.command(run_id, 2),
+                encode(Command(publisher="x", step=step, seq=0, agent=1, u_mps2=(1.0, 1.0, 1.0))),
+            )
+            bus.publish(keys.sensors(run_id, 2), b"not sensors")
+            bus.publish(f"swarm/{run_id}/agent/7/nonsense", b"?")
+            time.sleep(0.5)
+
+    result = run_distributed(
+        s,
+        out=tmp_path / "bad.mcap",
+        options=RunOptions(run_id=run_id),
+        progress=progress,
+        on_spawned=spawned,
+    )
+    assert injected.is_set()
+    assert result.exit_code == 0, result.summary["exit"]
+    rejected = result.summary["events"].get("rejected_message", 0)
+    assert rejected >= 7
+    assert _truth_states(tmp_path / "bad.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert result.summary["metrics"]["iae_m_s"] == sim.summary["metrics"]["iae_m_s"]
+
+
+def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
+    s = _scenario("paper-straight", steps=40)
+    results: dict[str, Any] = {}
+
+    def one(name: str) -> None:
+        results[name] = run_distributed(
+            s, out=tmp_path / f"{name}.mcap", options=RunOptions(run_id=name)
+        )
+
+    threads = [threading.Thread(target=one, args=(n,)) for n in ("runa", "runb")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    for name in ("runa", "runb"):
+        result = results[name]
+        assert result.exit_code == 0, result.summary["exit"]
+        rec = read_recording(tmp_path / f"{name}.mcap")
+        assert all(k.startswith(f"swarm/{name}/") for k in rec.channels)
+        assert result.summary["messages"]["lost"] == 0
+    assert _truth_states(tmp_path / "runa.mcap") == _truth_states(tmp_path / "runb.mcap")
+
+
+def test_realtime_run_is_paced_by_the_clock(tmp_path: Path) -> None:
+    s = _scenario("paper-straight", steps=20)
+    result = run_distributed(
+        s, out=tmp_path / "rt.mcap", options=RunOptions(time_mode="realtime", speed=2.0)
+    )
+    assert result.exit_code == 0, result.summary["exit"]
+    clocks = [
+        m
+        for k, _t, m in read_recording(tmp_path / "rt.mcap").messages
+        if isinstance(m, Clock) and m.state == "running"
+    ]
+    walls = np.array([c.wall_s for c in sorted(clocks, key=lambda c: c.step)])
+    # Paced: step k is published no earlier than k * Ts / speed (the world sleeps to deadlines).
+    assert np.all(walls[1:] >= np.arange(1, len(walls)) * 0.05 - 1e-3)
+    assert result.summary["steps"] == 20
+    assert all(math.isfinite(v) for v in np.ravel(_truth_states(tmp_path / "rt.mcap")))
+
+
+def _pids_of_run(run_id: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if run_id.encode() in cmdline:
+            pids.append(int(entry.name))
+    return pids
+
+
+def _long_run(out: Path, run_id: str, *, stdout: int) -> subprocess.Popen[bytes]:
+    """`swarm run` of a run too long to finish during the test, as a user would start it."""
+    argv = [sys.executable, "-m", "cli", "run", "--steps", "100000", "-o", str(out)]
+    argv += ["--run-id", run_id] + (["--json"] if stdout == subprocess.PIPE else [])
+    return subprocess.Popen(argv, stdout=stdout, stderr=subprocess.DEVNULL)
+
+
+def _wait_until_recording(out: Path, timeout_s: float = 60.0) -> None:
+    """Until the run has started (its recording has grown past its header)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not (out.exists() and out.stat().st_size > 20_000):
+        time.sleep(0.1)
+
+
+def test_ctrl_c_stops_every_process_and_finalises_the_recording(tmp_path: Path) -> None:
+    out = tmp_path / "int.mcap"
+    run_id = f"ctrlc{os.getpid()}"
+    launcher = _long_run(out, run_id, stdout=subprocess.PIPE)
+    try:
+        _wait_until_recording(out)
+        assert out.exists(), "the run never started"
+        children = [p for p in _pids_of_run(run_id) if p != launcher.pid]
+        assert len(children) >= 6
+        launcher.send_signal(signal.SIGINT)
+        stdout, _stderr = launcher.communicate(timeout=20)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert launcher.returncode == 130
+    assert _pids_of_run(run_id) == []
+    summary = json.loads(stdout)
+    assert summary["status"] == "interrupted"
+    rec = read_recording(out)
+    assert rec.metadata["run_end"]["status"] == "interrupted"
+    assert rec.config_json is not None
+
+
+def test_a_killed_launcher_leaves_no_orphans(tmp_path: Path) -> None:
+    out = tmp_path / "orphans.mcap"
+    run_id = f"orphan{os.getpid()}"
+    launcher = _long_run(out, run_id, stdout=subprocess.DEVNULL)
+    try:
+        _wait_until_recording(out)
+        assert len(_pids_of_run(run_id)) >= 6
+        launcher.kill()  # SIGKILL: no chance to clean up; the children must notice by themselves
+        launcher.wait(timeout=5)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and _pids_of_run(run_id):
+            time.sleep(0.1)
+        assert _pids_of_run(run_id) == []
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    # The recorder got SIGTERM from the kernel and still finalised its file.
+    assert read_recording(out).metadata["run_end"]["status"] == "interrupted"
+
+
+def test_a_process_that_never_comes_up_fails_the_start_within_the_timeout(tmp_path: Path) -> None:
+    from swarm.run.launcher import free_port
+
+    started = time.monotonic()
+    world = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cli",
+            "world",
+            "--run-id",
+            "lonely",
+            "--startup-timeout",
+            "1",
+            "--listen",
+            f"tcp/127.0.0.1:{free_port()}",
+        ],
+        capture_output=True,
+        timeout=60,
+    )
+    assert world.returncode == 4
+    assert b"startup timeout: agents missing [1, 2, 3, 4], recorder missing" in world.stderr
+    assert time.monotonic() - started < 30
