@@ -5,7 +5,8 @@ on synthetic ones. :func:`fly` runs a scenario in-process exactly as ``swarm.run
 (the same :class:`~world.simulation.WorldModel` and :class:`~agents.agent.AgentLogic`, in
 lockstep: sensors of step k, every agent's step, integrate to k + 1) but without the bus, the
 recorder or the metrics; the trajectory is bit-for-bit the one ``run_sim`` produces (the test
-``tests/integration/test_benchmarks_smoke.py`` checks it). :func:`record` puts a :class:`RecordingController`
+``tests/integration/test_benchmarks_smoke.py`` checks it). :func:`record` puts a
+:class:`RecordingController`
 in front of each agent's controller (``AgentLogic.controller`` is a public attribute; no code is
 patched) and keeps every problem with the result the controller returned in closed loop.
 

@@ -22,7 +22,8 @@ counted in ``rejected``, logged, and an :class:`~swarm.core.messages.Event` of k
 ``rejected_message`` (publisher ``recorder``) is written on the run's events channel instead.
 So the swarm channels hold ``recorded + rejected`` messages.
 
-Derived channels (swarm/recording/foxglove.py): after each recorded :class:`~swarm.core.messages.Truth`, the
+Derived channels (swarm/recording/foxglove.py): after each recorded
+:class:`~swarm.core.messages.Truth`, the
 recorder writes its Foxglove views, with the Truth's log time:
 
 - ``/foxglove/scene`` (schema ``foxglove.SceneUpdate``), ``/foxglove/poses``

@@ -1,6 +1,7 @@
 """Offline analysis of a recording, in one streaming pass (``swarm analyze``, ``swarm compare``).
 
-Everything comes from the MCAP file alone (swarm/recording/writer.py describes its layout): the resolved
+Everything comes from the MCAP file alone (swarm/recording/writer.py describes its layout): the
+resolved
 scenario is its ``config.json`` attachment, the run's outcome its ``run_end`` metadata. The file
 is read once, front to back, with the mcap library's :class:`~mcap.stream_reader.StreamReader`;
 one chunk of decoded records is alive at a time. What is kept is small and numeric: per step

@@ -2,7 +2,8 @@
 
 Each ``run_*`` function is the body of one CLI command (``swarm world``, ``swarm agent``,
 ``swarm record``); it blocks until the run ends and returns the process exit code. They reuse the
-nodes of the in-process runner unchanged (world/node.py, agents/node.py, swarm/recording/writer.py); what
+nodes of the in-process runner unchanged (world/node.py, agents/node.py,
+swarm/recording/writer.py); what
 is added here is presence (liveliness tokens), the lockstep barrier over the network, the
 realtime clock, and clean shutdown on SIGINT/SIGTERM.
 

@@ -1,4 +1,5 @@
-"""Damaged recordings (issue 5, item 7): `swarm log info`, `swarm log recover`, swarm/recording/logtools.py.
+"""Damaged recordings (issue 5, item 7): `swarm log info`, `swarm log recover`,
+swarm/recording/logtools.py.
 
 Recordings here are real ones (``run_sim``), re-recorded with small chunks where a test needs
 several chunks, then damaged by hand: cut at chosen byte offsets, bytes flipped inside a chunk's
