@@ -7,14 +7,20 @@ Tests under integration/ start real processes and zenoh sessions on loopback; th
 from __future__ import annotations
 
 import hashlib
+import json
 import struct
 from pathlib import Path
+from typing import Any
 
 import pytest
 
+from agents.controllers import DmpcController
+from agents.interface import ControlResult
+from agents.prediction import TrackingProblem
 from swarm.core import config as cfg
 from swarm.core.messages import Truth
 from swarm.recording.writer import read_recording
+from swarm.run.sim import run_sim
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -36,6 +42,40 @@ def truth_messages(path: Path) -> list[Truth]:
     """The recording's truth messages in step order."""
     truth = [m for _k, _t, m in read_recording(path).messages if isinstance(m, Truth)]
     return sorted(truth, key=lambda m: m.step)
+
+
+def truth_states(path: Path) -> list[list[tuple[float, ...]]]:
+    """Every step's UAV states [x, y, z, v, chi, gamma] from the recording, in step order."""
+    return [list(m.states) for m in truth_messages(path)]
+
+
+def dmpc_solves(scenario: cfg.Scenario, out: Path) -> list[tuple[TrackingProblem, ControlResult]]:
+    """Run ``scenario`` in process (``swarm sim``, recording to ``out``) and return every
+    (problem, result) the DMPC controllers solved, in call order (docs/model.md section 7)."""
+    solves: list[tuple[TrackingProblem, ControlResult]] = []
+    original = DmpcController.solve
+
+    def spy(self: DmpcController, problem: TrackingProblem) -> ControlResult:
+        result = original(self, problem)
+        solves.append((problem, result))
+        return result
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(DmpcController, "solve", spy)
+        run_sim(scenario, out=out)
+    return solves
+
+
+def sim_json(*args: str) -> dict[str, Any]:
+    """``swarm sim ARGS --json`` through the typer app in process; the summary it prints."""
+    from typer.testing import CliRunner
+
+    from cli import app
+
+    result = CliRunner().invoke(app, ["sim", *args, "--json"])
+    assert result.exit_code == 0, result.output
+    summary: dict[str, Any] = json.loads(result.stdout)
+    return summary
 
 
 def truth_hash(path: Path) -> tuple[int, str]:

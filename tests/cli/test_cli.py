@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import sim_json
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
@@ -42,16 +43,9 @@ METRIC_KEYS = {
 }
 
 
-def _sim_json(*args: str) -> dict[str, Any]:
-    result = runner.invoke(app, ["sim", *args, "--json"])
-    assert result.exit_code == 0, result.output
-    summary: dict[str, Any] = json.loads(result.stdout)
-    return summary
-
-
 def test_sim_json_summary_has_the_documented_shape(tmp_path: Path) -> None:
     out = tmp_path / "run.mcap"
-    summary = _sim_json("--steps", "30", "--out", str(out))
+    summary = sim_json("--steps", "30", "--out", str(out))
     assert set(summary) == SUMMARY_KEYS
     assert set(summary["metrics"]) == METRIC_KEYS
     assert set(summary["metrics"]["solve_ms"]) == {"p50", "p99", "max"}
@@ -65,7 +59,7 @@ def test_sim_json_summary_has_the_documented_shape(tmp_path: Path) -> None:
 
 def test_the_recording_holds_every_channel_message_and_the_configuration(tmp_path: Path) -> None:
     out = tmp_path / "run.mcap"
-    summary = _sim_json("paper-turn", "-c", "qp", "--steps", "20", "--out", str(out))
+    summary = sim_json("paper-turn", "-c", "qp", "--steps", "20", "--out", str(out))
     with open(out, "rb") as f:
         reader = make_reader(f)
         stats = reader.get_summary()
@@ -106,13 +100,13 @@ def _deterministic_part(summary: dict[str, Any]) -> dict[str, Any]:
 
 @pytest.mark.parametrize("controller", ["dmpc", "backstepping"])
 def test_same_seed_same_output(tmp_path: Path, controller: str) -> None:
-    a = _sim_json("-c", controller, "--steps", "40", "--seed", "7", "-o", str(tmp_path / "a.mcap"))
-    b = _sim_json("-c", controller, "--steps", "40", "--seed", "7", "-o", str(tmp_path / "b.mcap"))
+    a = sim_json("-c", controller, "--steps", "40", "--seed", "7", "-o", str(tmp_path / "a.mcap"))
+    b = sim_json("-c", controller, "--steps", "40", "--seed", "7", "-o", str(tmp_path / "b.mcap"))
     assert _deterministic_part(a) == _deterministic_part(b)
 
 
 def test_generated_formation_from_the_command_line(tmp_path: Path) -> None:
-    summary = _sim_json("--agents", "9", "--steps", "10", "-o", str(tmp_path / "g.mcap"))
+    summary = sim_json("--agents", "9", "--steps", "10", "-o", str(tmp_path / "g.mcap"))
     assert summary["agents"] == 9
     assert summary["scenario"] == "generated-9"
 

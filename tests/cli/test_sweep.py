@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import scenario as built_in_scenario
 from typer.testing import CliRunner
 
 from cli import app, resolve_scenario
@@ -22,10 +23,6 @@ from swarm.run.sim import run_sim
 
 runner = CliRunner()
 SOURCE = "paper-straight"
-
-
-def _base(steps: int = 10) -> cfg.Scenario:
-    return cfg.apply_overrides(cfg.load_scenario(SOURCE), source=SOURCE, steps=steps)
 
 
 # -- grid expansion and names ----------------------------------------------------------------
@@ -75,7 +72,7 @@ def test_expand_is_the_cartesian_product_first_axis_slowest() -> None:
 def test_names_resolve_to_scenario_paths() -> None:
     assert sw.target("controller") == "controller.kind"
     assert sw.target("faults.vision.loss_p") == "faults.vision.loss_p"
-    base = _base()
+    base = built_in_scenario(SOURCE, steps=10)
     for name in (
         "dropout",
         "controller",
@@ -103,7 +100,7 @@ def test_run_names_are_readable_safe_and_unique() -> None:
 
 
 def test_swept_fault_shorthands_mean_what_the_options_mean() -> None:
-    base = _base()
+    base = built_in_scenario(SOURCE, steps=10)
     for swept, fixed, options in [
         ((("dropout", 0.2),), FaultOptions(), FaultOptions(dropout=0.2)),
         ((("dropout", 0.2),), FaultOptions(burst=3.0), FaultOptions(dropout=0.2, burst=3.0)),
@@ -119,7 +116,9 @@ def test_swept_fault_shorthands_mean_what_the_options_mean() -> None:
 
 def test_plan_resolves_every_point_and_seed(tmp_path: Path) -> None:
     axes = sw.parse_grid(["faults.vision.loss_p=0,0.3", "controller=dmpc,backstepping"])
-    plan = sw.plan_sweep(_base(), axes, seeds=3, out_dir=tmp_path, source=SOURCE)
+    plan = sw.plan_sweep(
+        built_in_scenario(SOURCE, steps=10), axes, seeds=3, out_dir=tmp_path, source=SOURCE
+    )
     assert len(plan.runs) == 12
     assert len({r.name for r in plan.runs}) == len({r.config_sha256 for r in plan.runs}) == 12
     last = plan.runs[-1]
@@ -134,7 +133,9 @@ def test_plan_resolves_every_point_and_seed(tmp_path: Path) -> None:
 def test_an_invalid_point_names_the_field_and_the_point(tmp_path: Path) -> None:
     axes = sw.parse_grid(["faults.vision.loss_p=0.5,1.5"])
     with pytest.raises(cfg.ScenarioError) as info:
-        sw.plan_sweep(_base(), axes, seeds=1, out_dir=tmp_path, source=SOURCE)
+        sw.plan_sweep(
+            built_in_scenario(SOURCE, steps=10), axes, seeds=1, out_dir=tmp_path, source=SOURCE
+        )
     assert info.value.field == "faults.vision.loss_p"
     assert "faults.vision.loss_p=1.5" in str(info.value)
 
@@ -196,7 +197,7 @@ def test_window_rms_takes_only_the_last_seconds() -> None:
 
 
 def test_formation_rms_last_from_the_recording_matches_the_true_states(tmp_path: Path) -> None:
-    scenario = _base(steps=60)  # 6 s: the last 5 s are t >= 1 s
+    scenario = built_in_scenario(SOURCE, steps=60)  # 6 s: the last 5 s are t >= 1 s
     mcap = tmp_path / "run.mcap"
     result = run_sim(scenario, out=mcap)
     states = result.states
@@ -220,7 +221,9 @@ def test_formation_rms_last_from_the_recording_matches_the_true_states(tmp_path:
 
 def test_a_run_that_raises_is_recorded_as_failed(tmp_path: Path) -> None:
     (tmp_path / "not-a-dir").write_text("")
-    plan = sw.plan_sweep(_base(), (), seeds=1, out_dir=tmp_path, source=SOURCE)
+    plan = sw.plan_sweep(
+        built_in_scenario(SOURCE, steps=10), (), seeds=1, out_dir=tmp_path, source=SOURCE
+    )
     spec = plan.runs[0]
     bad = sw.RunSpec(
         name=spec.name,

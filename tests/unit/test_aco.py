@@ -9,22 +9,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from hypothesis.extra.numpy import arrays
+from helpers.aco import SMALL, quadratic
 
 from agents.aco import AcoSettings, minimise, rank_weights
 
-SMALL = AcoSettings(ants=16, archive=8, iterations=2, q=0.3, xi=0.85, initial=24)
 THOROUGH = AcoSettings(ants=40, archive=20, iterations=120, q=0.2, xi=0.85, initial=60)
-
-
-def _quadratic(centre: np.ndarray, scale: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-    def cost(x: np.ndarray) -> np.ndarray:
-        result: np.ndarray = ((x - centre) ** 2 * scale).sum(axis=1)
-        return result
-
-    return cost
 
 
 def _rosenbrock(shift: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
@@ -34,18 +23,6 @@ def _rosenbrock(shift: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         return result
 
     return cost
-
-
-@settings(max_examples=200, deadline=None)
-@given(archive=st.integers(1, 60), q=st.floats(0.01, 3.0))
-def test_rank_weights_sum_to_one_and_decrease(archive: int, q: float) -> None:
-    w = rank_weights(archive, q)
-    assert w.shape == (archive,)
-    assert w.sum() == pytest.approx(1.0, rel=1e-12)
-    assert w[0] > 0.0  # a tiny q may underflow the tail to 0, never the head
-    assert np.all(np.diff(w) <= 0.0)
-    positive = w[w > 0.0]
-    assert np.all(np.diff(positive) < 0.0)
 
 
 @pytest.mark.parametrize("archive, q", [(8, 0.3), (5, 1.0), (20, 0.1)])
@@ -61,7 +38,7 @@ def test_rank_weights_gaussian_kernel(archive: int, q: float) -> None:
 )
 def test_minimise_finds_quadratic_minimum(centre: tuple[float, float]) -> None:
     c = np.array(centre)
-    cost = _quadratic(c, np.array([1.0, 10.0]))
+    cost = quadratic(c, np.array([1.0, 10.0]))
     result = minimise(
         cost,
         lower=np.full(2, -5.0),
@@ -91,7 +68,7 @@ def test_minimise_finds_shifted_rosenbrock_minimum(shift: tuple[float, float]) -
 
 def test_minimise_clamps_to_the_box_when_the_minimum_is_outside() -> None:
     result = minimise(
-        _quadratic(np.array([10.0, -10.0]), np.ones(2)),
+        quadratic(np.array([10.0, -10.0]), np.ones(2)),
         lower=np.array([-1.0, -2.0]),
         upper=np.array([3.0, 4.0]),
         seeds=np.zeros((1, 2)),
@@ -101,61 +78,10 @@ def test_minimise_clamps_to_the_box_when_the_minimum_is_outside() -> None:
     np.testing.assert_allclose(result.best, [3.0, -2.0], atol=1e-3)
 
 
-box_lo = st.floats(-10.0, 0.0)
-box_width = st.floats(0.1, 10.0)
-
-
-@settings(max_examples=100, deadline=None)
-@given(
-    lo=st.tuples(box_lo, box_lo, box_lo),
-    width=st.tuples(box_width, box_width, box_width),
-    seeds=arrays(np.float64, (3, 3), elements=st.floats(-20.0, 20.0)),
-    centre=arrays(np.float64, 3, elements=st.floats(-20.0, 20.0)),
-    rng_seed=st.integers(0, 2**32 - 1),
-)
-def test_never_worse_than_best_seed_and_within_bounds(
-    lo: tuple[float, float, float],
-    width: tuple[float, float, float],
-    seeds: np.ndarray,
-    centre: np.ndarray,
-    rng_seed: int,
-) -> None:
-    lower = np.array(lo)
-    upper = lower + np.array(width)
-    calls: list[np.ndarray] = []
-    base = _quadratic(centre, np.array([1.0, 3.0, 0.5]))
-
-    def cost(x: np.ndarray) -> np.ndarray:
-        calls.append(x.copy())
-        result: np.ndarray = base(x) + np.sin(3.0 * x).sum(axis=1)  # multimodal
-        return result
-
-    settings_ = replace(SMALL, ants=6, archive=4, iterations=3, initial=5)
-    result = minimise(
-        cost,
-        lower=lower,
-        upper=upper,
-        seeds=seeds,
-        settings=settings_,
-        rng=np.random.default_rng(rng_seed),
-    )
-    clipped = np.clip(seeds, lower, upper)
-    seed_cost = cost(clipped)
-    assert result.best_cost <= seed_cost.min()
-    assert np.all(result.best >= lower) and np.all(result.best <= upper)
-    assert result.best_cost == pytest.approx(float(cost(result.best[None])[0]), rel=1e-12)
-    evaluated = np.concatenate(calls[:-2])  # the two checks above also went through cost()
-    assert np.all(evaluated >= lower) and np.all(evaluated <= upper)
-    assert result.evaluations == evaluated.shape[0]
-    assert result.evaluations == max(settings_.initial, settings_.archive, 3) + 6 * 3
-    # The best is the lowest of everything evaluated.
-    assert result.best_cost == pytest.approx(float(cost(evaluated).min()), rel=1e-12)
-
-
 def test_seed_at_the_optimum_is_returned() -> None:
     c = np.array([0.3, -0.7])
     result = minimise(
-        _quadratic(c, np.ones(2)),
+        quadratic(c, np.ones(2)),
         lower=np.full(2, -1.0),
         upper=np.full(2, 1.0),
         seeds=np.stack([np.zeros(2), c]),

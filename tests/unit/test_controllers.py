@@ -9,11 +9,11 @@ from __future__ import annotations
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
-from pathlib import Path
 
 import msgspec
 import numpy as np
 import pytest
+from conftest import dmpc_solves, scenario
 
 from agents.aco import AcoSettings, draw, minimise
 from agents.controllers import (
@@ -28,35 +28,18 @@ from agents.interface import ControlResult
 from agents.prediction import CostWeights, Prediction, TrackingProblem, predict, rollout
 from agents.qp import QpController
 from swarm.core.config import Scenario, load_scenario
-from swarm.run.sim import run_sim
 
 STEPS = 20
 Recorded = list[tuple[TrackingProblem, ControlResult]]
 
 
 def _short(name: str, **controller: object) -> Scenario:
-    scenario = load_scenario(name)
-    dmpc = msgspec.structs.replace(scenario.controller.dmpc, **controller)
+    """The built-in scenario, STEPS steps of the DMPC, with the given DMPC settings."""
+    base = scenario(name, steps=STEPS)
+    dmpc = msgspec.structs.replace(base.controller.dmpc, **controller)
     return msgspec.structs.replace(
-        scenario,
-        time=msgspec.structs.replace(scenario.time, steps=STEPS),
-        controller=msgspec.structs.replace(scenario.controller, kind="dmpc", dmpc=dmpc),
+        base, controller=msgspec.structs.replace(base.controller, dmpc=dmpc)
     )
-
-
-def _record(scenario: Scenario, out: Path) -> Recorded:
-    recorded: Recorded = []
-    original = DmpcController.solve
-
-    def spy(self: DmpcController, problem: TrackingProblem) -> ControlResult:
-        result = original(self, problem)
-        recorded.append((problem, result))
-        return result
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(DmpcController, "solve", spy)
-        run_sim(scenario, out=out)
-    return recorded
 
 
 @pytest.fixture(scope="module", params=["paper-straight", "paper-turn"])
@@ -64,7 +47,7 @@ def run(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[tuple[Scenario, Recorded]]:
     scenario = _short(request.param)
-    recorded = _record(scenario, tmp_path_factory.mktemp("dmpc") / "run.mcap")
+    recorded = dmpc_solves(scenario, tmp_path_factory.mktemp("dmpc") / "run.mcap")
     assert len(recorded) == STEPS * scenario.n_agents
     yield scenario, recorded
 

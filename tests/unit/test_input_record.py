@@ -9,6 +9,7 @@ from typing import Any
 import msgspec
 import numpy as np
 import pytest
+from conftest import truth_states
 from typer.testing import CliRunner
 
 from agents.agent import AgentLogic
@@ -18,7 +19,6 @@ from cli import app
 from swarm.core import config as cfg
 from swarm.core.dynamics import PlantLimits, step_rk4_numpy
 from swarm.core.messages import Plan, Sensors
-from swarm.recording.writer import read_recording
 from swarm.run.launcher import RunOptions, run_distributed
 from swarm.run.sim import run_sim
 from world.simulation import WorldModel
@@ -79,11 +79,6 @@ def test_propagation_is_the_worlds_integration_of_the_same_inputs(substeps: int)
     np.testing.assert_array_equal(np.concatenate([pos0, state0]), x0[0])
 
 
-def _truth_states(path: Path) -> list[object]:
-    truth = [m for k, _t, m in read_recording(path).messages if k.endswith("world/truth")]
-    return [m.states for m in sorted(truth, key=lambda m: m.step)]  # type: ignore[attr-defined]
-
-
 def _paper8(**fields: object) -> cfg.Scenario:
     return cfg.set_fields(cfg.load_scenario("paper-8"), dict(fields), source="test")
 
@@ -117,7 +112,7 @@ def test_late_or_lost_plans_fall_back_to_the_estimator(tmp_path: Path) -> None:
     without = _paper8(**both, **{"controller.communication": False})
     run_sim(with_record, out=tmp_path / "a.mcap")
     run_sim(without, out=tmp_path / "b.mcap")
-    assert _truth_states(tmp_path / "a.mcap") == _truth_states(tmp_path / "b.mcap")
+    assert truth_states(tmp_path / "a.mcap") == truth_states(tmp_path / "b.mcap")
 
 
 def test_a_record_without_plans_is_refused_naming_the_field() -> None:
@@ -146,7 +141,7 @@ def test_a_record_of_plans_over_zenoh_gives_the_trajectory_of_sim(tmp_path: Path
     )  # fmt: skip
     assert result.exit_code == 0, result.summary["exit"]
     assert result.summary["messages"]["lost"] == 0
-    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")
 
 
 def test_the_record_carries_a_late_neighbour_to_where_the_world_has_it() -> None:

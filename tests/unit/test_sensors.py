@@ -6,25 +6,19 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from helpers.sensors import IDEAL, uav_state
 
 from swarm.core.config import SensorConfig
 from swarm.core.dynamics import air_velocity
 from swarm.core.vision import reconstruct_position
 from world.sensors import navigation, vision
 
-IDEAL = SensorConfig()
 NOISY = SensorConfig(
     vision_noise_std=(0.5, 0.02, 0.03),
     nav_position_noise_std_m=1.0,
     nav_velocity_noise_std_mps=0.2,
     nav_angle_noise_std_rad=0.01,
 )
-
-
-def _state(pos: tuple[float, float, float], chi: float = 0.0, gamma: float = 0.0) -> list[float]:
-    return [*pos, 10.0, chi, gamma]
 
 
 def _random_states(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -36,33 +30,6 @@ def _random_states(rng: np.random.Generator, n: int) -> np.ndarray:
             rng.uniform(-0.6, 0.6, n),
         ]
     )
-
-
-coord = st.floats(-100, 100)
-angle = st.floats(-math.pi, math.pi)
-pitch = st.floats(-1.4, 1.4)
-
-
-@settings(max_examples=300, deadline=None)
-@given(
-    p_i=st.tuples(coord, coord, coord),
-    p_j=st.tuples(coord, coord, coord),
-    chi=angle,
-    gamma=pitch,
-)
-def test_vision_then_reconstruct_round_trip(
-    p_i: tuple[float, float, float],
-    p_j: tuple[float, float, float],
-    chi: float,
-    gamma: float,
-) -> None:
-    x = np.array([_state(p_i, chi, gamma), _state(p_j, 1.0, -0.2)])
-    r = vision(x, np.array([0]), np.array([1]), IDEAL, np.random.default_rng(0))
-    assert r.range_m[0] == pytest.approx(math.dist(p_i, p_j), rel=1e-12, abs=1e-12)
-    p_hat = reconstruct_position(
-        x[0, :3], chi, gamma, r.range_m[0], r.azimuth_rad[0], r.elevation_rad[0]
-    )
-    np.testing.assert_allclose(p_hat, p_j, rtol=0, atol=1e-9 * (1.0 + r.range_m[0]))
 
 
 def test_reconstruct_is_vectorised_over_edges() -> None:
@@ -80,7 +47,7 @@ def test_reconstruct_is_vectorised_over_edges() -> None:
 def test_zero_attitude_is_the_paper_eq8_form() -> None:
     p_i = np.array([1.0, 2.0, 3.0])
     d = np.array([4.0, -6.0, 2.5])
-    x = np.array([_state(tuple(p_i)), _state(tuple(p_i + d), 2.0, 0.1)])
+    x = np.array([uav_state(tuple(p_i)), uav_state(tuple(p_i + d), 2.0, 0.1)])
     r = vision(x, np.array([0]), np.array([1]), IDEAL, np.random.default_rng(0))
     lng, b, e = r.range_m[0], r.azimuth_rad[0], r.elevation_rad[0]
     assert b == pytest.approx(math.atan2(d[1], d[0]))
@@ -96,7 +63,7 @@ def test_azimuth_sign_left_is_positive() -> None:
     chi = 0.7
     left = (-math.sin(chi) * 10, math.cos(chi) * 10, 0.0)  # heading turned by +90 deg
     ahead_right = (math.cos(chi - 0.3) * 10, math.sin(chi - 0.3) * 10, 0.0)
-    x = np.array([_state((0.0, 0.0, 0.0), chi, 0.2), _state(left), _state(ahead_right)])
+    x = np.array([uav_state((0.0, 0.0, 0.0), chi, 0.2), uav_state(left), uav_state(ahead_right)])
     r = vision(x, np.array([0, 0]), np.array([1, 2]), IDEAL, np.random.default_rng(0))
     assert r.azimuth_rad[0] == pytest.approx(math.pi / 2)
     assert r.azimuth_rad[1] == pytest.approx(-0.3, abs=0.05)
@@ -105,7 +72,9 @@ def test_azimuth_sign_left_is_positive() -> None:
 def test_elevation_is_relative_to_the_pitched_velocity_frame() -> None:
     gamma = 0.4
     along = (math.cos(gamma) * 10, 0.0, math.sin(gamma) * 10)
-    x = np.array([_state((0.0, 0.0, 0.0), 0.0, gamma), _state(along), _state((0.0, 0.0, 5.0))])
+    x = np.array(
+        [uav_state((0.0, 0.0, 0.0), 0.0, gamma), uav_state(along), uav_state((0.0, 0.0, 5.0))]
+    )
     r = vision(x, np.array([0, 0]), np.array([1, 2]), IDEAL, np.random.default_rng(0))
     assert r.azimuth_rad[0] == pytest.approx(0.0, abs=1e-12)
     assert r.elevation_rad[0] == pytest.approx(0.0, abs=1e-12)
@@ -113,7 +82,7 @@ def test_elevation_is_relative_to_the_pitched_velocity_frame() -> None:
 
 
 def test_zero_range_reads_zero_angles() -> None:
-    x = np.array([_state((1.0, 1.0, 1.0), 2.0, 0.3), _state((1.0, 1.0, 1.0))])
+    x = np.array([uav_state((1.0, 1.0, 1.0), 2.0, 0.3), uav_state((1.0, 1.0, 1.0))])
     r = vision(x, np.array([0]), np.array([1]), IDEAL, np.random.default_rng(0))
     assert (r.range_m[0], r.azimuth_rad[0], r.elevation_rad[0]) == (0.0, 0.0, 0.0)
     assert r.visible[0]
@@ -129,7 +98,7 @@ def test_range_and_field_of_view_masking() -> None:
         (100.0, 0.0, 0.0),  # ahead but too far
         (10.0, 0.0, -15.0),  # 56 deg below: visible
     ]
-    x = np.array([_state((0.0, 0.0, 0.0))] + [_state(p) for p in targets])
+    x = np.array([uav_state((0.0, 0.0, 0.0))] + [uav_state(p) for p in targets])
     obs = np.zeros(len(targets), dtype=int)
     tgt = np.arange(1, len(targets) + 1)
     r = vision(x, obs, tgt, cfg, np.random.default_rng(0))
@@ -144,9 +113,9 @@ def test_field_of_view_follows_the_pitch() -> None:
     gamma = 0.5
     x = np.array(
         [
-            _state((0.0, 0.0, 0.0), 0.0, gamma),
-            _state((math.cos(gamma) * 20, 0.0, math.sin(gamma) * 20)),
-            _state((20.0, 0.0, 0.0)),
+            uav_state((0.0, 0.0, 0.0), 0.0, gamma),
+            uav_state((math.cos(gamma) * 20, 0.0, math.sin(gamma) * 20)),
+            uav_state((20.0, 0.0, 0.0)),
         ]
     )
     r = vision(x, np.array([0, 0]), np.array([1, 2]), cfg, np.random.default_rng(0))
