@@ -33,7 +33,7 @@ from typing import Generic, Literal, TypeVar
 
 import numpy as np
 
-from swarm.core.fault_config import LINK_KINDS, FaultsConfig, LinkFaults, LinkKind
+from swarm.core.config.faults import LINK_KINDS, FaultsConfig, LinkFaults, LinkKind
 
 Reason = Literal["ok", "lost", "link_down"]
 

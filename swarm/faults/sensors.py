@@ -12,7 +12,7 @@ from __future__ import annotations
 import msgspec
 import numpy as np
 
-from swarm.core.fault_config import SensorFault
+from swarm.core.config.faults import SensorFault
 from swarm.core.messages import Impairment, Sensors, VisionMeasurement
 
 Vec3 = tuple[float, float, float]

@@ -814,7 +814,7 @@ def _constraints(
     commands: FloatArray,
     steps: Sequence[int],
 ) -> dict[str, Any]:
-    """Limit violations of the vehicle config (swarm/core/config.py VehicleConfig), from the true
+    """Limit violations of the vehicle config (swarm/core/config/schema.py), from the true
     states, the applied inputs (what the world's saturation let through) and the commanded
     inputs (what the controllers asked for), each counted per sample (step, UAV[, axis]):
 

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agents.agent import agent_rng
-from swarm.core.fault_config import (
+from swarm.core.config.faults import (
     LINK_KINDS,
     FaultsConfig,
     LinkDown,
