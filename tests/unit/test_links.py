@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from agents.agent import agent_rng
-from swarm.core.fault_config import (
+from swarm.core.config.faults import (
     LINK_KINDS,
     FaultsConfig,
     LinkDown,
