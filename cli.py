@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import typer
 from rich.console import Console
@@ -50,9 +50,11 @@ OutOpt = Annotated[
     typer.Option(
         "--out",
         "-o",
-        help="MCAP file to write. Default: runs/<scenario>-<controller>-seed<S>.mcap.",
+        help="MCAP file to write (an existing one only with --force). Default: "
+        "runs/<scenario>-<controller>-seed<S>[-<what differs>].mcap, numbered if it exists.",
     ),
 ]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite the --out file if it exists.")]
 JsonOpt = Annotated[
     bool, typer.Option("--json", help="Print one JSON object on stdout instead of a table.")
 ]
@@ -160,6 +162,32 @@ def _fail(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code)
 
 
+def _load_scenario(scenario: str | None) -> cfg.Scenario:
+    """A built-in, a TOML file, or a resolved .json from `swarm validate`, as written."""
+    if scenario is not None and scenario.endswith(".json") and Path(scenario).is_file():
+        return cfg.from_json(Path(scenario).read_bytes(), source=scenario)
+    return cfg.load_scenario(scenario)
+
+
+def _recording_path(
+    scenario: str | None,
+    resolved: cfg.Scenario,
+    *,
+    out: Path | None,
+    force: bool,
+    mode: Literal["sim", "run"],
+) -> Path:
+    """Where this run records: ``--out``, or a default name that says what differs from the
+    scenario file (swarm/run/outputs.py); never an existing file unless ``--force``."""
+    from swarm.run.outputs import OutputExistsError, claim_output, default_recording
+
+    path = out or default_recording(_load_scenario(scenario), resolved, mode=mode)
+    try:
+        return claim_output(path, explicit=out is not None, force=force)
+    except OutputExistsError as exc:
+        raise _fail(str(exc)) from None
+
+
 def resolve_scenario(
     scenario: str | None,
     *,
@@ -176,10 +204,7 @@ def resolve_scenario(
     ``--set KEY=VALUE`` assignments."""
     source = scenario or cfg.DEFAULT_SCENARIO
     try:
-        if scenario is not None and scenario.endswith(".json") and Path(scenario).is_file():
-            loaded = cfg.from_json(Path(scenario).read_bytes(), source=scenario)
-        else:
-            loaded = cfg.load_scenario(scenario)
+        loaded = _load_scenario(scenario)
         resolved = cfg.apply_overrides(
             loaded, source=source, steps=steps, seed=seed, controller=controller, agents=agents
         )
@@ -263,6 +288,7 @@ def sim(
     steps: StepsOpt = None,
     agents: AgentsOpt = None,
     out: OutOpt = None,
+    force: ForceOpt = False,
     as_json: JsonOpt = False,
     dropout: DropoutOpt = None,
     burst: BurstOpt = None,
@@ -285,9 +311,7 @@ def sim(
         faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
         sets=set_,
     )
-    path = (
-        out or Path("runs") / f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}.mcap"
-    )
+    path = _recording_path(scenario, resolved, out=out, force=force, mode="sim")
     with _progress_bar() as bar:
         task = bar.add_task(
             f"{resolved.name} ({resolved.controller.kind})", total=resolved.time.steps
@@ -561,6 +585,7 @@ def run(
     steps: StepsOpt = None,
     agents: AgentsOpt = None,
     out: OutOpt = None,
+    force: ForceOpt = False,
     as_json: JsonOpt = False,
     time_mode: Annotated[
         str, typer.Option("--time", help="lockstep (deterministic) or realtime.")
@@ -611,10 +636,7 @@ def run(
         raise _fail(f"--speed: must be > 0, got {speed}")
     if agents_per_process is not None and agents_per_process < 1:
         raise _fail(f"--agents-per-process: must be >= 1, got {agents_per_process}")
-    path = (
-        out
-        or Path("runs") / f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}-run.mcap"
-    )
+    path = _recording_path(scenario, resolved, out=out, force=force, mode="run")
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: object) -> None:

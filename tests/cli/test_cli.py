@@ -196,3 +196,23 @@ def test_bad_set_is_refused_naming_the_field(assignment: str, message: str) -> N
     result = runner.invoke(app, ["sim", "paper-8", "--set", assignment])
     assert result.exit_code == 2
     assert message in " ".join(result.output.split()), result.output
+
+
+def test_outputs_never_overwrite_and_say_what_differs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    sim = ["sim", "paper-straight", "--steps", "3", "--json"]
+    first = json.loads(runner.invoke(app, sim).stdout)["mcap"]
+    again = json.loads(runner.invoke(app, sim).stdout)["mcap"]
+    faulted = json.loads(runner.invoke(app, [*sim, "--dropout", "0.3"]).stdout)["mcap"]
+    assert Path(first).name == "paper-straight-dmpc-seed0-steps=3.mcap"
+    assert Path(again).name == "paper-straight-dmpc-seed0-steps=3-2.mcap"
+    assert "loss_p=0.3" in Path(faulted).name
+    assert len({first, again, faulted}) == 3 and all(Path(p).is_file() for p in (first, again))
+    before = Path(first).read_bytes()
+    refused = runner.invoke(app, [*sim, "--out", first])
+    assert refused.exit_code == 2 and "--force" in refused.output
+    assert Path(first).read_bytes() == before
+    forced = runner.invoke(app, [*sim, "--out", first, "--force"])
+    assert forced.exit_code == 0, forced.output
