@@ -18,10 +18,96 @@ matrix inverse: with q = C_VI^T e1,
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
 from swarm.core.frames import FloatArray
+
+
+@numba.njit(cache=True, nogil=True)
+def to_velocity_frame(
+    cc: float, sc: float, cg: float, sg: float, x: float, y: float, z: float
+) -> tuple[float, float, float]:
+    """C_VI^T [x, y, z] with cc, sc = cos, sin chi and cg, sg = cos, sin gamma (MODEL.md section 1).
+
+    The columns of C_VI (swarm.core.frames.velocity_to_inertial) are the air-velocity direction
+    [cg cc, cg sc, sg], [-sc, cc, 0] and [-sg cc, -sg sc, cg]; this is their dot products.
+    """
+    horizontal = cc * x + sc * y
+    return cg * horizontal + sg * z, cc * y - sc * x, cg * z - sg * horizontal
+
+
+@numba.njit(cache=True, nogil=True)
+def backstepping_law(
+    error: FloatArray,
+    v_mps: float,
+    chi_rad: float,
+    gamma_rad: float,
+    gain_sum: float,
+    gain_product: float,
+    ref_state_rate: FloatArray,
+    wind_difference_mps: FloatArray,
+    wind_difference_rate_mps2: FloatArray,
+    v_min_mps: float,
+    u_out: FloatArray,
+) -> None:
+    """The law of eq. 25 (eq. 31 with the ideal reference) for one UAV, written into ``u_out``.
+
+    The one definition of the law: :func:`backstepping_input` maps it over a batch and the
+    DMPC's compiled rollout (agents/prediction.py, ``rollout_kernel``) calls it at every
+    predicted state (numba compiles the call into the caller). ``error``: e = x_ref - x (6,);
+    the own state [v, chi, gamma] with v clamped to ``v_min_mps``; ``gain_sum`` = k1 + k2,
+    ``gain_product`` = k1 k2; ``ref_state_rate`` s_ref_dot, ``wind_difference_mps`` dw,
+    ``wind_difference_rate_mps2`` dw_dot (3,); ``u_out`` (3,), m/s^2, unsaturated.
+
+    With D = diag(1, v cg, v) (J = C_VI D, B21 = D^-1: the error model of eqs. 19-24,
+    agents/error_model.py), q = C_VI^T e1 and the wind term t = C_VI^T (a dw + dw_dot):
+    u = D (s_ref_dot + a e2) + (D^2 + b) q + t, a = k1 + k2, b = k1 k2 (the module docstring).
+    """
+    v = max(v_mps, v_min_mps)
+    cc, sc = np.cos(chi_rad), np.sin(chi_rad)
+    cg, sg = np.cos(gamma_rad), np.sin(gamma_rad)
+    a, b = gain_sum, gain_product
+    dw, dwd = wind_difference_mps, wind_difference_rate_mps2
+    q0, q1, q2 = to_velocity_frame(cc, sc, cg, sg, error[0], error[1], error[2])
+    t0, t1, t2 = to_velocity_frame(
+        cc, sc, cg, sg, a * dw[0] + dwd[0], a * dw[1] + dwd[1], a * dw[2] + dwd[2]
+    )
+    rate = ref_state_rate
+    d1 = v * cg
+    u_out[0] = (rate[0] + a * error[3]) + (1.0 + b) * q0 + t0
+    u_out[1] = d1 * (rate[1] + a * error[4]) + (d1 * d1 + b) * q1 + t1
+    u_out[2] = v * (rate[2] + a * error[5]) + (v * v + b) * q2 + t2
+
+
+@numba.njit(cache=True, nogil=True)
+def _law_each_row(
+    error: FloatArray,
+    own_state: FloatArray,
+    gain_sum: FloatArray,
+    gain_product: FloatArray,
+    ref_state_rate: FloatArray,
+    wind_difference: FloatArray,
+    wind_difference_rate: FloatArray,
+    v_min_mps: float,
+    u_out: FloatArray,
+) -> None:
+    """:func:`backstepping_law` for each row i of the (m, .) arguments into ``u_out`` (m, 3)."""
+    for i in range(u_out.shape[0]):
+        backstepping_law(
+            error[i],
+            own_state[i, 0],
+            own_state[i, 1],
+            own_state[i, 2],
+            gain_sum[i],
+            gain_product[i],
+            ref_state_rate[i],
+            wind_difference[i],
+            wind_difference_rate[i],
+            v_min_mps,
+            u_out[i],
+        )
 
 
 def backstepping_input(
@@ -40,35 +126,46 @@ def backstepping_input(
     error: e = x_ref - x, (..., 6); own_state: [v, chi, gamma], (..., 3); k1, k2 broadcast
     against the leading dimensions; ref_state_rate: s_ref_dot (..., 3); wind_difference_mps:
     dw = w_ref - w (..., 3) (0 for a neighbour in uniform wind, -w_hat for the virtual
-    navigator); wind_difference_rate_mps2: dw_dot (..., 3).
+    navigator); wind_difference_rate_mps2: dw_dot (..., 3). Each element is
+    :func:`backstepping_law`, the same compiled code the DMPC's rollout runs.
     """
     e = np.asarray(error, dtype=np.float64)
     s = np.asarray(own_state, dtype=np.float64)
-    v = np.maximum(s[..., 0], v_min_mps)
-    chi, gamma = s[..., 1], s[..., 2]
-    cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gamma), np.sin(gamma)
-    a = np.asarray(k1, dtype=np.float64) + np.asarray(k2, dtype=np.float64)
-    b = np.asarray(k1, dtype=np.float64) * np.asarray(k2, dtype=np.float64)
-
-    def to_velocity_frame(
-        x: FloatArray, y: FloatArray, z: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        # C_VI^T [x, y, z]; the columns of C_VI are dir, [-sc, cc, 0], [-sg cc, -sg sc, cg].
-        horizontal = cc * x + sc * y
-        return cg * horizontal + sg * z, cc * y - sc * x, cg * z - sg * horizontal
-
-    q0, q1, q2 = to_velocity_frame(e[..., 0], e[..., 1], e[..., 2])
+    gain_sum = np.asarray(k1, dtype=np.float64) + np.asarray(k2, dtype=np.float64)
+    gain_product = np.asarray(k1, dtype=np.float64) * np.asarray(k2, dtype=np.float64)
+    rate = np.asarray(ref_state_rate, dtype=np.float64)
     dw = np.asarray(wind_difference_mps, dtype=np.float64)
     dwd = np.asarray(wind_difference_rate_mps2, dtype=np.float64)
-    w0, w1, w2 = to_velocity_frame(
-        a * dw[..., 0] + dwd[..., 0], a * dw[..., 1] + dwd[..., 1], a * dw[..., 2] + dwd[..., 2]
+    shape = np.broadcast_shapes(
+        e.shape[:-1],
+        s.shape[:-1],
+        gain_sum.shape,
+        gain_product.shape,
+        rate.shape[:-1],
+        dw.shape[:-1],
+        dwd.shape[:-1],
     )
-    rate = np.asarray(ref_state_rate, dtype=np.float64)
-    d1 = v * cg
-    u0 = rate[..., 0] + a * e[..., 3] + q0 + b * q0 + w0
-    u1 = d1 * rate[..., 1] + a * d1 * e[..., 4] + d1 * d1 * q1 + b * q1 + w1
-    u2 = v * rate[..., 2] + a * v * e[..., 5] + v * v * q2 + b * q2 + w2
-    return np.stack([u0, u1, u2], axis=-1)
+
+    def rows(x: FloatArray, width: int | None = None) -> FloatArray:
+        # A fresh C array of shape (m, width) (or (m,)): one array type for the compiled loop.
+        full = (*shape, width) if width is not None else shape
+        return np.array(np.broadcast_to(x, full), dtype=np.float64, order="C").reshape(
+            (-1, width) if width is not None else (-1,)
+        )
+
+    u = np.empty((int(np.prod(shape, dtype=np.int64)), 3))
+    _law_each_row(
+        rows(e, 6),
+        rows(s, 3),
+        rows(gain_sum),
+        rows(gain_product),
+        rows(rate, 3),
+        rows(dw, 3),
+        rows(dwd, 3),
+        float(v_min_mps),
+        u,
+    )
+    return u.reshape((*shape, 3))
 
 
 def closed_loop_matrix(jacobian: FloatArray, k1: float, k2: float) -> FloatArray:

@@ -24,10 +24,10 @@ from agents.prediction import (
     Prediction,
     RolloutConstants,
     TrackingProblem,
-    _rollout_kernel,
     example_problem,
     predict,
     rollout_constants,
+    rollout_kernel,
 )
 from swarm.core.frames import FloatArray
 
@@ -73,7 +73,7 @@ def _evaluate(
             gain_product[i, step] = k1 * k2
     cost = np.empty(m)
     inputs = np.empty((m, horizon, 3))
-    _rollout_kernel(gain_sum, gain_product, cost, inputs, *constants)
+    rollout_kernel(gain_sum, gain_product, cost, inputs, *constants)
     for i in range(m):
         for j in range(d):
             dk = x[i, j] - previous[j]

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from agents.backstepping import backstepping_law
 from swarm.core.frames import FloatArray
 
 
@@ -126,6 +127,20 @@ def predict(problem: TrackingProblem, horizon: int) -> Prediction:
 
 
 @numba.njit(cache=True, nogil=True)
+def air_velocity(v_mps: float, chi_rad: float, gamma_rad: float) -> tuple[float, float, float]:
+    """v [cg cc, cg sc, sg], the air velocity in I of the point-mass model (MODEL.md section 2;
+    swarm.core.dynamics.air_velocity): the references' and the own predicted motion."""
+    cg = np.cos(gamma_rad)
+    return v_mps * cg * np.cos(chi_rad), v_mps * cg * np.sin(chi_rad), v_mps * np.sin(gamma_rad)
+
+
+@numba.njit(cache=True, nogil=True)
+def wrap_heading(angle_rad: float) -> float:
+    """(angle + pi) mod 2 pi - pi: a heading error in [-pi, pi), rad (the rollout's e[4])."""
+    return (angle_rad + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@numba.njit(cache=True, nogil=True)
 def _predict_kernel(
     ref_pos: FloatArray,
     ref_state: FloatArray,
@@ -150,10 +165,10 @@ def _predict_kernel(
             v = ref_state[j, 0] + t * ref_rate[j, 0]
             chi = ref_state[j, 1] + t * ref_rate[j, 1]
             gam = ref_state[j, 2] + t * ref_rate[j, 2]
-            cg = np.cos(gam)
-            ground0 = v * cg * np.cos(chi) + ref_wind[j, 0]
-            ground1 = v * cg * np.sin(chi) + ref_wind[j, 1]
-            ground2 = v * np.sin(gam) + ref_wind[j, 2]
+            air0, air1, air2 = air_velocity(v, chi, gam)
+            ground0 = air0 + ref_wind[j, 0]
+            ground1 = air1 + ref_wind[j, 1]
+            ground2 = air2 + ref_wind[j, 2]
             if step > 0:
                 acc[0] += 0.5 * ts * (ground0 + prev[0])
                 acc[1] += 0.5 * ts * (ground1 + prev[1])
@@ -197,16 +212,15 @@ def rollout(
     """Predict the closed loop under the backstepping law with gains (k1, k2) per step.
 
     k1, k2: (m, N) gain sequences. Own motion: one step per Ts of the point-mass model (Euler
-    for [v, chi, gamma], trapezoidal for position) with the plant's clamps. The law is eq. 31
-    in the form of agents/backstepping.py, J and B21 re-evaluated at each predicted state:
-    with q = C_VI^T e1 and D = diag(1, v cg, v),
-    u = D s_ref_dot + C^T dw_dot + (k1+k2) (D e2 + C^T dw) + (D^2 + k1 k2) q.
-    Returns the eq. 12 cost of each sequence and its inputs.
+    for [v, chi, gamma], trapezoidal for position) with the plant's clamps. The law is
+    agents.backstepping.backstepping_law (eq. 25 with the ideal reference of eq. 31), J and
+    B21 re-evaluated at each predicted state. Returns the eq. 12 cost of each sequence and its
+    inputs (:func:`rollout_kernel`).
     """
     m, horizon = k1.shape
     cost = np.empty(m)
     inputs = np.empty((m, horizon, 3))
-    _rollout_kernel(
+    rollout_kernel(
         np.ascontiguousarray(k1 + k2),
         np.ascontiguousarray(k1 * k2),
         cost,
@@ -253,7 +267,7 @@ def rollout_constants(
 
 
 @numba.njit(cache=True, nogil=True)  # packed agents solve in parallel threads
-def _rollout_kernel(
+def rollout_kernel(
     gain_sum: FloatArray,
     gain_product: FloatArray,
     cost_out: FloatArray,
@@ -280,17 +294,23 @@ def _rollout_kernel(
 ) -> None:
     """The rollout of :func:`rollout` for each ant, compiled (the ACO's hot loop).
 
+    For each candidate i (row of ``gain_sum`` = k1 + k2 and ``gain_product`` = k1 k2, (m, N))
+    writes its eq. 12 cost to ``cost_out[i]`` and its saturated inputs to ``inputs_out[i]``
+    (N, 3); the other arguments are :func:`rollout_constants` in order. At each step l < N:
+    the error to the mean reference (eqs. 9-10, heading wrapped), the law of eq. 25
+    (agents.backstepping.backstepping_law), the rate window and amplitude box of U_i, and
+    one Euler/trapezoidal step of the point-mass model; the P (G at l = N), R and Q terms of
+    eq. 12 accumulate along. agents/gain_search.py calls it inside its compiled search.
+
     Scalar code on purpose: a few hundred flops per ant and step, where the same in numpy
     would be ~90 array operations dominated by call overhead.
     """
     m, horizon = gain_sum.shape
     n_refs = ref_each.shape[1]
-    two_pi = 2.0 * np.pi
     e = np.empty(6)
     x = np.empty(6)
     u = np.empty(3)
     up = np.empty(3)
-    D = np.empty(3)
     for i in range(m):
         for k in range(6):
             x[k] = own[k]
@@ -302,7 +322,7 @@ def _rollout_kernel(
             w = p if step < horizon else g
             for k in range(6):
                 e[k] = ref_mean[step, k] - x[k]
-            e[4] = (e[4] + np.pi) % two_pi - np.pi
+            e[4] = wrap_heading(e[4])
             if n_refs == 1:
                 for k in range(6):
                     c += w[k] * e[k] * e[k]
@@ -311,29 +331,14 @@ def _rollout_kernel(
                     for k in range(6):
                         d = ref_each[step, j, k] - x[k]
                         if k == 4:
-                            d = (d + np.pi) % two_pi - np.pi
+                            d = wrap_heading(d)
                         c += w[k] * d * d
             if step == horizon:
                 break
             v, chi, gam = x[3], x[4], x[5]
-            cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gam), np.sin(gam)
-            D[0], D[1], D[2] = 1.0, v * cg, v
-            a = gain_sum[i, step]
-            b = gain_product[i, step]
-            # C_VI^T of e1 and of the wind term (a dw + dw_dot); columns of C_VI are
-            # dir = [cg cc, cg sc, sg], [-sc, cc, 0], [-sg cc, -sg sc, cg].
-            wx, wy, wz = a * dw[0] + dwd[0], a * dw[1] + dwd[1], a * dw[2] + dwd[2]
-            h = cc * e[0] + sc * e[1]
-            hw = cc * wx + sc * wy
-            q0 = cg * h + sg * e[2]
-            q1 = cc * e[1] - sc * e[0]
-            q2 = cg * e[2] - sg * h
-            t0 = cg * hw + sg * wz
-            t1 = cc * wy - sc * wx
-            t2 = cg * wz - sg * hw
-            u[0] = D[0] * (rate[0] + a * e[3]) + (D[0] * D[0] + b) * q0 + t0
-            u[1] = D[1] * (rate[1] + a * e[4]) + (D[1] * D[1] + b) * q1 + t1
-            u[2] = D[2] * (rate[2] + a * e[5]) + (D[2] * D[2] + b) * q2 + t2
+            backstepping_law(
+                e, v, chi, gam, gain_sum[i, step], gain_product[i, step], rate, dw, dwd, v_min, u
+            )
             for k in range(3):
                 # Rate window, then the amplitude box (the box wins when they do not meet),
                 # exactly as swarm.core.dynamics.saturate_input.
@@ -349,14 +354,14 @@ def _rollout_kernel(
                     c += q_w[k] * d * d
                 up[k] = u[k]
             # Own motion: Euler for [v, chi, gamma] with the plant's clamps; trapezoidal p.
-            ax0, ay0, az0 = v * cg * cc, v * cg * sc, v * sg
+            ax0, ay0, az0 = air_velocity(v, chi, gam)
             v2 = min(max(v + ts * u[0], v_min), v_max)
-            chi2 = chi + ts * u[1] / D[1]
+            chi2 = chi + ts * u[1] / (v * np.cos(gam))
             gam2 = min(max(gam + ts * u[2] / v, -gamma_max), gamma_max)
-            cg2 = np.cos(gam2)
-            x[0] += ts * (0.5 * (ax0 + v2 * cg2 * np.cos(chi2)) + wind[0])
-            x[1] += ts * (0.5 * (ay0 + v2 * cg2 * np.sin(chi2)) + wind[1])
-            x[2] += ts * (0.5 * (az0 + v2 * np.sin(gam2)) + wind[2])
+            ax1, ay1, az1 = air_velocity(v2, chi2, gam2)
+            x[0] += ts * (0.5 * (ax0 + ax1) + wind[0])
+            x[1] += ts * (0.5 * (ay0 + ay1) + wind[1])
+            x[2] += ts * (0.5 * (az0 + az1) + wind[2])
             x[3], x[4], x[5] = v2, chi2, gam2
         cost_out[i] = c
 

@@ -326,7 +326,7 @@ from agents import gain_search, prediction
 from world.simulation import WorldModel
 s = cfg.load_scenario("paper-straight")
 agents = [AgentLogic(s, i) for i in range(1, 5)]
-kernels = (gain_search._search_kernel, prediction._predict_kernel, prediction._rollout_kernel)
+kernels = (gain_search._search_kernel, prediction._predict_kernel, prediction.rollout_kernel)
 before = [len(k.signatures) for k in kernels]
 world = WorldModel(s)
 for _ in range(3):
