@@ -20,19 +20,27 @@ import numpy as np
 from swarm.core.frames import FloatArray, velocity_to_inertial
 
 
-def jacobian(state: FloatArray) -> FloatArray:
-    """J(s) of eq. 9 (the paper's A12) at s = [v, chi, gamma], shape (..., 3, 3)."""
+def velocity_scale(state: FloatArray) -> FloatArray:
+    """Diagonal of D(s) = diag(1, v cos gamma, v), shape (..., 3): J = C_VI D and B21 = D^-1.
+
+    The one definition of both in this module; agents.backstepping.backstepping_law uses the
+    same D, scalar (its docstring).
+    """
     s = np.asarray(state, dtype=np.float64)
-    v, chi, gamma = s[..., 0], s[..., 1], s[..., 2]
-    scale = np.stack([np.ones_like(v), v * np.cos(gamma), v], axis=-1)
-    return velocity_to_inertial(chi, gamma) * scale[..., None, :]
+    v, gamma = s[..., 0], s[..., 2]
+    return np.stack([np.ones_like(v), v * np.cos(gamma), v], axis=-1)
+
+
+def jacobian(state: FloatArray) -> FloatArray:
+    """J(s) of eq. 9 (the paper's A12) at s = [v, chi, gamma], shape (..., 3, 3): C_VI D."""
+    s = np.asarray(state, dtype=np.float64)
+    return velocity_to_inertial(s[..., 1], s[..., 2]) * velocity_scale(s)[..., None, :]
 
 
 def input_gain(state: FloatArray) -> FloatArray:
-    """Diagonal of B21(s) = diag(1, 1/(v cos gamma), 1/v), shape (..., 3)."""
-    s = np.asarray(state, dtype=np.float64)
-    v, gamma = s[..., 0], s[..., 2]
-    return np.stack([np.ones_like(v), 1.0 / (v * np.cos(gamma)), 1.0 / v], axis=-1)
+    """Diagonal of B21(s) = diag(1, 1/(v cos gamma), 1/v) = D^-1, shape (..., 3)."""
+    result: FloatArray = 1.0 / velocity_scale(state)
+    return result
 
 
 def continuous_error_model(
@@ -77,8 +85,8 @@ def discretise(state: FloatArray, ts_s: float) -> DiscreteErrorModel:
     scipy.linalg.expm).
     """
     s = np.asarray(state, dtype=np.float64)
-    J = jacobian(s)
     C = velocity_to_inertial(s[1], s[2])
+    J = C * velocity_scale(s)[None, :]
     eye = np.eye(3)
     Ad = np.eye(6)
     Ad[:3, 3:] = ts_s * J
