@@ -13,7 +13,9 @@ matrix inverse: with q = C_VI^T e1,
 
     u = D s_ref_dot + (k1+k2) D e2 + D^2 q + k1 k2 q + C_VI^T ((k1+k2) dw + dw_dot)
 
-(products with D elementwise).
+(products with D elementwise). :func:`backstepping_law` is the one definition of this law, a
+compiled scalar function; :func:`backstepping_input` maps it over a batch and the DMPC's rollout
+(agents/prediction.py) calls it (docs/decisions.md, "The backstepping law once").
 """
 
 from __future__ import annotations

@@ -13,7 +13,9 @@ point-mass model (the constraint x_i = f(x_i, u_i) of eqs. 11-12) under the back
 the gains being searched (Algorithm II's decision variables), saturated to U_i exactly as the
 plant does; the references move with their own estimated rates. Every function here is
 vectorised over a batch of candidate gain sequences ("ants"); the rollout is the hot path of
-Algorithm II, so it is written as a few dozen operations on (m, 3) arrays per step.
+Algorithm II, so it is one compiled scalar kernel (:func:`rollout_kernel`, public because
+agents/gain_search.py calls it inside its compiled search) that calls the law's one definition,
+agents.backstepping.backstepping_law (docs/decisions.md, "The backstepping law once").
 """
 
 from __future__ import annotations
