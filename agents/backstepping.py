@@ -1,4 +1,4 @@
-"""Algorithm I: the backstepping formation law (MODEL.md section 8; paper Theorem 1, eqs. 13-31).
+"""Algorithm I: the backstepping formation law (docs/model.md §6; paper Theorem 1, eqs. 13-31).
 
 With e1 = p_ref - p, e2 = s_ref - s and gains k1, k2 > 0, the virtual control
 e2d = J^-1 (-k1 e1 - dw) and delta2 = e2 - e2d, the law

@@ -1,4 +1,4 @@
-"""The formation error model (MODEL.md section 6; paper eqs. 9-10).
+"""The formation error model (docs/model.md, section 5; paper eqs. 9-10).
 
 Error e = x_ref - x = [e1; e2] with e1 = p_ref - p (m, inertial) and e2 = s_ref - s,
 s = [v, chi, gamma]. Linearised about the UAV's own state s:

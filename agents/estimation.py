@@ -1,4 +1,4 @@
-"""Neighbour state estimation from vision (MODEL.md section 5; paper eqs. 4-8).
+"""Neighbour state estimation from vision (docs/model.md, section 4; paper eqs. 4-8).
 
 Each vision measurement is first turned into a position (swarm/core/vision.reconstruct_position,
 the generalisation of eq. 4/8 to a rotated observer). A track per neighbour then gives its
@@ -97,7 +97,7 @@ def input_from_state_rate(state: FloatArray, state_rate: FloatArray) -> FloatArr
 
 def state_rate_from_input(state: FloatArray, input_mps2: FloatArray) -> FloatArray:
     """d/dt [v, chi, gamma] = [a_x, a_y / (v cos(gamma)), a_z / v]: the plant's kinematics
-    (MODEL.md section 2), the inverse of :func:`input_from_state_rate`."""
+    (docs/model.md, section 2), the inverse of :func:`input_from_state_rate`."""
     v, gamma = state[0], state[2]
     u = input_mps2
     return np.array([u[0], u[1] / (v * np.cos(gamma)), u[2] / v])

@@ -3,8 +3,8 @@
 Beyond the paper (``controller.plan_use = "record"``, communication mode). Vision tells where
 neighbour j was when the measurement was taken, at t_m; under link latency and loss that is
 0.2-0.5 s ago. Its plans tell what it did since: the first input of the plan j made at step q is
-the input it applied over [t_q, t_q + Ts] (the world holds a command over one period, MODEL.md
-section 2). Integrating j's point-mass model (MODEL.md section 2, the z-up form of the paper's
+the input it applied over [t_q, t_q + Ts] (the world holds a command over one period, docs/model.md,
+section 2). Integrating j's point-mass model (docs/model.md, section 2, the z-up form of the paper's
 eq. 3, as world/dynamics.state_derivative) from its estimated state at t_m through those inputs,
 in the wind the agent measures on itself (uniform: j flies in the same wind at the same time),
 replaces the estimator's extrapolation with j's own record, and the last input j applied is the

@@ -82,7 +82,7 @@ class TrackingProblem:
 
     @property
     def wind_difference_mps(self) -> FloatArray:
-        """dw = w_ref - w, averaged over the references (MODEL.md section 6)."""
+        """dw = w_ref - w, averaged over the references (docs/model.md, section 5)."""
         result: FloatArray = self.ref_wind_mps.mean(axis=0) - self.own_wind_mps
         return result
 

@@ -1,4 +1,4 @@
-"""The world process loop against a Bus (ARCHITECTURE.md: world, Time).
+"""The world process loop against a Bus (docs/architecture.md, "Roles and the bus" and "Time").
 
 Per step k: publish every agent's sensors, the clock and the truth; collect the agents' step-k
 commands; integrate to k+1. The node is written against

@@ -1,4 +1,4 @@
-"""The virtual navigator x_r(t) that only the leader knows (MODEL.md section 7; Assumption 1).
+"""The virtual navigator x_r(t) that only the leader knows (docs/model.md §11; Assumption 1).
 
 Two kinds, both at constant airspeed v and constant flight-path angle gamma (the climb):
 
@@ -43,7 +43,7 @@ class ReferenceSampleArrays:
     """(3,) d/dt [v, chi, gamma], [m/s^2, rad/s, rad/s]."""
     input_mps2: FloatArray
     """(3,) u_ref in the navigator's velocity frame: [v_dot, v cg chi_dot, v gamma_dot] =
-    [0, s v^2 cg^2 / R, 0], m/s^2 (the input that makes the plant of MODEL.md section 2 fly
+    [0, s v^2 cg^2 / R, 0], m/s^2 (the input that makes the plant of docs/model.md, section 2 fly
     this path)."""
 
 

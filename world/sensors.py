@@ -1,4 +1,4 @@
-"""Synthetic sensors: own navigation and vision of neighbours (MODEL.md sections 4 and 5).
+"""Synthetic sensors: own navigation and vision of neighbours (docs/model.md, sections 3.2 and 3.3).
 
 All functions are vectorised: over UAVs (N) for navigation, over sensing edges (E) for vision.
 Noise is drawn from the passed ``numpy.random.Generator`` only when its std is > 0, so a
@@ -94,7 +94,7 @@ def vision(
     cfg: SensorConfig,
     rng: np.random.Generator,
 ) -> VisionReading:
-    """Range, azimuth and elevation of each target seen from its observer (MODEL.md section 4).
+    """Range, azimuth and elevation of each target seen from its observer (docs/model.md §3.3).
 
     x (N, 6) true states; observers, targets (E,) 0-based indices. r = p_j - p_i (inertial);
     r_V = C_VI(chi_i, gamma_i)^T r; range |r|, azimuth atan2(r_V.y, r_V.x), elevation

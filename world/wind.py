@@ -1,4 +1,4 @@
-"""Wind fields w(p, t), inertial ENU, m/s (MODEL.md section 3).
+"""Wind fields w(p, t), inertial ENU, m/s (docs/model.md, section 3.1).
 
 Every model here is uniform in space (paper Assumption 2): ``velocity`` returns the same vector
 for every position, as a read-only broadcast view of shape (N, 3). Callers that want to write
@@ -229,7 +229,7 @@ def build_wind(
     rng: np.random.Generator,
     heading_rad: float = 0.0,
 ) -> WindField:
-    """The wind of a scenario: the sum of its components (MODEL.md section 3).
+    """The wind of a scenario: the sum of its components (docs/model.md, section 3.1).
 
     ``dt_s`` is the time grid of the Dryden realisations (use the RK4 stage spacing or finer),
     ``airspeed_mps`` the speed used for Dryden components that leave theirs unset (the

@@ -61,7 +61,7 @@ class TimeConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class VehicleConfig(_Cfg, frozen=True, kw_only=True):
-    """Limits of the fixed-wing point-mass model (MODEL.md section 2; paper section III.B).
+    """Limits of the fixed-wing point-mass model (docs/model.md, section 2; paper section III.B).
 
     The paper names these sets (X_i, U_i) but gives no values; the defaults are the choices
     documented in ``swarm/scenarios/paper-straight.toml``.
@@ -81,7 +81,7 @@ class VehicleConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class FormationConfig(_Cfg, frozen=True, kw_only=True):
-    """Desired geometry and sensing topology (MODEL.md 7; paper Tables 2 and 4, matrix L)."""
+    """Desired geometry and sensing topology (docs/model.md §11; paper Tables 2 and 4, matrix L)."""
 
     offsets_m: list[Vec3]
     """d_i: desired position of UAV i relative to UAV 1, inertial ENU, m; d_1 = (0, 0, 0).
@@ -173,7 +173,7 @@ class WindConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class SensorConfig(_Cfg, frozen=True, kw_only=True):
-    """Synthetic sensors (MODEL.md section 4). Paper defaults: no noise, unlimited view."""
+    """Synthetic sensors (docs/model.md, section 3). Paper defaults: no noise, unlimited view."""
 
     vision_noise_std: Vec3 = (0.0, 0.0, 0.0)
     """Gaussian noise std on (range m, azimuth rad, elevation rad)."""
@@ -188,7 +188,7 @@ class SensorConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
-    """Neighbour state estimation (MODEL.md section 5)."""
+    """Neighbour state estimation (docs/model.md, section 4)."""
 
     method: Literal["difference", "kalman", "polynomial"] = "difference"
     """'difference': the paper's eqs. 4-8 with a backward difference; beyond the paper,
@@ -820,7 +820,7 @@ def validate(scenario: Scenario, *, source: str) -> Scenario:
     """Check a scenario in full; raise :class:`ScenarioError` on the first problem.
 
     Types are re-checked first (so structs built with ``msgspec.structs.replace`` are safe),
-    then every float must be finite, then the semantic rules (MODEL.md sections 2, 7, 9).
+    then every float must be finite, then the semantic rules (docs/model.md §2, §7, §9, §11).
     Returns the scenario with normalised types (ints in float fields as floats).
     """
     s = _retype(scenario, source)

@@ -1,4 +1,4 @@
-"""Point-mass fixed-wing plant, vectorised over N UAVs (MODEL.md section 2).
+"""Point-mass fixed-wing plant, vectorised over N UAVs (docs/model.md, section 2).
 
 State ``x``: shape (N, 6), columns [x m, y m, z m, v m/s, chi rad, gamma rad]; position in the
 inertial ENU frame (z up), v the airspeed, chi the heading, gamma the flight-path angle.
@@ -24,7 +24,7 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class PlantLimits:
-    """State set X_i and input set U_i (MODEL.md section 2; paper section III.B)."""
+    """State set X_i and input set U_i (docs/model.md, section 2; paper section III.B)."""
 
     v_min_mps: float
     """Minimum airspeed, m/s (> 0: the model is singular at v = 0)."""
@@ -69,12 +69,12 @@ def ground_velocity(x: FloatArray, wind_mps: FloatArray) -> FloatArray:
 
 
 def state_derivative(x: FloatArray, u: FloatArray, wind_mps: FloatArray) -> FloatArray:
-    """dx/dt of the plant, shape (N, 6) (MODEL.md section 2).
+    """dx/dt of the plant, shape (N, 6) (docs/model.md, section 2).
 
     p_dot = v [cg cc, cg sc, sg] + w,  v_dot = a_x,  chi_dot = a_y / (v cg),  gamma_dot = a_z / v.
 
     The paper's eq. 3 has typos (seven rows printed for six states, z-down position row,
-    chi_dot without cos(gamma), gamma_dot = -a_y / v); this is the z-up form of MODEL.md, which
+    chi_dot without cos(gamma), gamma_dot = -a_y / v); docs/model.md §2 is the z-up form, which
     follows from the paper's Coriolis equation (eq. 2) for a velocity frame without roll.
     """
     out = np.empty((6, x.shape[0]), dtype=np.float64)

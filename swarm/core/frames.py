@@ -1,4 +1,4 @@
-"""Frames and angles shared by the world and the agents (MODEL.md section 1).
+"""Frames and angles shared by the world and the agents (docs/model.md, section 1).
 
 Inertial frame I is ENU (z up). The velocity frame V is forward-left-up with x along the air
 velocity; ``C_VI(chi, gamma) = Rz(chi) Ry(-gamma)`` maps V coordinates to I coordinates.

@@ -1,4 +1,4 @@
-"""Key expressions, all under ``swarm/<run-id>/`` (ARCHITECTURE.md, Key expressions).
+"""Key expressions, all under ``swarm/<run-id>/`` (docs/architecture.md, "Key expressions").
 
 Keys are built here and nowhere else; :func:`message_type_for` maps a concrete key back to the
 message type that travels on it (the recorder and the validating subscribers use it).

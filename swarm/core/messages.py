@@ -1,4 +1,4 @@
-"""Every message of the emulator, one typed struct each (ARCHITECTURE.md, Messages).
+"""Every message of the emulator, one typed struct each (docs/architecture.md, "Messages").
 
 The wire encoding is JSON. One definition gives the encoder, the validating decoder and the JSON
 Schema written into each MCAP channel. Every message carries ``publisher`` (who sent it),
@@ -56,7 +56,7 @@ class Truth(Message, frozen=True, kw_only=True):
 
 
 class Navigation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """Own navigation of a UAV (MODEL.md section 4)."""
+    """Own navigation of a UAV (docs/model.md, section 3.2)."""
 
     pos_m: Vec3
     ground_velocity_mps: Vec3

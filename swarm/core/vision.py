@@ -22,7 +22,7 @@ def reconstruct_position(
 ) -> FloatArray:
     """Neighbour position from a vision reading, inertial, m, shape (..., 3).
 
-    p_j_hat = p_i + C_VI(chi_i, gamma_i) l [cos e cos b, cos e sin b, sin e] (MODEL.md section 5;
+    p_j_hat = p_i + C_VI(chi_i, gamma_i) l [cos e cos b, cos e sin b, sin e] (docs/model.md §3.3;
     the paper's eq. 4, and its eq. 8 in the case chi_i = gamma_i = 0). The inverse of
     world.sensors.vision. observer_pos_m (..., 3); the angles and range broadcast over ``...``.
     """

@@ -1,2 +1,2 @@
-"""Fault injection: link impairments, process faults, sensor faults (STYLE.md 4: composable
-transforms, never flags inside the dynamics)."""
+"""Fault injection: link impairments, process faults, sensor faults (composable
+transforms, never flags inside the dynamics: docs/decisions.md, "Faults are transforms")."""

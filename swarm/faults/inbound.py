@@ -1,6 +1,6 @@
 """An agent's inbound links through their faults: vision j -> i and plan j -> i.
 
-The transform of STYLE.md 4 for a link: each message maps to itself (delivered now), to a later
+A link fault (docs/decisions.md, "Faults are transforms") maps a message to itself (now), to a later
 delivery, or to nothing. Measurements keep their own time stamp, so the estimator knows the age
 of what it receives (agents/estimation.py predicts stale neighbours forward).
 

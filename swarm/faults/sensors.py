@@ -1,4 +1,4 @@
-"""Sensor faults: a transform of an agent's sensor bundle (STYLE.md 4), applied by the world.
+"""Sensor faults: bundle transforms the world applies (docs/decisions.md, "Faults are transforms").
 
 ``noise`` adds zero-mean Gaussian noise of the given standard deviations, ``bias`` adds the
 given values, ``stuck`` repeats the reading taken when the fault began (with fresh time stamps:

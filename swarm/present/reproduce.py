@@ -1,6 +1,6 @@
 """``swarm reproduce paper``: the paper's section IV, run, measured, plotted and checked.
 
-Experiments (MODEL.md section 10), every one an in-process lockstep run (:func:`run_sim`; the
+Experiments (docs/model.md, section 10), every one an in-process lockstep run (:func:`run_sim`; the
 distributed runtime gives the same trajectories) with seed 0:
 
 - A. parameter comparison: Algorithm I on the straight flight with four (k1, k2) cases. The

@@ -22,7 +22,7 @@ Channels (schema encoding ``jsonschema``, message encoding ``json``), in the ord
   index 0 is the leader's tracking error |p_1 - p_ref|, the others |p_i - p_1 - d_i|) and their
   RMS, for the Plot panel (``/foxglove/formation_errors.errors_m[2]``). Only with a scenario.
 
-Frames: ``world`` is the inertial ENU frame I of MODEL.md (x east, y north, z up; m). A UAV's
+Frames: ``world`` is the inertial ENU frame I (docs/model.md §1; x east, y north, z up; m). A UAV's
 pose is its position and the attitude of its velocity frame V (x along the air velocity,
 ``C_VI(chi, gamma) = Rz(chi) Ry(-gamma)``, :mod:`swarm.core.frames`); Foxglove's arrows point along
 +x of their pose, so they show the air-velocity direction. Positions are rounded to 0.1 mm and

@@ -1,4 +1,4 @@
-"""The recorder: every message of a run into one MCAP file (ARCHITECTURE.md, recorder).
+"""The recorder: a run's messages in one MCAP file (docs/architecture.md, "Roles and the bus").
 
 Layout of a recording (profile ``swarm``), written in zstd-compressed chunks of 1 MiB (the mcap
 writer holds a chunk in memory until it is full, so a recorder killed mid-run loses its last,

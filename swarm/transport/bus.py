@@ -1,4 +1,5 @@
-"""The transport seam (STYLE.md 5): a small Bus protocol and its in-memory implementation.
+"""The transport seam: a small Bus protocol and its in-memory implementation
+(docs/architecture.md, "Roles and the bus").
 
 Every process talks to the others through :class:`Bus` only. The zenoh implementation lives in
 its own module (the only one that imports zenoh); :class:`InMemoryBus` drives the same code in

@@ -204,7 +204,7 @@ def test_different_seeds_explore_differently() -> None:
 
 
 def test_generator_is_the_only_randomness() -> None:
-    """The global numpy state is neither used nor disturbed (STYLE.md item 3)."""
+    """The global numpy state is neither used nor disturbed (docs/architecture.md, "Randomness")."""
     before = np.random.get_state(legacy=False)
     _run(7)
     after = np.random.get_state(legacy=False)

@@ -1,4 +1,4 @@
-"""Backstepping law (MODEL.md section 8; paper Theorem 1, eqs. 13-31).
+"""Backstepping law (docs/model.md, section 6; paper Theorem 1, eqs. 13-31).
 
 The inverse-free law against the matrix formula with an explicit inverse, the closed-loop
 eigenvalues of eq. 28, the Lyapunov derivative on the linearised error model, and broadcasting.

@@ -1,4 +1,4 @@
-"""Error model (MODEL.md section 6; paper eqs. 9-10): J, B21, the continuous model, eq. 10.
+"""Error model (docs/model.md, section 5; paper eqs. 9-10): J, B21, the continuous model, eq. 10.
 
 Analytic and cross-checks: J against a finite-difference Jacobian of the air velocity, its
 determinant and its closed-form inverse, and the closed-form discretisation against

@@ -1,4 +1,4 @@
-"""Neighbour estimation from reconstructed positions (MODEL.md section 5; paper eqs. 4-8)."""
+"""Neighbour estimation from reconstructed positions (docs/model.md, section 4; paper eqs. 4-8)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""DMPC prediction and rollout (MODEL.md section 9; paper eqs. 11-12).
+"""DMPC prediction and rollout (docs/model.md, section 7; paper eqs. 11-12).
 
 The compiled rollout is checked against the backstepping law it claims to apply (first input),
 against a plain numpy re-implementation written from its docstring, and against cases with an
