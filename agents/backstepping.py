@@ -1,4 +1,4 @@
-"""Algorithm I: the backstepping formation law (MODEL.md section 8; paper Theorem 1, eqs. 13-31).
+"""Algorithm I: the backstepping formation law (docs/model.md §6; paper Theorem 1, eqs. 13-31).
 
 With e1 = p_ref - p, e2 = s_ref - s and gains k1, k2 > 0, the virtual control
 e2d = J^-1 (-k1 e1 - dw) and delta2 = e2 - e2d, the law
@@ -31,7 +31,7 @@ from swarm.core.frames import FloatArray
 def to_velocity_frame(
     cc: float, sc: float, cg: float, sg: float, x: float, y: float, z: float
 ) -> tuple[float, float, float]:
-    """C_VI^T [x, y, z] with cc, sc = cos, sin chi and cg, sg = cos, sin gamma (MODEL.md section 1).
+    """C_VI^T [x, y, z] with cc, sc = cos, sin chi and cg, sg = cos, sin gamma (docs/model.md §1).
 
     The columns of C_VI (swarm.core.frames.velocity_to_inertial) are the air-velocity direction
     [cg cc, cg sc, sg], [-sc, cc, 0] and [-sg cc, -sg sc, cg]; this is their dot products.

@@ -85,7 +85,7 @@ class TrackingProblem:
 
     @property
     def wind_difference_mps(self) -> FloatArray:
-        """dw = w_ref - w, averaged over the references (MODEL.md section 6)."""
+        """dw = w_ref - w, averaged over the references (docs/model.md, section 5)."""
         result: FloatArray = self.ref_wind_mps.mean(axis=0) - self.own_wind_mps
         return result
 
@@ -130,7 +130,7 @@ def predict(problem: TrackingProblem, horizon: int) -> Prediction:
 
 @numba.njit(cache=True, nogil=True)
 def air_velocity(v_mps: float, chi_rad: float, gamma_rad: float) -> tuple[float, float, float]:
-    """v [cg cc, cg sc, sg], the air velocity in I of the point-mass model (MODEL.md section 2;
+    """v [cg cc, cg sc, sg], the air velocity in I of the point-mass model (docs/model.md §2;
     swarm.core.dynamics.air_velocity): the references' and the own predicted motion."""
     cg = np.cos(gamma_rad)
     return v_mps * cg * np.cos(chi_rad), v_mps * cg * np.sin(chi_rad), v_mps * np.sin(gamma_rad)

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from strategies import seeds
 
-from swarm.core.fault_config import (
+from swarm.core.config.faults import (
     LinkFaults,
 )
 from swarm.faults.links import (

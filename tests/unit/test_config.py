@@ -1,4 +1,4 @@
-"""Scenario loading and validation (swarm/core/config.py) and the builtin scenario files."""
+"""Scenario loading and validation (swarm/core/config/) and the builtin scenario files."""
 
 from __future__ import annotations
 
