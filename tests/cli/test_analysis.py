@@ -54,7 +54,7 @@ runner = CliRunner()
 
 def _sim(tmp_path: Path, *args: str, name: str = "run.mcap") -> tuple[Path, dict[str, Any]]:
     out = tmp_path / name
-    result = runner.invoke(app, ["sim", *args, "--out", str(out), "--json"])
+    result = runner.invoke(app, ["sim", *args, "--out", str(out), "--force", "--json"])
     assert result.exit_code == 0, result.output
     summary: dict[str, Any] = json.loads(result.stdout)
     return out, summary
