@@ -2,9 +2,10 @@
 
 Each ``run_*`` function is the body of one CLI command (``swarm world``, ``swarm agent``,
 ``swarm record``); it blocks until the run ends and returns the process exit code. They reuse the
-nodes of the in-process runner unchanged (world/node.py, agents/node.py, swarm/recording/writer.py); what
-is added here is presence (liveliness tokens), the lockstep barrier over the network, the
-realtime clock, and clean shutdown on SIGINT/SIGTERM.
+nodes of the in-process runner unchanged (world/node.py, agents/node.py,
+swarm/recording/writer.py); what is added here is presence (liveliness tokens), the lockstep
+barrier over the network, the realtime clock, and clean shutdown on SIGINT/SIGTERM. Each process
+opens its own ZenohBus; everything after that is written against the Bus protocol.
 
 Presence keys: ``swarm/<run>/agent/<i>/alive``, ``swarm/<run>/recorder/alive``,
 ``swarm/<run>/world/alive``.
@@ -28,6 +29,7 @@ from swarm.core import keys
 from swarm.core.messages import Clock, Event, MessageError, decode
 from swarm.faults.process import ProcessAction, process_schedule
 from swarm.recording.writer import Recorder
+from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 from world.node import WorldNode
 
@@ -150,7 +152,7 @@ def _linger(recorder_gone: threading.Event, stop: StopFlag, limit_s: float) -> N
 
 
 def _world_steps(
-    bus: ZenohBus,
+    bus: Bus,
     scenario: cfg.Scenario,
     *,
     run_id: str,
@@ -301,7 +303,7 @@ def _world_steps(
     return EXIT_DEGRADED if lost else EXIT_OK
 
 
-def _world_watcher(bus: ZenohBus, run_id: str, done: threading.Event) -> None:
+def _world_watcher(bus: Bus, run_id: str, done: threading.Event) -> None:
     """Set ``done`` when the world leaves (its liveliness token goes: it has published its
     final clock and closed its session, or it died).
 
@@ -341,7 +343,7 @@ def run_agents(
     (``incarnation`` > 0: a restart after a crash, see :class:`agents.node.AgentNode`;
     ``lockstep``: the world's time mode, see its ``wait_for_plans``)."""
     done = threading.Event()
-    buses: list[ZenohBus] = []
+    buses: list[Bus] = []
     nodes: list[AgentNode] = []
     try:
         for agent in agents:

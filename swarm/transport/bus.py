@@ -6,6 +6,12 @@ tests and in the single-process runner (``swarm sim``).
 
 Key expressions follow zenoh: a key is a ``/``-separated list of non-empty chunks; in a
 subscription, ``*`` matches exactly one chunk and ``**`` matches zero or more chunks.
+
+Presence follows zenoh's liveliness tokens (docs/architecture.md, "Roles and the bus"): a process
+declares a token on a key for as long as it is up; a watcher is told of every matching token
+that exists when it starts watching and of every later appearance and disappearance - a token
+disappears when it is undeclared or when the bus that declared it closes (over zenoh: when its
+process dies).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from typing import Protocol, runtime_checkable
 from swarm.core.messages import Message, encode
 
 __all__ = [
+    "AliveToken",
     "Bus",
     "Callback",
     "InMemoryBus",
@@ -34,11 +41,21 @@ _log = logging.getLogger(__name__)
 Callback = Callable[[str, bytes], None]
 """Called with (concrete key, payload) for every matching publication."""
 
+AliveCallback = Callable[[str, bool], None]
+"""Called with (concrete key, alive) for every appearance or disappearance of a matching token."""
+
 
 @runtime_checkable
 class Subscription(Protocol):
     def close(self) -> None:
         """Stop receiving. Idempotent."""
+        ...
+
+
+@runtime_checkable
+class AliveToken(Protocol):
+    def undeclare(self) -> None:
+        """Withdraw the token (watchers see it disappear). Idempotent."""
         ...
 
 
@@ -52,8 +69,18 @@ class Bus(Protocol):
         """Call ``callback(key, payload)`` for every publication whose key matches ``key_expr``."""
         ...
 
+    def declare_alive(self, key: str) -> AliveToken:
+        """Declare a presence token on the concrete ``key`` until it is undeclared or the bus
+        closes."""
+        ...
+
+    def watch_alive(self, key_expr: str, on_change: AliveCallback) -> Subscription:
+        """Call ``on_change(key, alive)`` for every matching token: those that exist now
+        (``alive=True``), then each appearance and disappearance."""
+        ...
+
     def close(self) -> None:
-        """Close every subscription and the bus. Idempotent."""
+        """Close every subscription, undeclare every token, close the bus. Idempotent."""
         ...
 
 
@@ -129,6 +156,28 @@ class _MemorySubscription:
         self._bus._remove(self)
 
 
+class _MemoryWatch:
+    def __init__(self, bus: InMemoryBus, key_expr: str, on_change: AliveCallback) -> None:
+        self.key_expr = key_expr
+        self.pattern = check_key_expr(key_expr)
+        self.on_change = on_change
+        self.closed = False
+        self._bus = bus
+
+    def close(self) -> None:
+        self._bus._unwatch(self)
+
+
+class _MemoryToken:
+    def __init__(self, bus: InMemoryBus, key: str) -> None:
+        self.key = key
+        self.undeclared = False
+        self._bus = bus
+
+    def undeclare(self) -> None:
+        self._bus._undeclare(self)
+
+
 class InMemoryBus:
     """A synchronous, deterministic, in-process :class:`Bus`.
 
@@ -137,6 +186,10 @@ class InMemoryBus:
     delivered after the message being delivered has reached every subscriber, and before the
     outermost ``publish()`` returns. Every subscriber therefore sees all messages in the one
     global publish order (breadth-first, FIFO), never a reaction before its cause.
+
+    Presence: a token's appearance or disappearance is delivered to the matching watchers in the
+    same global order as publications (queued likewise when it happens inside a callback). Two
+    tokens on one key show as two appearances and one disappearance, when the last one goes.
 
     A callback that raises is logged and counted in ``callback_errors``; delivery continues to
     the other subscribers. A subscription closed during a delivery receives nothing more, not
@@ -157,7 +210,10 @@ class InMemoryBus:
         self._subs: list[_MemorySubscription] = []
         self._routes: dict[str, tuple[_MemorySubscription, ...]] = {}
         """Matching subscriptions per key, in subscription order (cleared when they change)."""
-        self._queue: deque[tuple[str, bytes]] = deque()
+        self._queue: deque[tuple[str, bytes | bool]] = deque()
+        """Pending deliveries: (key, payload) of a publication, or (key, alive) of a token."""
+        self._watches: list[_MemoryWatch] = []
+        self._tokens: list[_MemoryToken] = []
         self._lock = threading.RLock()
         self._draining = False
         self._closed = False
@@ -172,18 +228,39 @@ class InMemoryBus:
             if self._closed:
                 raise RuntimeError("publish on a closed bus")
             self.published += 1
-            self._queue.append((key, bytes(payload)))
-            if self._draining:
-                return
-            self._draining = True
-            try:
-                while self._queue:
-                    self._deliver(*self._queue.popleft())
-            finally:
+            self._enqueue(key, bytes(payload))
+
+    def _enqueue(self, key: str, item: bytes | bool) -> None:
+        """Queue a delivery and, unless one is under way, deliver until the queue is empty
+        (called with the lock held)."""
+        self._queue.append((key, item))
+        if self._draining:
+            return
+        self._draining = True
+        try:
+            while self._queue:
+                key, item = self._queue.popleft()
+                if isinstance(item, bool):
+                    self._deliver_presence(key, item)
+                else:
+                    self._deliver(key, item)
+        finally:
                 # Only reached with a non-empty queue if a BaseException (KeyboardInterrupt)
                 # escaped a callback: drop the rest rather than deliver it on some later publish.
-                self._queue.clear()
-                self._draining = False
+            self._queue.clear()
+            self._draining = False
+
+    def _deliver_presence(self, key: str, alive: bool) -> None:
+        chunks = key.split("/")
+        for watch in [w for w in self._watches if _match_chunks(w.pattern, chunks)]:
+            if watch.closed:
+                continue
+            self.delivered += 1
+            try:
+                watch.on_change(key, alive)
+            except Exception:
+                self.callback_errors += 1
+                _log.exception("presence watcher %r raised on key %r", watch.key_expr, key)
 
     def _deliver(self, key: str, payload: bytes) -> None:
         route = self._routes.get(key)
@@ -217,9 +294,64 @@ class InMemoryBus:
                 self._subs.remove(sub)
                 self._routes.clear()
 
+    def declare_alive(self, key: str) -> AliveToken:
+        check_key(key)
+        token = _MemoryToken(self, key)
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("declare_alive on a closed bus")
+            self._tokens.append(token)
+            self._enqueue(key, True)
+        return token
+
+    def _undeclare(self, token: _MemoryToken) -> None:
+        with self._lock:
+            if token.undeclared:
+                return
+            token.undeclared = True
+            self._tokens.remove(token)
+            if not any(t.key == token.key for t in self._tokens):
+                self._enqueue(token.key, False)
+
+    def watch_alive(self, key_expr: str, on_change: AliveCallback) -> Subscription:
+        watch = _MemoryWatch(self, key_expr, on_change)
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("watch_alive on a closed bus")
+            self._watches.append(watch)
+            present = dict.fromkeys(t.key for t in self._tokens)  # declaration order, once each
+            for key in present:
+                if _match_chunks(watch.pattern, key.split("/")):
+                    self._deliver_history(watch, key)
+        return watch
+
+    def _deliver_history(self, watch: _MemoryWatch, key: str) -> None:
+        """The history of a new watcher: delivered to it alone, at once (zenoh's history=True)."""
+        self.delivered += 1
+        try:
+            watch.on_change(key, True)
+        except Exception:
+            self.callback_errors += 1
+            _log.exception("presence watcher %r raised on key %r", watch.key_expr, key)
+
+    def _unwatch(self, watch: _MemoryWatch) -> None:
+        with self._lock:
+            watch.closed = True
+            if watch in self._watches:
+                self._watches.remove(watch)
+
     def close(self) -> None:
         with self._lock:
+            if self._closed:
+                return
+            # Its tokens go first, so that the watchers see them disappear (an owner that
+            # closes, as zenoh's session close).
+            for token in list(self._tokens):
+                self._undeclare(token)
             self._closed = True
+            for watch in self._watches:
+                watch.closed = True
+            self._watches.clear()
             for sub in self._subs:
                 sub.closed = True
             self._subs.clear()

@@ -14,14 +14,14 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Any, Literal
+from typing import Literal
 
 import zenoh
 
-from swarm.transport.bus import Callback, Subscription, check_key
+from swarm.transport.bus import AliveCallback, AliveToken, Callback, Subscription, check_key
 
 _log = logging.getLogger(__name__)
 
@@ -67,7 +67,7 @@ class ZenohOptions:
 
 
 class _ZenohSubscription:
-    def __init__(self, handle: Any) -> None:
+    def __init__(self, handle: zenoh.Subscriber[None]) -> None:
         self._handle = handle
         self._closed = False
 
@@ -75,9 +75,26 @@ class _ZenohSubscription:
         if not self._closed:
             self._closed = True
             try:
-                self._handle.undeclare()
+                self._handle.undeclare()  # type: ignore[no-untyped-call]  # unannotated in stubs
             except Exception:  # the session may already be closed
                 _log.debug("undeclare after close", exc_info=True)
+
+
+class _ZenohToken:
+    def __init__(self, handle: zenoh.LivelinessToken) -> None:
+        self._handle = handle
+        self._undeclared = False
+        self._lock = threading.Lock()
+
+    def undeclare(self) -> None:
+        with self._lock:
+            if self._undeclared:
+                return
+            self._undeclared = True
+        try:
+            self._handle.undeclare()  # type: ignore[no-untyped-call]  # unannotated in stubs
+        except Exception:  # the session may already be closed
+            _log.debug("token undeclare failed", exc_info=True)
 
 
 class ZenohBus:
@@ -86,10 +103,10 @@ class ZenohBus:
     def __init__(self, options: ZenohOptions) -> None:
         self.options = options
         self._session = zenoh.open(options.to_config())
-        self._publishers: dict[str, Any] = {}
+        self._publishers: dict[str, zenoh.Publisher] = {}
         self._lock = threading.Lock()
         self._subscriptions: list[_ZenohSubscription] = []
-        self._tokens: list[Any] = []
+        self._tokens: list[_ZenohToken] = []
         self._closed = False
         self.published = 0
 
@@ -111,7 +128,7 @@ class ZenohBus:
         pub.put(payload)
 
     def subscribe(self, key_expr: str, callback: Callback) -> Subscription:
-        def on_sample(sample: Any) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
             try:
                 callback(str(sample.key_expr), sample.payload.to_bytes())
             except Exception:
@@ -127,14 +144,18 @@ class ZenohBus:
         return sub
 
     # -- presence -------------------------------------------------------------------------
-    def declare_alive(self, key: str) -> None:
-        """Declare a liveliness token on ``key`` for the lifetime of the session."""
-        self._tokens.append(self._session.liveliness().declare_token(key))
+    def declare_alive(self, key: str) -> AliveToken:
+        """Declare a liveliness token on ``key`` until it is undeclared or the session closes."""
+        check_key(key)
+        token = _ZenohToken(self._session.liveliness().declare_token(key))
+        with self._lock:
+            self._tokens.append(token)
+        return token
 
-    def watch_alive(self, key_expr: str, on_change: Callable[[str, bool], None]) -> Subscription:
+    def watch_alive(self, key_expr: str, on_change: AliveCallback) -> Subscription:
         """Call ``on_change(key, alive)`` for every token matching ``key_expr`` (with history)."""
 
-        def on_sample(sample: Any) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
             try:
                 on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
             except Exception:
@@ -156,13 +177,10 @@ class ZenohBus:
         for sub in subs:
             sub.close()
         for token in self._tokens:
-            try:
-                token.undeclare()
-            except Exception:
-                _log.debug("token undeclare failed", exc_info=True)
+            token.undeclare()
         for pub in self._publishers.values():
             try:
-                pub.undeclare()
+                pub.undeclare()  # type: ignore[no-untyped-call]  # unannotated in stubs
             except Exception:
                 _log.debug("publisher undeclare failed", exc_info=True)
         self._session.close()  # type: ignore[no-untyped-call]

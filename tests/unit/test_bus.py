@@ -398,3 +398,65 @@ def test_publisher_sequence_is_thread_safe() -> None:
         t.join()
     assert sorted(s for part in seqs for s in part) == list(range(4000))
     assert all(part == sorted(part) for part in seqs)
+
+
+# -- presence (liveliness tokens), the semantics of zenoh's --------------------------------
+
+
+def _watch(bus: InMemoryBus, key_expr: str) -> list[tuple[str, bool]]:
+    seen: list[tuple[str, bool]] = []
+    bus.watch_alive(key_expr, lambda key, alive: seen.append((key, alive)))
+    return seen
+
+
+def test_a_watcher_sees_tokens_that_already_exist_and_new_ones() -> None:
+    bus = InMemoryBus()
+    bus.declare_alive("swarm/r/agent/1/alive")
+    bus.declare_alive("swarm/r/world/alive")
+    seen = _watch(bus, "swarm/r/agent/*/alive")
+    assert seen == [("swarm/r/agent/1/alive", True)]
+    bus.declare_alive("swarm/r/agent/2/alive")
+    assert seen[-1] == ("swarm/r/agent/2/alive", True)
+    assert len(seen) == 2
+
+
+def test_an_undeclared_token_disappears_once() -> None:
+    bus = InMemoryBus()
+    seen = _watch(bus, "swarm/r/**")
+    token = bus.declare_alive("swarm/r/agent/1/alive")
+    token.undeclare()
+    token.undeclare()  # idempotent
+    assert seen == [("swarm/r/agent/1/alive", True), ("swarm/r/agent/1/alive", False)]
+    later = _watch(bus, "swarm/r/**")
+    assert later == []  # gone: a new watcher does not see it
+
+
+def test_a_closed_bus_takes_its_tokens_with_it() -> None:
+    owner = InMemoryBus()
+    seen = _watch(owner, "a/**")
+    owner.declare_alive("a/x")
+    owner.close()
+    assert seen == [("a/x", True), ("a/x", False)]
+
+
+def test_a_stopped_watch_hears_nothing_more() -> None:
+    bus = InMemoryBus()
+    seen: list[tuple[str, bool]] = []
+    watch = bus.watch_alive("a/*", lambda key, alive: seen.append((key, alive)))
+    watch.close()
+    bus.declare_alive("a/b")
+    assert seen == []
+
+
+def test_presence_changes_from_a_callback_are_queued_in_order() -> None:
+    bus = InMemoryBus()
+    order: list[str] = []
+
+    def on_data(_key: str, _payload: bytes) -> None:
+        bus.declare_alive("a/alive")
+        order.append("data seen")
+
+    bus.subscribe("a/data", on_data)
+    bus.watch_alive("a/alive", lambda _k, alive: order.append(f"alive={alive}"))
+    bus.publish("a/data", b"x")
+    assert order == ["data seen", "alive=True"]
