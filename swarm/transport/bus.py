@@ -245,8 +245,8 @@ class InMemoryBus:
                 else:
                     self._deliver(key, item)
         finally:
-                # Only reached with a non-empty queue if a BaseException (KeyboardInterrupt)
-                # escaped a callback: drop the rest rather than deliver it on some later publish.
+            # Only reached with a non-empty queue if a BaseException (KeyboardInterrupt)
+            # escaped a callback: drop the rest rather than deliver it on some later publish.
             self._queue.clear()
             self._draining = False
 
