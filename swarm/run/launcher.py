@@ -1,9 +1,10 @@
 """``swarm run``: launch recorder, world and agents as processes, supervise them, summarise.
 
 Children are started in their own session (a terminal's Ctrl-C reaches the launcher only, which
-then stops them in order) and with PR_SET_PDEATHSIG, so a launcher that is itself killed takes
-its children with it: no orphans. Stopping a child is SIGINT, then SIGTERM, then SIGKILL, all
-children in parallel, within :data:`STOP_BUDGET_S` in all.
+then stops them) and with PR_SET_PDEATHSIG, so a launcher that is itself killed takes its
+children with it: no orphans. What happens between start and stop - presence, process faults,
+losses, interrupts, and stopping SIGINT, SIGTERM, SIGKILL within :data:`STOP_BUDGET_S` - is the
+:class:`~swarm.run.supervisor.Supervisor`'s (docs/architecture.md, "The distributed runtime").
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import tempfile
 import threading
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,25 +30,28 @@ from typing import Any
 import numpy as np
 
 from swarm.core import config as cfg
-from swarm.core import keys
-from swarm.core.messages import Clock, Event, MessageError, Telemetry, Truth, decode, encode
+from swarm.core.messages import Clock, Event, Telemetry, Truth
 from swarm.core.metrics import compute_metrics
 from swarm.faults.process import faulted_agents
-from swarm.recording.writer import read_recording
-from swarm.run.runtime import (
-    EXIT_DEGRADED,
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_STARTUP,
-    FAULT_DONE,
-    LAUNCHER,
+from swarm.recording.writer import Recorder, read_recording
+from swarm.run.kernels import cold_kernels
+from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from swarm.run.sim import run_metadata
+from swarm.run.supervisor import (
+    STOP_BUDGET_S,
+    Outcome,
+    ProcessSpec,
+    State,
+    Supervisor,
+    SupervisorSettings,
 )
+from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
 _log = logging.getLogger(__name__)
 
-STOP_BUDGET_S = 5.0
+__all__ = ["STOP_BUDGET_S", "Child", "PopenControl", "RunOptions", "RunResult", "run_distributed"]
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -70,37 +74,56 @@ def _die_with_parent() -> None:
 
 @dataclass
 class Child:
+    """A started child process (a :class:`~swarm.run.supervisor.Process`) and its log."""
+
     role: str
     argv: list[str]
     process: subprocess.Popen[bytes]
     log_path: Path
-    reported: bool = False
 
     @property
     def pid(self) -> int:
         return self.process.pid
 
+    def poll(self) -> int | None:
+        return self.process.poll()
 
-def stop_children(children: list[Child], budget_s: float = STOP_BUDGET_S) -> None:
-    """SIGINT, then SIGTERM, then SIGKILL every child still running, within ``budget_s``."""
-    steps = (
-        (signal.SIGINT, 0.5 * budget_s),
-        (signal.SIGTERM, 0.3 * budget_s),
-        (signal.SIGKILL, 0.0),
-    )
-    for sig, wait_s in steps:
-        running = [c for c in children if c.process.poll() is None]
-        if not running:
-            return
-        for child in running:
-            with contextlib.suppress(ProcessLookupError):
-                child.process.send_signal(sig)
-        deadline = time.monotonic() + wait_s
-        while time.monotonic() < deadline and any(c.process.poll() is None for c in running):
-            time.sleep(0.02)
-    for child in children:
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            child.process.wait(timeout=1.0)
+    def send_signal(self, sig: int) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            self.process.send_signal(sig)
+
+
+class PopenControl:
+    """Real processes for the supervisor: each in its own session (a terminal's Ctrl-C reaches
+    the launcher only), with PR_SET_PDEATHSIG, stdout and stderr into ``<log_dir>/<role>.log``."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.children: list[Child] = []
+
+    def spawn(self, role: str, argv: Sequence[str]) -> Child:
+        log_path = self.log_dir / f"{role.replace('/', '-')}.log"
+        log = open(log_path, "wb")  # noqa: SIM115 - handed to the child, closed when it ends
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        process = subprocess.Popen(
+            list(argv),
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,  # only prctl(2): safe between fork and exec
+            env=env,
+        )
+        log.close()
+        child = Child(role=role, argv=list(argv), process=process, log_path=log_path)
+        self.children.append(child)
+        return child
+
+    def reap(self) -> None:
+        """Collect the exit status of every child (no zombies)."""
+        for child in self.children:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                child.process.wait(timeout=1.0)
 
 
 MAX_AGENT_PROCESSES = 8
@@ -152,129 +175,49 @@ def _child_argv(
     ]
 
 
-def _spawn(role: str, argv: list[str], log_dir: Path) -> Child:
-    log_path = log_dir / f"{role.replace('/', '-')}.log"
-    log = open(log_path, "wb")  # noqa: SIM115 - handed to the child, closed when it ends
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    process = subprocess.Popen(
-        argv,
-        stdin=subprocess.DEVNULL,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-        preexec_fn=_die_with_parent,  # only prctl(2): safe between fork and exec
-        env=env,
-    )
-    log.close()
-    return Child(role=role, argv=argv, process=process, log_path=log_path)
-
-
 Progress = Callable[[int, int], None]
 
 
-PROCESS_FAULT_KINDS = ("fault_kill", "fault_restart", "fault_freeze", "fault_thaw")
-
-
-def run_distributed(
-    scenario: cfg.Scenario,
-    *,
-    out: Path,
-    options: RunOptions,
-    progress: Progress | None = None,
-    on_event: Callable[[Event], None] | None = None,
-    stop: threading.Event | None = None,
-    on_spawned: Callable[[list[Child]], None] | None = None,
-) -> RunResult:
-    """Launch a whole run as processes over zenoh on this machine and return its summary."""
-    launched = time.perf_counter()
-    run_id = options.run_id or f"run-{uuid.uuid4().hex[:10]}"
-    endpoint = f"tcp/{options.host}:{free_port(options.host)}"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f"swarm-{run_id}-"))
-    config_path = work / "scenario.json"
-    config_path.write_bytes(cfg.to_json(scenario))
-    stop = stop or threading.Event()
-
-    children: list[Child] = []
-    final_state = ["unknown"]
-
-    def on_clock(_key: str, payload: bytes) -> None:
-        try:
-            clock = decode(payload, Clock)
-        except MessageError:
-            return
-        if progress is not None and clock.state == "running":
-            progress(clock.step, scenario.time.steps)
-        if clock.state in ("done", "failed", "interrupted"):
-            final_state[0] = clock.state
-
-    children_lock = threading.Lock()
-    agent_child: dict[int, Child] = {}
-    launcher_seq = [0]
-    faulted = faulted_agents(scenario)
-
-    def carry_out(event: Event, bus: ZenohBus) -> None:
-        """A process fault the world asks for (swarm/faults/process.py): do it, then say so."""
-        what = event.kind.removeprefix("fault_")
-        agent = keys.agent_of(f"{keys.run_prefix(run_id)}/{event.source}/cmd")
-        if agent is None or agent not in faulted:
-            return
-        with children_lock:
-            child = agent_child.get(agent)
-            if what == "kill" and child is not None:
-                with contextlib.suppress(ProcessLookupError):
-                    child.process.kill()
-            elif what == "restart":
-                role = f"agent-{agent}-restarted"
-                argv = [*child.argv, "--incarnation", "1"] if child else []
-                new = _spawn(role, argv, work) if child else None
-                if new is not None:
-                    children.append(new)
-                    agent_child[agent] = new
-            elif what in ("freeze", "thaw") and child is not None:
-                sig = signal.SIGSTOP if what == "freeze" else signal.SIGCONT
-                with contextlib.suppress(ProcessLookupError):
-                    child.process.send_signal(sig)
-                    if what == "thaw":
-                        frozen.discard(agent)
-                    else:
-                        frozen.add(agent)
-            seq = launcher_seq[0]
-            launcher_seq[0] += 1
-        bus.publish(
-            keys.events(run_id),
-            encode(
-                Event(
-                    publisher=LAUNCHER,
-                    step=event.step,
-                    seq=seq,
-                    t_s=event.t_s,
-                    kind=FAULT_DONE,
-                    detail=f"{what} agent {agent} (pid {child.pid if child else '-'})",
-                    source=f"agent/{agent}:{what}",
-                )
-            ),
-        )
-
-    frozen: set[int] = set()
-
-    def on_events(_key: str, payload: bytes) -> None:
-        try:
-            event = decode(payload, Event)
-        except MessageError:
-            return
-        if event.publisher == "world" and event.kind in PROCESS_FAULT_KINDS and observers:
-            carry_out(event, observers[0])
-        if on_event is not None:
-            on_event(event)
-
-    exit_code = EXIT_OK
-    launched_ns = time.time_ns()
-    observers: list[ZenohBus] = []
-    observer_thread: threading.Thread | None = None
+def log_tail(path: Path, lines: int = 5) -> list[str]:
+    """The last ``lines`` non-empty lines of a child's log (what it said before it ended)."""
     try:
-        world_child = _spawn(
-            "world",
+        text = path.read_text(errors="replace")
+    except OSError:
+        return []
+    return [line for line in text.splitlines() if line.strip()][-lines:]
+
+
+def _likely_cause(child: Child, tail: list[str]) -> str:
+    code = child.process.returncode
+    if any("Traceback" in line or "Error" in line for line in tail):
+        return f"{child.role} raised an error (exit code {code}): see its log"
+    if code is not None and code != 0:
+        return f"{child.role} exited with code {code}"
+    if code is None or not tail:
+        return (
+            f"{child.role} was still starting when the timeout hit: a loaded machine, "
+            "try a longer --startup-timeout"
+        )
+    return f"{child.role} did not announce itself"
+
+
+def _groups(scenario: cfg.Scenario, per_process: int) -> list[list[int]]:
+    """The agents of each agent process: packed ``per_process`` at a time, except that an agent
+    with a process fault gets a process of its own (killing or stopping it touches nothing
+    else)."""
+    faulted = faulted_agents(scenario)
+    ids = [i for i in range(1, scenario.n_agents + 1) if i not in faulted]
+    groups = [ids[start : start + per_process] for start in range(0, len(ids), per_process)]
+    return groups + [[i] for i in sorted(faulted)]
+
+
+def _specs(
+    scenario: cfg.Scenario, options: RunOptions, config_path: Path, run_id: str, out: Path
+) -> tuple[ProcessSpec, ProcessSpec, list[ProcessSpec], str]:
+    endpoint = f"tcp/{options.host}:{free_port(options.host)}"
+    world = ProcessSpec(
+        "world",
+        tuple(
             _child_argv(
                 "world",
                 config_path,
@@ -288,120 +231,136 @@ def run_distributed(
                 repr(options.startup_timeout_s),
                 "--step-timeout",
                 repr(options.step_timeout_s),
-            ),
-            work,
-        )
-        children.append(world_child)
-        recorder = _spawn(
-            "recorder",
-            _child_argv("record", config_path, run_id, endpoint, "--out", str(out)),
-            work,
-        )
-        children.append(recorder)
-        # An agent with a process fault gets a process of its own, so that killing or
-        # stopping it touches nothing else.
-        ids = [i for i in range(1, scenario.n_agents + 1) if i not in faulted]
-        per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
-        groups = [ids[start : start + per] for start in range(0, len(ids), per)]
-        groups += [[i] for i in sorted(faulted)]
-        for group in groups:
-            id_args = [a for i in group for a in ("--id", str(i))]
-            role = f"agent-{group[0]}" if len(group) == 1 else f"agents-{group[0]}-{group[-1]}"
-            child = _spawn(
-                role,
-                _child_argv(
-                    "agent", config_path, run_id, endpoint, *id_args, "--time", options.time_mode
-                ),
-                work,
             )
-            children.append(child)
-            if len(group) == 1:
-                agent_child[group[0]] = child
-        if on_spawned is not None:
-            on_spawned(list(children))
+        ),
+    )
+    recorder = ProcessSpec(
+        "recorder",
+        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out))),
+    )
+    per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
+    agents = []
+    for group in _groups(scenario, per):
+        id_args = [a for i in group for a in ("--id", str(i))]
+        role = f"agent-{group[0]}" if len(group) == 1 else f"agents-{group[0]}-{group[-1]}"
+        argv = _child_argv(
+            "agent", config_path, run_id, endpoint, *id_args, "--time", options.time_mode
+        )
+        agents.append(ProcessSpec(role, tuple(argv), tuple(group)))
+    return world, recorder, agents, endpoint
 
-        # The observer (progress, events) connects once the world listens, in the background so
-        # that the supervision loop below stays responsive; it is not part of the run's
-        # bookkeeping, which comes from the recording alone.
-        def observe() -> None:
-            try:
-                bus = ZenohBus(
-                    ZenohOptions(
-                        mode="client",
-                        connect=(endpoint,),
-                        connect_timeout_s=max(options.startup_timeout_s, 30.0),
-                    )
-                )
-            except Exception as exc:  # zenoh.ZError: the world never listened
-                _log.warning("no progress: cannot reach the world at %s: %s", endpoint, exc)
-                return
-            bus.subscribe(keys.clock(run_id), on_clock)
-            bus.subscribe(keys.events(run_id), on_events)
-            observers.append(bus)
 
-        observer_thread = threading.Thread(target=observe, name="observer", daemon=True)
-        observer_thread.start()
-        while world_child.process.poll() is None:
-            if stop.is_set():
-                exit_code = EXIT_INTERRUPTED
-                stop_children([world_child])
-                break
-            for child in children:
-                if (
-                    child is not world_child
-                    and child.process.poll() is not None
-                    and not child.reported
-                ):
-                    child.reported = True
-                    # A recorder that ends cleanly has seen the final clock (the world may
-                    # take a moment longer to exit); one that crashed fails the run.
-                    if child.role == "recorder" and child.process.returncode != 0:
-                        exit_code = EXIT_FAILED
-                        stop_children([world_child])
-            time.sleep(0.02)
-        world_code = world_child.process.wait()
-        if exit_code == EXIT_OK:
-            known = (EXIT_OK, EXIT_DEGRADED, EXIT_INTERRUPTED, EXIT_STARTUP)
-            exit_code = world_code if world_code in known else EXIT_FAILED
-        # The recorder finishes by itself once it has written the final clock and drained the
-        # rest (it may lag behind a busy run); a Ctrl-C meanwhile cuts the drain short.
-        # Without a final clock (the world died) there is nothing more to wait for.
-        ended = final_state[0] in ("done", "failed", "interrupted")
-        deadline = time.monotonic() + (90.0 if ended else 3.0)
-        while recorder.process.poll() is None and time.monotonic() < deadline:
-            if stop.is_set():
-                break
-            time.sleep(0.05)
-        if recorder.process.poll() is None:
-            stop_children([recorder])
-        # Agents leave by themselves when the world has gone: give them a moment before
-        # signalling.
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and any(c.process.poll() is None for c in children):
-            time.sleep(0.05)
+def _write_empty_recording(scenario: cfg.Scenario, out: Path, run_id: str, status: str) -> None:
+    """A finalised recording with no messages (the run ended before its recorder wrote one), so
+    that every run leaves a readable file saying how it ended."""
+    with open(out, "wb") as stream:
+        Recorder(
+            stream,
+            run_id=run_id,
+            config_json=cfg.to_json(scenario),
+            metadata=run_metadata(scenario, mode="distributed"),
+            log_time_ns=time.time_ns,
+        ).close(status=status)
+
+
+def run_distributed(
+    scenario: cfg.Scenario,
+    *,
+    out: Path,
+    options: RunOptions,
+    progress: Progress | None = None,
+    on_event: Callable[[Event], None] | None = None,
+    stop: threading.Event | None = None,
+    on_spawned: Callable[[list[Child]], None] | None = None,
+    on_state: Callable[[State], None] | None = None,
+) -> RunResult:
+    """Launch a whole run as processes over zenoh on this machine and return its summary.
+
+    The :class:`~swarm.run.supervisor.Supervisor` starts, watches and stops the processes; this
+    function prepares (resolved scenario and logs in a temporary directory, numba's cache) and
+    concludes (an empty recording if none was written, the summary, the logs kept on failure
+    only).
+    """
+    launched = time.perf_counter()
+    launched_ns = time.time_ns()
+    run_id = options.run_id or f"run-{uuid.uuid4().hex[:10]}"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f"swarm-{run_id}-"))
+    config_path = work / "scenario.json"
+    config_path.write_bytes(cfg.to_json(scenario))
+    world, recorder, agents, endpoint = _specs(scenario, options, config_path, run_id, out)
+    control = PopenControl(work)
+    cold = cold_kernels()
+    if cold:
+        _log.info("kernels not in numba's cache: %s", cold)
+
+    def connect() -> Bus:
+        timeout_s = max(options.startup_timeout_s, 30.0)
+        return ZenohBus(
+            ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=timeout_s)
+        )
+
+    supervisor = Supervisor(
+        scenario=scenario,
+        run_id=run_id,
+        world=world,
+        recorder=recorder,
+        agents=agents,
+        control=control,
+        connect=connect,
+        stop=stop or threading.Event(),
+        settings=SupervisorSettings(startup_timeout_s=options.startup_timeout_s),
+        compile_kernels=(
+            ProcessSpec("compile-kernels", (sys.executable, "-m", "swarm.run.kernels"))
+            if cold
+            else None
+        ),
+        on_state=on_state,
+        on_spawned=(lambda: on_spawned(list(control.children))) if on_spawned else None,
+        progress=progress,
+        on_event=on_event,
+    )
+    try:
+        report = supervisor.run()
     finally:
-        with children_lock:
-            for agent in list(frozen):  # a stopped process would not act on SIGINT or SIGTERM
-                with contextlib.suppress(ProcessLookupError):
-                    agent_child[agent].process.send_signal(signal.SIGCONT)
-            stop_children(children)
-        if observer_thread is not None:
-            observer_thread.join(timeout=1.0)
-        for bus in observers:
-            bus.close()
+        control.reap()
+    exit_code = report.exit_code
+    if not out.exists() or out.stat().st_size == 0:
+        _write_empty_recording(scenario, out, run_id, report.outcome.value)
     wall = time.perf_counter() - launched
     summary = summarise(scenario, out=out, wall_time_s=wall, launched_ns=launched_ns)
-    summary["exit"] = {"code": exit_code, "final_state": final_state[0], "logs": str(work)}
-    summary["exit"]["processes"] = {child.role: child.process.returncode for child in children}
-    if exit_code == EXIT_OK and not options.keep_logs:
-        shutil.rmtree(work, ignore_errors=True)
-        summary["exit"]["logs"] = None
+    summary["exit"] = {
+        "code": exit_code,
+        "outcome": report.outcome.value,
+        "reason": report.reason,
+        "final_state": report.final_clock,
+        "logs": str(work),
+        "processes": {child.role: child.process.returncode for child in control.children},
+        "missing": report.missing,
+        "rejected_fault_requests": report.rejected_requests,
+        "transitions": [[round(t.t_s, 3), t.state.value, t.why] for t in report.transitions],
+    }
+    if report.outcome is Outcome.STARTUP_FAILED:
+        by_role = {child.role: child for child in control.children}
+        details = {}
+        for role in [*report.missing, *(r for r in report.exited if r not in report.missing)]:
+            child = by_role.get(role)
+            if child is not None:
+                tail = log_tail(child.log_path)
+                details[role] = {
+                    "log": str(child.log_path),
+                    "tail": tail,
+                    "cause": _likely_cause(child, tail),
+                }
+        summary["exit"]["startup"] = details
     if exit_code == EXIT_OK and not summary.get("complete", False):
         exit_code = EXIT_FAILED  # the recording lacks the world's final clock: its tail is lost
-        summary["exit"]["code"] = exit_code
     if exit_code == EXIT_OK and summary["degraded"]:
         exit_code = EXIT_DEGRADED
-        summary["exit"]["code"] = exit_code
+    summary["exit"]["code"] = exit_code
+    if exit_code in (EXIT_OK, EXIT_INTERRUPTED) and not options.keep_logs:
+        shutil.rmtree(work, ignore_errors=True)
+        summary["exit"]["logs"] = None
     return RunResult(summary=summary, exit_code=exit_code)
 
 

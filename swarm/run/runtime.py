@@ -347,7 +347,7 @@ def run_agents(
     nodes: list[AgentNode] = []
     try:
         for agent in agents:
-            bus = ZenohBus(options)
+            bus: Bus = ZenohBus(options)
             buses.append(bus)
             # Inline: each agent works in its own session's callback thread.
             node = AgentNode(
@@ -368,8 +368,8 @@ def run_agents(
     finally:
         for node in nodes:
             node.close()
-        for bus in buses:
-            bus.close()
+        for each in buses:
+            each.close()
     return EXIT_INTERRUPTED if stop.is_set and not done.is_set() else EXIT_OK
 
 
