@@ -245,7 +245,10 @@ class Supervisor:
         self._agent_process: dict[int, tuple[ProcessSpec, Process]] = {}
         """The process of each agent that has one of its own (a faulted agent always has)."""
         self._frozen: set[int] = set()
-        self._killed: set[int] = set()
+        self._expected_gone: dict[int, int] = {}
+        """Per agent, token disappearances still to come from scheduled kills."""
+        self._killed: list[Process] = []
+        """Processes killed as scheduled (their exit is no surprise)."""
         self._pending = {
             (a.step, a.agent, a.action)
             for acts in process_schedule(scenario).values()
@@ -378,7 +381,10 @@ class Supervisor:
         with self._seen.lock:
             gone, self._seen.gone = self._seen.gone, []
         for agent in gone:
-            if agent in self._killed or agent in self.report.lost_agents:
+            if self._expected_gone.get(agent, 0) > 0:
+                self._expected_gone[agent] -= 1
+                continue
+            if agent in self.report.lost_agents:
                 continue
             self.report.lost_agents.append(agent)
             _log.warning("run %s: agent %d lost (degraded)", self.run_id, agent)
@@ -393,7 +399,7 @@ class Supervisor:
                 continue
             if role == self._recorder_spec.role and code == 0:
                 continue  # a recorder that ends cleanly has written the final clock
-            if any(p is process for a, (_s, p) in self._agent_process.items() if a in self._killed):
+            if any(p is process for p in self._killed):
                 continue  # a scheduled kill
             if role == self._compile_role():
                 continue
@@ -453,14 +459,14 @@ class Supervisor:
     def _apply(self, agent: int, what: str) -> int:
         spec, process = self._agent_process[agent]
         if what == "kill":
-            self._killed.add(agent)
+            self._killed.append(process)
+            self._expected_gone[agent] = self._expected_gone.get(agent, 0) + 1
             process.send_signal(signal.SIGKILL)
         elif what == "restart":
             role = f"{spec.role}-restarted"
             restarted = ProcessSpec(role, (*spec.argv, "--incarnation", "1"), spec.agents)
             process = self._spawn(restarted)
             self._agent_process[agent] = (restarted, process)
-            self._killed.discard(agent)
         elif what == "freeze":
             self._frozen.add(agent)
             process.send_signal(signal.SIGSTOP)
