@@ -1,9 +1,28 @@
 """The ``swarm`` command line. It composes; the logic lives in swarm/, world/ and agents/."""
 
+# ruff: noqa: E402 - the early signal handler below must come before the slow imports
+
 from __future__ import annotations
 
-import json
+import signal
 import sys
+import threading
+
+EARLY_STOP = threading.Event()
+"""Set by a SIGINT/SIGTERM that arrives while ``python -m cli run`` is still importing (seconds
+on a loaded machine): the run then stops at once and cleanly (docs/architecture.md,
+"Supervision")."""
+
+
+def _on_early_signal(_signum: int, _frame: object) -> None:
+    EARLY_STOP.set()
+
+
+if __name__ == "__main__" and sys.argv[1:2] == ["run"]:  # a run's children keep the defaults
+    signal.signal(signal.SIGINT, _on_early_signal)
+    signal.signal(signal.SIGTERM, _on_early_signal)
+
+import json
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -197,6 +216,23 @@ def resolve_scenario(
         return resolved
     except cfg.ScenarioError as exc:
         raise _fail(str(exc)) from None
+
+
+def _print_no_results(summary: dict[str, Any]) -> None:
+    """A ``swarm run`` that ended before its first step: why, instead of metrics of nothing."""
+    ended = summary["exit"]
+    outcome = ended.get("outcome", "failed")
+    err_console.print(
+        f"[bold red]no results:[/] the run ended before step 1 ({outcome}: {ended.get('reason')})",
+        highlight=False,
+    )
+    for role, info in ended.get("startup", {}).items():
+        err_console.print(f"  [bold]{role}[/]: {info['cause']}", highlight=False)
+        for line in info["tail"]:
+            err_console.print(f"    | {line}", highlight=False, markup=False)
+    if ended.get("logs"):
+        err_console.print(f"  logs: {ended['logs']}", highlight=False)
+    err_console.print(f"  recording: {summary['mcap']} ({summary['status']})", highlight=False)
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
@@ -591,8 +627,17 @@ def run(
     set_: SetOpt = None,
 ) -> None:
     """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
-    import signal
-    import threading
+    # First: a Ctrl-C from here on stops the run cleanly (exit 130), whatever it is doing; one
+    # that came while the CLI was still importing counts too.
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    if EARLY_STOP.is_set():
+        stop.set()
 
     from swarm.run.launcher import RunOptions, run_distributed
 
@@ -615,13 +660,6 @@ def run(
         out
         or Path("runs") / f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}-run.mcap"
     )
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
 
     def on_event(event: Any) -> None:
         if event.kind in (
@@ -634,6 +672,10 @@ def run(
             err_console.print(
                 f"[yellow]event[/] step {event.step}: {event.kind}: {event.detail}", highlight=False
             )
+
+    def on_state(state: Any) -> None:
+        if state.value == "compiling":
+            err_console.print("compiling kernels (first run only)...", highlight=False)
 
     with _progress_bar() as bar:
         task = bar.add_task(
@@ -653,9 +695,12 @@ def run(
             progress=lambda done, _total: bar.update(task, completed=done + 1),
             on_event=on_event,
             stop=stop,
+            on_state=on_state,
         )
     if as_json:
         sys.stdout.write(json.dumps(result.summary) + "\n")
+    elif result.summary["steps"] == 0:
+        _print_no_results(result.summary)
     else:
         _print_summary(result.summary)
         if result.summary.get("degraded"):

@@ -41,6 +41,7 @@ from swarm.run.supervisor import (
     STOP_BUDGET_S,
     Outcome,
     ProcessSpec,
+    Report,
     State,
     Supervisor,
     SupervisorSettings,
@@ -201,6 +202,26 @@ def _likely_cause(child: Child, tail: list[str]) -> str:
     return f"{child.role} did not announce itself"
 
 
+def _startup_details(report: Report, control: PopenControl) -> dict[str, dict[str, Any]]:
+    """For a failed start, each missing or exited process's log, last lines and likely cause,
+    read before the launcher's signals add to the logs."""
+    if report.outcome is not Outcome.STARTUP_FAILED:
+        return {}
+    by_role = {child.role: child for child in control.children}
+    details = {}
+    for role in [*report.missing, *(r for r in report.exited if r not in report.missing)]:
+        child = by_role.get(role)
+        if child is not None:
+            tail = log_tail(child.log_path)
+            child.process.poll()
+            details[role] = {
+                "log": str(child.log_path),
+                "tail": tail,
+                "cause": _likely_cause(child, tail),
+            }
+    return details
+
+
 def _groups(scenario: cfg.Scenario, per_process: int) -> list[list[int]]:
     """The agents of each agent process: packed ``per_process`` at a time, except that an agent
     with a process fault gets a process of its own (killing or stopping it touches nothing
@@ -300,6 +321,7 @@ def run_distributed(
             ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=timeout_s)
         )
 
+    startup: dict[str, dict[str, Any]] = {}
     supervisor = Supervisor(
         scenario=scenario,
         run_id=run_id,
@@ -319,6 +341,7 @@ def run_distributed(
         on_spawned=(lambda: on_spawned(list(control.children))) if on_spawned else None,
         progress=progress,
         on_event=on_event,
+        before_stop=lambda report: startup.update(_startup_details(report, control)),
     )
     try:
         report = supervisor.run()
@@ -341,18 +364,7 @@ def run_distributed(
         "transitions": [[round(t.t_s, 3), t.state.value, t.why] for t in report.transitions],
     }
     if report.outcome is Outcome.STARTUP_FAILED:
-        by_role = {child.role: child for child in control.children}
-        details = {}
-        for role in [*report.missing, *(r for r in report.exited if r not in report.missing)]:
-            child = by_role.get(role)
-            if child is not None:
-                tail = log_tail(child.log_path)
-                details[role] = {
-                    "log": str(child.log_path),
-                    "tail": tail,
-                    "cause": _likely_cause(child, tail),
-                }
-        summary["exit"]["startup"] = details
+        summary["exit"]["startup"] = startup
     if exit_code == EXIT_OK and not summary.get("complete", False):
         exit_code = EXIT_FAILED  # the recording lacks the world's final clock: its tail is lost
     if exit_code == EXIT_OK and summary["degraded"]:

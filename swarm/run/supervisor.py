@@ -222,6 +222,7 @@ class Supervisor:
         on_spawned: Callable[[], None] | None = None,
         progress: Callable[[int, int], None] | None = None,
         on_event: Callable[[Event], None] | None = None,
+        before_stop: Callable[[Report], None] | None = None,
     ) -> None:
         self.scenario = scenario
         self.run_id = run_id
@@ -239,6 +240,9 @@ class Supervisor:
         self._on_spawned = on_spawned
         self._progress = progress
         self._on_event = on_event
+        self._before_stop = before_stop
+        """Called with the report as it stands when stopping begins (the launcher reads the
+        logs of a failed start then, before the signals add to them)."""
         self._seen = _Seen()
         self._started = time.monotonic()
         self._processes: list[tuple[str, Process]] = []
@@ -278,6 +282,9 @@ class Supervisor:
             else:
                 self._enter(State.STOPPING, "the world has finished")
         finally:
+            if self._before_stop is not None:
+                with contextlib.suppress(Exception):
+                    self._before_stop(self.report)
             stop_processes(
                 [p for _r, p in self._processes],
                 budget_s=self.settings.stop_budget_s,
@@ -322,8 +329,10 @@ class Supervisor:
         deadline = time.monotonic() + self.settings.startup_timeout_s
         self._world = self._spawn(self._world_spec)
         threading.Thread(target=self._open_bus, name="supervisor-bus", daemon=True).start()
+        self._check_stop()
         self._recorder = self._spawn(self._recorder_spec)
         for spec in self._agent_specs:
+            self._check_stop()  # each start costs a fork on a loaded machine: stop sooner
             process = self._spawn(spec)
             if len(spec.agents) == 1:
                 self._agent_process[spec.agents[0]] = (spec, process)

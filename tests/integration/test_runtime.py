@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -304,3 +305,48 @@ def test_a_process_that_never_comes_up_fails_the_start_within_the_timeout(tmp_pa
     assert world.returncode == 4
     assert b"startup timeout: agents missing [1, 2, 3, 4], recorder missing" in world.stderr
     assert time.monotonic() - started < 30
+
+
+def _wait_for(condition: Callable[[], bool], limit_s: float = 120.0) -> None:
+    deadline = time.monotonic() + limit_s
+    while time.monotonic() < deadline and not condition():
+        time.sleep(0.02)
+
+
+@pytest.mark.parametrize("moment", ["first child", "1.8 s", "running"])
+def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str) -> None:
+    """Ctrl-C to a real `swarm run` during startup (before the recorder is up) or mid-run:
+    every process stops, the recording is finalised and says so, no traceback, exit 130."""
+    out = tmp_path / "sigint.mcap"
+    run_id = f"sigint{os.getpid()}{moment[0]}"
+    argv = [sys.executable, "-m", "cli", "run", "paper-8", "--steps", "100000", "-o", str(out)]
+    launcher = subprocess.Popen(
+        [*argv, "--run-id", run_id], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        if moment == "first child":
+            _wait_for(lambda: any(p != launcher.pid for p in _pids_of_run(run_id)))
+        elif moment == "1.8 s":
+            time.sleep(1.8)
+        else:
+            _wait_until_recording(out)
+        children = [p for p in _pids_of_run(run_id) if p != launcher.pid]
+        launcher.send_signal(signal.SIGINT)
+        sent = time.monotonic()
+        stdout, stderr = launcher.communicate(timeout=30)  # a hang, not a speed, fails here
+        stopped_s = time.monotonic() - sent
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+            launcher.wait()
+    left = [p for p in children if Path(f"/proc/{p}").exists()]
+    for pid in left:  # only the PIDs this run started
+        os.kill(pid, signal.SIGKILL)
+    output = (stdout + stderr).decode(errors="replace")
+    assert launcher.returncode == 130, output
+    assert "Traceback" not in output
+    assert left == [] and _pids_of_run(run_id) == []
+    rec = read_recording(out)
+    assert rec.metadata["run_end"]["status"] == "interrupted"
+    assert rec.config_json is not None
+    print(f"{moment}: {len(children)} children, stopped {stopped_s:.2f} s after SIGINT")
