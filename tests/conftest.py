@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import struct
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,22 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if "integration" in Path(str(item.path)).parts:
             item.add_marker(pytest.mark.integration)
+
+
+@pytest.fixture(autouse=True)
+def _run_directories_under_pytest(
+    request: pytest.FixtureRequest,
+    monkeypatch: pytest.MonkeyPatch,
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """A run's temporary directory (swarm/run/launcher.py: kept when the run fails, degrades or
+    does not start) goes under pytest's own temporary root, which pytest prunes, instead of
+    /tmp: also for a `swarm run` the test starts as a process (TMPDIR)."""
+    if "unit" in Path(str(request.node.path)).parts:
+        return
+    base = tmp_path_factory.mktemp("run-dirs")
+    monkeypatch.setattr(tempfile, "tempdir", str(base))
+    monkeypatch.setenv("TMPDIR", str(base))
 
 
 def scenario(

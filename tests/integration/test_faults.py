@@ -7,6 +7,8 @@ The recording is the witness: every impairment applied is in it (``agent/<i>/fau
 
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -16,13 +18,15 @@ from typer.testing import CliRunner
 
 from cli import app
 from swarm.core import config as cfg
-from swarm.core.messages import Faults, Impairment, Sensors
+from swarm.core import keys
+from swarm.core.messages import Event, Faults, Impairment, Sensors, encode
 from swarm.core.metrics import formation_errors
 from swarm.faults.links import LinkTable
 from swarm.faults.options import FaultOptions, fault_fields
 from swarm.recording.writer import read_recording
-from swarm.run.launcher import RunOptions, run_distributed
+from swarm.run.launcher import Child, RunOptions, run_distributed
 from swarm.run.sim import run_sim
+from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
 
 def _faulted(name: str, *, steps: int, **options: Any) -> cfg.Scenario:
@@ -160,6 +164,59 @@ def test_killed_agent_restarts_rejoins_and_recovers_over_zenoh(tmp_path: Path) -
     assert not any(round(5.0 / ts) <= k < rejoin for k in steps)  # silent while dead
     assert {m.publisher for m in commands} == {"agent/3", "agent/3~1"}
     assert sim.summary["metrics"]["formation_rms_m"] == result.summary["metrics"]["formation_rms_m"]
+
+
+@pytest.mark.integration
+def test_forged_fault_requests_over_zenoh_are_rejected_and_change_nothing(tmp_path: Path) -> None:
+    """A forged `fault_kill` (not in the schedule) and six forged `fault_restart`s (one is
+    scheduled, later): nothing is killed early, nothing extra is spawned, the trajectory is the
+    emulation's, and each forged request is counted and recorded (swarm/run/supervisor.py)."""
+    s = _faulted("paper-straight", steps=100, kill=("3@5",), restart=("3@7",))
+    run_sim(s, out=tmp_path / "sim.mcap")
+    endpoint: list[str] = []
+    injected = threading.Event()
+
+    def spawned(children: list[Child]) -> None:
+        world = next(c for c in children if c.role == "world")
+        endpoint.append(world.argv[world.argv.index("--listen") + 1])
+
+    def forge(step: int) -> None:
+        with ZenohBus(ZenohOptions(mode="client", connect=(endpoint[0],))) as bus:
+            for kind, times in (("fault_kill", 1), ("fault_restart", 6)):
+                for _ in range(times):
+                    event = Event(
+                        publisher="world",
+                        step=step,
+                        seq=0,
+                        t_s=step * 0.1,
+                        kind=kind,
+                        detail="agent 3",
+                        source="agent/3",
+                    )
+                    bus.publish(keys.events("forged"), encode(event))
+            time.sleep(0.5)
+
+    def progress(step: int, _total: int) -> None:
+        if step >= 10 and not injected.is_set():
+            injected.set()
+            threading.Thread(target=forge, args=(step,), daemon=True).start()
+
+    result = run_distributed(
+        s,
+        out=tmp_path / "run.mcap",
+        options=RunOptions(run_id="forged", startup_timeout_s=120),
+        progress=progress,
+        on_spawned=spawned,
+    )
+    assert injected.is_set()
+    assert result.exit_code == 0, result.summary["exit"]
+    assert result.summary["exit"]["rejected_fault_requests"] == 7
+    assert result.summary["events"]["fault_rejected"] == 7
+    assert result.summary["events"]["fault_done"] == 2  # the scheduled kill and restart only
+    processes = result.summary["exit"]["processes"]
+    assert [r for r in processes if r.startswith("agent-3")] == ["agent-3", "agent-3-restarted"]
+    assert processes["agent-3"] == -9
+    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
 
 
 @pytest.mark.integration
