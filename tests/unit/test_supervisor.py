@@ -234,8 +234,8 @@ def test_an_agent_lost_mid_run_is_named_and_the_run_degraded() -> None:
     h = Harness(load("paper-straight", steps=10)).start()
     h.wait_state(State.RUNNING)
     h.control.role("agent-2").exit(-9)  # killed from outside
-    while h.supervisor.report.lost_agents != [2]:
-        time.sleep(0.002)
+    while h.supervisor.report.lost_agents != [2] or "agent-2" not in h.supervisor.report.exited:
+        time.sleep(0.002)  # both noticed (in one loop pass, the exit after the loss)
     report = h.finish()
     assert report.outcome is Outcome.DEGRADED and report.exit_code == 3
     assert report.lost_agents == [2]
