@@ -246,6 +246,9 @@ class Supervisor:
         self._seen = _Seen()
         self._started = time.monotonic()
         self._processes: list[tuple[str, Process]] = []
+        """The processes to watch and stop: the run's."""
+        self._done: list[tuple[str, Process]] = []
+        """Processes that did their job and ended before the run's started (the compiler)."""
         self._agent_process: dict[int, tuple[ProcessSpec, Process]] = {}
         """The process of each agent that has one of its own (a faulted agent always has)."""
         self._frozen: set[int] = set()
@@ -291,7 +294,7 @@ class Supervisor:
                 poll_s=self.settings.poll_s,
             )
             self._close_bus()
-            self.report.exit_codes = {role: p.poll() for role, p in self._processes}
+            self.report.exit_codes = {role: p.poll() for role, p in self._done + self._processes}
             self.report.final_clock = self._seen.final_clock or "unknown"
             self._enter(State.FINISHED, self.report.outcome.value)
         return self.report
@@ -319,6 +322,8 @@ class Supervisor:
         while (code := process.poll()) is None:
             self._check_stop()
             time.sleep(self.settings.poll_s)
+        self._done.append((spec.role, process))
+        self._processes.remove((spec.role, process))
         if code != 0:
             self.report.exited[spec.role] = code
             raise _StopError(Outcome.STARTUP_FAILED, f"compiling the kernels failed (exit {code})")
@@ -410,15 +415,10 @@ class Supervisor:
                 continue  # a recorder that ends cleanly has written the final clock
             if any(p is process for p in self._killed):
                 continue  # a scheduled kill
-            if role == self._compile_role():
-                continue
             self.report.exited[role] = code
             _log.warning("run %s: %s exited unexpectedly (code %d)", self.run_id, role, code)
             if role == self._recorder_spec.role:
                 raise _StopError(Outcome.FAILED, f"the recorder exited with code {code}")
-
-    def _compile_role(self) -> str | None:
-        return self._compile.role if self._compile is not None else None
 
     def _finishing(self) -> None:
         """The recorder finishes by itself once it has written the final clock and drained the

@@ -211,6 +211,26 @@ def test_a_clean_run_goes_through_the_states_in_order_and_ends_ok() -> None:
     _assert_all_stopped(h)
 
 
+def test_kernels_compile_first_then_the_run_starts() -> None:
+    h = Harness(load("paper-straight", steps=10), compile_kernels=True)
+    h.control.on_spawn = lambda p: p.exit(0) if p.role == "compile-kernels" else None
+    h.start().wait_state(State.RUNNING)
+    report = h.finish()
+    assert report.outcome is Outcome.OK, report
+    assert h.states[:3] == [State.COMPILING, State.STARTING, State.RUNNING]
+    assert [p.role for p in h.control.spawned][:2] == ["compile-kernels", "world"]
+    assert report.exit_codes["compile-kernels"] == 0
+
+
+def test_a_failed_compile_fails_the_start_before_any_process() -> None:
+    h = Harness(load("paper-straight", steps=10), compile_kernels=True)
+    h.control.on_spawn = lambda p: p.exit(1)
+    report = h.start().join()
+    assert report.outcome is Outcome.STARTUP_FAILED
+    assert report.exited == {"compile-kernels": 1}
+    assert [p.role for p in h.control.spawned] == ["compile-kernels"]
+
+
 def test_startup_timeout_names_the_missing_processes() -> None:
     h = Harness(load("paper-straight", steps=10), never_up=["agent-3"], startup_timeout_s=0.2)
     report = h.start().join()
