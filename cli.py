@@ -225,14 +225,17 @@ def _print_no_results(summary: dict[str, Any]) -> None:
     err_console.print(
         f"[bold red]no results:[/] the run ended before step 1 ({outcome}: {ended.get('reason')})",
         highlight=False,
+        soft_wrap=True,
     )
     for role, info in ended.get("startup", {}).items():
-        err_console.print(f"  [bold]{role}[/]: {info['cause']}", highlight=False)
+        err_console.print(f"  [bold]{role}[/]: {info['cause']}", highlight=False, soft_wrap=True)
         for line in info["tail"]:
-            err_console.print(f"    | {line}", highlight=False, markup=False)
+            err_console.print(f"    | {line}", highlight=False, markup=False, soft_wrap=True)
     if ended.get("logs"):
-        err_console.print(f"  logs: {ended['logs']}", highlight=False)
-    err_console.print(f"  recording: {summary['mcap']} ({summary['status']})", highlight=False)
+        err_console.print(f"  logs: {ended['logs']}", highlight=False, soft_wrap=True)
+    err_console.print(
+        f"  recording: {summary['mcap']} ({summary['status']})", highlight=False, soft_wrap=True
+    )
 
 
 def _print_summary(summary: dict[str, Any]) -> None:

@@ -350,3 +350,22 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     assert rec.metadata["run_end"]["status"] == "interrupted"
     assert rec.config_json is not None
     print(f"{moment}: {len(children)} children, stopped {stopped_s:.2f} s after SIGINT")
+
+
+def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(tmp_path: Path) -> None:
+    """Startup failure of a real `swarm run`: exit 4, no metrics table, the missing processes
+    with their likely cause, the log directory (kept, and there), a finalised recording."""
+    out = tmp_path / "nostart.mcap"
+    argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20", "-o", str(out)]
+    done = subprocess.run(
+        [*argv, "--startup-timeout", "0.5"], capture_output=True, timeout=120, text=True
+    )
+    output = done.stdout + done.stderr
+    assert done.returncode == 4, output
+    assert "Traceback" not in output
+    assert "no results: the run ended before step 1 (startup_failed" in output
+    assert "formation error RMS" not in output  # no metrics of nothing
+    assert "agent-1: " in output
+    logs = Path(next(line for line in output.splitlines() if "logs: " in line).split("logs: ")[1])
+    assert logs.is_dir() and (logs / "world.log").exists()
+    assert read_recording(out).metadata["run_end"]["status"] == "startup_failed"
