@@ -710,6 +710,10 @@ def run(
             err_console.print(
                 f"[yellow]degraded:[/] agents lost during the run: {result.summary['lost_agents']}"
             )
+        if result.summary["exit"].get("logs"):
+            err_console.print(
+                f"logs kept: {result.summary['exit']['logs']}", highlight=False, soft_wrap=True
+            )
     raise typer.Exit(result.exit_code)
 
 
