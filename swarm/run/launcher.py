@@ -54,6 +54,8 @@ _log = logging.getLogger(__name__)
 __all__ = ["STOP_BUDGET_S", "Child", "PopenControl", "RunOptions", "RunResult", "run_distributed"]
 
 _PR_SET_PDEATHSIG = 1
+STARTUP_BACKSTOP_S = 5.0
+"""How much longer than the world the supervisor waits for the start (see run_distributed)."""
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -331,7 +333,12 @@ def run_distributed(
         control=control,
         connect=connect,
         stop=stop or threading.Event(),
-        settings=SupervisorSettings(startup_timeout_s=options.startup_timeout_s),
+        # The world judges the start first (it waits startup_timeout_s for every agent and the
+        # recorder, then exits 4); the supervisor's own limit is the backstop, a little later,
+        # so that its view through a second session cannot fail a start the world accepted.
+        settings=SupervisorSettings(
+            startup_timeout_s=options.startup_timeout_s + STARTUP_BACKSTOP_S
+        ),
         compile_kernels=(
             ProcessSpec("compile-kernels", (sys.executable, "-m", "swarm.run.kernels"))
             if cold

@@ -358,7 +358,7 @@ def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(tmp_path: Path) -
     out = tmp_path / "nostart.mcap"
     argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20", "-o", str(out)]
     done = subprocess.run(
-        [*argv, "--startup-timeout", "0.5"], capture_output=True, timeout=120, text=True
+        [*argv, "--startup-timeout", "0.01"], capture_output=True, timeout=120, text=True
     )
     output = done.stdout + done.stderr
     assert done.returncode == 4, output
