@@ -368,4 +368,7 @@ def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(tmp_path: Path) -
     assert "agent-1: " in output
     logs = Path(next(line for line in output.splitlines() if "logs: " in line).split("logs: ")[1])
     assert logs.is_dir() and (logs / "world.log").exists()
-    assert read_recording(out).metadata["run_end"]["status"] == "startup_failed"
+    # Finalised by whoever got there first: the recorder (the world's "failed" clock, or the
+    # stop signal) or the launcher (no recorder file at all).
+    status = read_recording(out).metadata["run_end"]["status"]
+    assert status in ("failed", "interrupted", "startup_failed")
