@@ -1,8 +1,13 @@
 """The recorder: every message of a run into one MCAP file (ARCHITECTURE.md, recorder).
 
-Layout of a recording (profile ``swarm``), written in zstd-compressed chunks of 1 MiB (the mcap
-writer holds a chunk in memory until it is full, so a recorder killed mid-run loses its last,
-unwritten chunk - a few seconds of a 64-UAV run; ``swarm log recover`` saves the rest):
+Crash consistency: the header, the ``config.json`` attachment and the ``run`` metadata are
+flushed to the kernel as soon as the recorder is constructed, and the open chunk is closed and
+flushed when it is 0.5 s old, in wall clock or in simulated time (swarm/recording/chunk_policy.py),
+besides the mcap writer's own 1 MiB size limit. So a recorder killed with SIGKILL at any moment
+leaves a file that ``swarm log recover`` turns into a valid recording ending within 1 s of the
+last message it had received (docs/architecture.md, the recorder; docs/decisions.md).
+
+Layout of a recording (profile ``swarm``), written in zstd-compressed chunks:
 
 - one channel per concrete key (topic = the key, created on the key's first message),
   ``message_encoding`` ``json``, channel metadata ``{"message_type": "<type name>"}``;
@@ -22,8 +27,9 @@ counted in ``rejected``, logged, and an :class:`~swarm.core.messages.Event` of k
 ``rejected_message`` (publisher ``recorder``) is written on the run's events channel instead.
 So the swarm channels hold ``recorded + rejected`` messages.
 
-Derived channels (swarm/recording/foxglove.py): after each recorded :class:`~swarm.core.messages.Truth`, the
-recorder writes its Foxglove views, with the Truth's log time:
+Derived channels (swarm/recording/foxglove.py): after each recorded
+:class:`~swarm.core.messages.Truth`, the recorder writes its Foxglove views, with the Truth's log
+time:
 
 - ``/foxglove/scene`` (schema ``foxglove.SceneUpdate``), ``/foxglove/poses``
   (``foxglove.PosesInFrame``), ``/foxglove/transforms`` (``foxglove.FrameTransforms``) and, when
@@ -45,6 +51,7 @@ import functools
 import io
 import logging
 import threading
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -71,6 +78,7 @@ from swarm.core.messages import (
     encode,
     json_schema,
 )
+from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS, ChunkAge, ChunkLimits
 from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
 from swarm.recording.foxglove import FoxgloveDeriver
 from swarm.transport.bus import Bus, Subscription
@@ -134,6 +142,11 @@ class Recorder:
     the recorder never closes it. ``log_time_ns`` is the clock stamped on every record
     (e.g. ``time.time_ns``; tests pass a counter). Thread-safe: callbacks may arrive from any
     thread. Use as a context manager, or call :meth:`close` (idempotent) when done.
+
+    ``chunk_limits`` bounds the open chunk's age (swarm/recording/chunk_policy.py), measured on
+    ``wall_clock_s`` (seconds, monotonic) and on the world's ``Clock.t_s``; ``chunk_size`` is
+    the mcap writer's size limit, bytes. Whoever runs the recorder calls :meth:`flush_if_due`
+    now and then, so that a chunk whose messages stopped coming reaches the file too.
     """
 
     def __init__(
@@ -145,6 +158,8 @@ class Recorder:
         metadata: Mapping[str, str],
         log_time_ns: Callable[[], int],
         chunk_size: int = 1 << 20,
+        chunk_limits: ChunkLimits = DEFAULT_CHUNK_LIMITS,
+        wall_clock_s: Callable[[], float] = time.monotonic,
     ) -> None:
         self.run_id = keys.check_run_id(run_id)
         self._prefix = keys.run_prefix(run_id) + "/"
@@ -178,6 +193,9 @@ class Recorder:
         self._foxglove = FoxgloveDeriver.from_config_json(bytes(config_json))
         self._derived_schemas: dict[str, int] = {}
         self._derived_channels: dict[str, int] = {}
+        self._chunk_age = ChunkAge(chunk_limits, wall_clock_s)
+        self.chunks_closed_by_age = 0
+        """Chunks closed (and flushed) by the age policy rather than by the writer's size limit."""
 
         # mcap wraps a raw (unbuffered) stream in a BufferedWriter that it never flushes (the
         # file stays empty until that wrapper is collected, which also closes the caller's
@@ -201,6 +219,9 @@ class Recorder:
         run_metadata = {str(k): str(v) for k, v in metadata.items()}
         run_metadata["run_id"] = run_id  # the recorder's own run id wins over the caller's
         self._writer.add_metadata(RUN_METADATA, run_metadata)
+        # On disk before the first message: a recorder killed now leaves an empty but valid
+        # recording (header, configuration, run metadata), not a 0-byte file.
+        self._output.flush()
 
     # -- subscription ------------------------------------------------------------------------
 
@@ -229,23 +250,55 @@ class Recorder:
                 if self.ignored_after_close == 1:
                     _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
                 return
-            log_time = self._log_time_ns()
-            message_type = keys.message_type_for(key) if key.startswith(self._prefix) else None
-            if message_type is None:
-                self._reject(key, "not a message key of this run", len(payload), log_time)
-                return
-            try:
-                message = decode(payload, message_type)
-            except MessageError as exc:
-                self._reject(key, str(exc), len(payload), log_time)
-                return
-            self._write(key, message_type, message.seq, bytes(payload), log_time)
-            self.recorded += 1
-            self.counts[key] = self.counts.get(key, 0) + 1
-            if isinstance(message, Clock):
-                self._last_step, self._last_t_s = message.step, message.t_s
-            elif isinstance(message, Truth):
-                self._derive(key, message, log_time)
+            sim_t_s = self._record(key, payload)
+            if self._chunk_age.added(sim_t_s):
+                self._close_chunk()
+
+    def _record(self, key: str, payload: bytes) -> float | None:
+        """Write one publication (or its rejection); the world's time if it is a clock."""
+        log_time = self._log_time_ns()
+        message_type = keys.message_type_for(key) if key.startswith(self._prefix) else None
+        if message_type is None:
+            self._reject(key, "not a message key of this run", len(payload), log_time)
+            return None
+        try:
+            message = decode(payload, message_type)
+        except MessageError as exc:
+            self._reject(key, str(exc), len(payload), log_time)
+            return None
+        self._write(key, message_type, message.seq, bytes(payload), log_time)
+        self.recorded += 1
+        self.counts[key] = self.counts.get(key, 0) + 1
+        if isinstance(message, Clock):
+            self._last_step, self._last_t_s = message.step, message.t_s
+            return message.t_s
+        if isinstance(message, Truth):
+            self._derive(key, message, log_time)
+        return None
+
+    # -- chunks ------------------------------------------------------------------------------
+
+    def _close_chunk(self) -> None:
+        """Write the open chunk and flush every buffer to the kernel (no fsync: a SIGKILLed
+        process loses nothing the kernel holds)."""
+        self._writer.flush()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
+        self._chunk_age.closed()
+        self.chunks_closed_by_age += 1
+
+    def flush_if_due(self) -> bool:
+        """Close and flush the open chunk if it has reached its age limit; True if it did.
+
+        Never waits: while a message is being written, its own check decides.
+        """
+        if self._closing or not self._lock.acquire(blocking=False):
+            return False
+        try:
+            if self._closed or not self._chunk_age.due():
+                return False
+            self._close_chunk()
+            return True
+        finally:
+            self._lock.release()
 
     def _derive(self, key: str, truth: Truth, log_time: int) -> None:
         """Write the Foxglove views of one recorded Truth (swarm/recording/foxglove.py)."""

@@ -2,9 +2,9 @@
 
 Each ``run_*`` function is the body of one CLI command (``swarm world``, ``swarm agent``,
 ``swarm record``); it blocks until the run ends and returns the process exit code. They reuse the
-nodes of the in-process runner unchanged (world/node.py, agents/node.py, swarm/recording/writer.py); what
-is added here is presence (liveliness tokens), the lockstep barrier over the network, the
-realtime clock, and clean shutdown on SIGINT/SIGTERM.
+nodes of the in-process runner unchanged (world/node.py, agents/node.py,
+swarm/recording/writer.py); what is added here is presence (liveliness tokens), the lockstep
+barrier over the network, the realtime clock, and clean shutdown on SIGINT/SIGTERM.
 
 Presence keys: ``swarm/<run>/agent/<i>/alive``, ``swarm/<run>/recorder/alive``,
 ``swarm/<run>/world/alive``.
@@ -388,6 +388,11 @@ def run_recorder(
     once its final clock is in the file every earlier world message is too, however far the
     recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
     ``quiet_s`` without messages, at most ``drain_limit_s``).
+
+    Killed with SIGKILL at any moment, the recorder leaves a file that ``swarm log recover``
+    reads to within 1 s of what it had received (swarm/recording/chunk_policy.py): this loop
+    polls :meth:`~swarm.recording.writer.Recorder.flush_if_due` so that this holds when the
+    messages pause too.
     """
     # Off the critical path: the lockstep waits for the world and the agents, never for the
     # recorder (it may lag and catch up; BLOCK keeps every message). A lower priority lets it
@@ -426,6 +431,7 @@ def run_recorder(
             bus.declare_alive(keys.recorder_alive(run_id))
             while not (done.is_set() or stop.is_set):
                 done.wait(0.1)
+                recorder.flush_if_due()  # messages stopped coming: their chunk still goes out
             if stop.is_set and not done.is_set():
                 status = "interrupted"
             elif final and final[0] != "done":
@@ -438,6 +444,7 @@ def run_recorder(
                 and not stop.is_set  # a signal during the drain: finalise now
             ):
                 time.sleep(0.05)
+                recorder.flush_if_due()
         except BaseException as exc:
             recorder.close(status="failed", error=f"{type(exc).__name__}: {exc}")
             raise
