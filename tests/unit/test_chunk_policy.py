@@ -6,6 +6,7 @@ SIGKILL at that moment would leave - with the mcap library's own linear reader.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import itertools
 import json
@@ -40,10 +41,9 @@ class FakeWall:
 def on_disk(data: bytes) -> list[Any]:
     """The records a reader gets from ``data``, a stream cut wherever the writer stopped."""
     records: list[Any] = []
-    try:
+    # The cut ends the read: everything before it is what a recover would keep.
+    with contextlib.suppress(McapError, EOFError, ValueError):
         records.extend(StreamReader(io.BytesIO(data)).records)
-    except (McapError, EOFError, ValueError):
-        pass  # the cut: everything before it is what a recover would keep
     return records
 
 
