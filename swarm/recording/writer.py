@@ -1,11 +1,13 @@
 """The recorder: every message of a run into one MCAP file (ARCHITECTURE.md, recorder).
 
 Crash consistency: the header, the ``config.json`` attachment and the ``run`` metadata are
-flushed to the kernel as soon as the recorder is constructed, and the open chunk is closed and
-flushed when it is 0.5 s old, in wall clock or in simulated time (swarm/recording/chunk_policy.py),
-besides the mcap writer's own 1 MiB size limit. So a recorder killed with SIGKILL at any moment
-leaves a file that ``swarm log recover`` turns into a valid recording ending within 1 s of the
-last message it had received (docs/architecture.md, the recorder; docs/decisions.md).
+flushed to the kernel as soon as the recorder is constructed. Given ``chunk_limits`` (the
+recorder process, ``swarm record``, passes them), the open chunk is also closed and flushed when
+it is 0.5 s old, in wall clock or in simulated time (swarm/recording/chunk_policy.py), besides
+the mcap writer's own 1 MiB size limit: a recorder killed with SIGKILL at any moment leaves a
+file that ``swarm log recover`` turns into a valid recording ending within 1 s of the last
+message it had received (docs/architecture.md, the recorder; docs/decisions.md). Without them
+(``swarm sim``, one process whose log times are simulated) chunks close by size only.
 
 Layout of a recording (profile ``swarm``), written in zstd-compressed chunks:
 
@@ -78,7 +80,7 @@ from swarm.core.messages import (
     encode,
     json_schema,
 )
-from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS, ChunkAge, ChunkLimits
+from swarm.recording.chunk_policy import ChunkAge, ChunkLimits
 from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
 from swarm.recording.foxglove import FoxgloveDeriver
 from swarm.transport.bus import Bus, Subscription
@@ -143,10 +145,11 @@ class Recorder:
     (e.g. ``time.time_ns``; tests pass a counter). Thread-safe: callbacks may arrive from any
     thread. Use as a context manager, or call :meth:`close` (idempotent) when done.
 
-    ``chunk_limits`` bounds the open chunk's age (swarm/recording/chunk_policy.py), measured on
-    ``wall_clock_s`` (seconds, monotonic) and on the world's ``Clock.t_s``; ``chunk_size`` is
-    the mcap writer's size limit, bytes. Whoever runs the recorder calls :meth:`flush_if_due`
-    now and then, so that a chunk whose messages stopped coming reaches the file too.
+    ``chunk_limits`` (None: none) bounds the open chunk's age (swarm/recording/chunk_policy.py),
+    measured on ``wall_clock_s`` (seconds, monotonic) and on the world's ``Clock.t_s``;
+    ``chunk_size`` is the mcap writer's size limit, bytes. Whoever runs a recorder with limits
+    calls :meth:`flush_if_due` now and then, so that a chunk whose messages stopped coming
+    reaches the file too.
     """
 
     def __init__(
@@ -158,7 +161,7 @@ class Recorder:
         metadata: Mapping[str, str],
         log_time_ns: Callable[[], int],
         chunk_size: int = 1 << 20,
-        chunk_limits: ChunkLimits = DEFAULT_CHUNK_LIMITS,
+        chunk_limits: ChunkLimits | None = None,
         wall_clock_s: Callable[[], float] = time.monotonic,
     ) -> None:
         self.run_id = keys.check_run_id(run_id)
@@ -193,7 +196,7 @@ class Recorder:
         self._foxglove = FoxgloveDeriver.from_config_json(bytes(config_json))
         self._derived_schemas: dict[str, int] = {}
         self._derived_channels: dict[str, int] = {}
-        self._chunk_age = ChunkAge(chunk_limits, wall_clock_s)
+        self._chunk_age = None if chunk_limits is None else ChunkAge(chunk_limits, wall_clock_s)
         self.chunks_closed_by_age = 0
         """Chunks closed (and flushed) by the age policy rather than by the writer's size limit."""
 
@@ -251,7 +254,7 @@ class Recorder:
                     _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
                 return
             sim_t_s = self._record(key, payload)
-            if self._chunk_age.added(sim_t_s):
+            if self._chunk_age is not None and self._chunk_age.added(sim_t_s):
                 self._close_chunk()
 
     def _record(self, key: str, payload: bytes) -> float | None:
@@ -282,7 +285,8 @@ class Recorder:
         """Write the open chunk and flush every buffer to the kernel (no fsync: a SIGKILLed
         process loses nothing the kernel holds)."""
         self._writer.flush()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
-        self._chunk_age.closed()
+        if self._chunk_age is not None:
+            self._chunk_age.closed()
         self.chunks_closed_by_age += 1
 
     def flush_if_due(self) -> bool:
@@ -290,7 +294,7 @@ class Recorder:
 
         Never waits: while a message is being written, its own check decides.
         """
-        if self._closing or not self._lock.acquire(blocking=False):
+        if self._chunk_age is None or self._closing or not self._lock.acquire(blocking=False):
             return False
         try:
             if self._closed or not self._chunk_age.due():

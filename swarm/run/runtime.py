@@ -27,6 +27,7 @@ from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.messages import Clock, Event, MessageError, decode
 from swarm.faults.process import ProcessAction, process_schedule
+from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS
 from swarm.recording.writer import Recorder
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 from world.node import WorldNode
@@ -411,6 +412,7 @@ def run_recorder(
             config_json=cfg.to_json(scenario),
             metadata=metadata,
             log_time_ns=time.time_ns,
+            chunk_limits=DEFAULT_CHUNK_LIMITS,  # a SIGKILL costs at most ~1 s (the docstring)
         )
         status = "ok"
         try:

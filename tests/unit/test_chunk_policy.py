@@ -21,7 +21,7 @@ from mcap.stream_reader import StreamReader
 
 from swarm.core import keys
 from swarm.core.messages import Clock, Event, encode
-from swarm.recording.chunk_policy import ChunkAge, ChunkLimits
+from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS, ChunkAge, ChunkLimits
 from swarm.recording.writer import CONFIG_ATTACHMENT, RUN_METADATA, Recorder
 
 RUN = "chunk-run"
@@ -175,7 +175,7 @@ def test_an_idle_chunk_goes_to_disk_on_the_periodic_check() -> None:
 
 def test_age_chunks_leave_a_complete_file_with_every_message() -> None:
     out, wall = io.BytesIO(), FakeWall()
-    rec = recorder(out, wall)
+    rec = recorder(out, wall, chunk_limits=DEFAULT_CHUNK_LIMITS)
     key = keys.clock(RUN)
     for step in range(50):
         rec.on_message(key, clock(step, step * 0.125))
@@ -185,3 +185,16 @@ def test_age_chunks_leave_a_complete_file_with_every_message() -> None:
     records = on_disk(out.getvalue())
     steps = [json.loads(r.data)["step"] for r in records if isinstance(r, McapMessage)]
     assert steps == list(range(50))
+
+
+def test_without_limits_chunks_close_by_size_only() -> None:
+    out, wall = io.BytesIO(), FakeWall()  # swarm sim: no chunk_limits
+    rec = recorder(out, wall)
+    key = keys.clock(RUN)
+    for step in range(50):
+        rec.on_message(key, clock(step, step * 0.125))
+        wall.now_s += 0.0625
+    assert not rec.flush_if_due()
+    assert steps_on_disk(out.getvalue()) == 0 and rec.chunks_closed_by_age == 0
+    rec.close()
+    assert steps_on_disk(out.getvalue()) == 50
