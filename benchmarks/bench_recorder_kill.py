@@ -9,7 +9,9 @@ the killed file, and the trial measures what the recovered file lacks:
 - ``sim_loss_s``: flight time between the last step the observer had seen at the kill and the
   last clock in the recovered file (the bound of a realtime run: 1 s of flight at any speed);
 - ``wall_loss_s``: wall clock between the kill and the recorder's log time of the last message
-  in the recovered file (the bound of a lockstep run: 1 s of wall time).
+  in the recovered file, or, when no message survived (or only ones from before the run), the
+  moment the observer saw the first step - the recorder cannot have received the run before the
+  world published it (the bound of a lockstep run: 1 s of wall time).
 
 Both over-estimate the loss: the observer may be ahead of the recorder (nice 10), and a
 recorder that had nothing to receive in the last moments still counts them. The bound is the
@@ -128,6 +130,7 @@ def kill_trial(
     def progress(step: int, _total: int) -> None:
         with lock:
             last_step[0] = max(last_step[0], step)
+            kill.setdefault("first_ns", time.time_ns())
         started.set()
 
     def killer() -> None:
@@ -166,7 +169,8 @@ def kill_trial(
     observed = kill.get("step", -1)
     ts_s = scenario.time.ts_s
     sim_loss_s = (observed - (step if step is not None else -1)) * ts_s
-    wall_loss_s = (kill.get("wall_ns", 0) - log_ns) / 1e9 if log_ns is not None else float("inf")
+    kept_ns = max(log_ns if log_ns is not None else 0, kill.get("first_ns", 0))
+    wall_loss_s = (kill.get("wall_ns", 0) - kept_ns) / 1e9
     for path in (out, fixed):
         path.unlink(missing_ok=True)
     return Trial(
