@@ -28,6 +28,7 @@ from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.messages import Clock, Event, MessageError, decode
 from swarm.faults.process import ProcessAction, process_schedule
+from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS
 from swarm.recording.writer import Recorder
 from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
@@ -390,6 +391,11 @@ def run_recorder(
     once its final clock is in the file every earlier world message is too, however far the
     recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
     ``quiet_s`` without messages, at most ``drain_limit_s``).
+
+    Killed with SIGKILL at any moment, the recorder leaves a file that ``swarm log recover``
+    reads to within 1 s of what it had received (swarm/recording/chunk_policy.py): this loop
+    polls :meth:`~swarm.recording.writer.Recorder.flush_if_due` so that this holds when the
+    messages pause too.
     """
     # Off the critical path: the lockstep waits for the world and the agents, never for the
     # recorder (it may lag and catch up; BLOCK keeps every message). A lower priority lets it
@@ -408,6 +414,7 @@ def run_recorder(
             config_json=cfg.to_json(scenario),
             metadata=metadata,
             log_time_ns=time.time_ns,
+            chunk_limits=DEFAULT_CHUNK_LIMITS,  # a SIGKILL costs at most ~1 s (the docstring)
         )
         status = "ok"
         try:
@@ -428,6 +435,7 @@ def run_recorder(
             bus.declare_alive(keys.recorder_alive(run_id))
             while not (done.is_set() or stop.is_set):
                 done.wait(0.1)
+                recorder.flush_if_due()  # messages stopped coming: their chunk still goes out
             if stop.is_set and not done.is_set():
                 status = "interrupted"
             elif final and final[0] != "done":
@@ -440,6 +448,7 @@ def run_recorder(
                 and not stop.is_set  # a signal during the drain: finalise now
             ):
                 time.sleep(0.05)
+                recorder.flush_if_due()
         except BaseException as exc:
             recorder.close(status="failed", error=f"{type(exc).__name__}: {exc}")
             raise
