@@ -1030,7 +1030,9 @@ def log_info(
     recording; truncation and corrupted chunks reported (a damaged file is read linearly)."""
     from rich.markup import escape
 
-    from swarm.recording.logtools import NotMcapError, format_info, info_dict, scan
+    from swarm.recording.damage import NotMcapError
+    from swarm.recording.info import format_info, info_dict
+    from swarm.recording.scan import scan
 
     if not recording.is_file():
         raise _fail(f"{escape(str(recording))}: no such file")
@@ -1058,7 +1060,8 @@ def log_recover(
     saying what was lost."""
     from rich.markup import escape
 
-    from swarm.recording.logtools import format_recover, recover, recover_dict
+    from swarm.recording.info import format_recover, recover_dict
+    from swarm.recording.recover import recover
 
     if not source.is_file():
         raise _fail(f"{escape(str(source))}: no such file")

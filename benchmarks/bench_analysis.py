@@ -56,7 +56,7 @@ print(json.dumps({
 def recording(agents: int, steps: int, controller: str, cache: Path, *, fresh: bool) -> Path:
     """The cached recording for these settings, made with run_sim if missing or damaged."""
     from swarm.core import config as cfg
-    from swarm.results.analysis import AnalysisError, RecordingReader
+    from swarm.recording.reader import RecordingReader
     from swarm.run.sim import run_sim
 
     path = cache / f"sim-{agents}x{steps}-{controller}.mcap"
@@ -67,7 +67,7 @@ def recording(agents: int, steps: int, controller: str, cache: Path, *, fresh: b
                 break
             if reader.config_json is not None:
                 return path
-        except AnalysisError:
+        except (OSError, ValueError):  # unreadable, or not MCAP
             pass
     cache.mkdir(parents=True, exist_ok=True)
     base = cfg.load_scenario("paper-straight")

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import math
 import re
-import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,7 +59,9 @@ from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
 from swarm.core.messages import Event, Faults, Telemetry, Truth
 from swarm.core.metrics import formation_errors
-from swarm.recording.writer import CONFIG_ATTACHMENT, RUN_END_METADATA, read_recording
+from swarm.recording.damage import damage_warnings
+from swarm.recording.layout import CONFIG_ATTACHMENT, RUN_END_METADATA
+from swarm.recording.reader import RecordingReader
 
 __all__ = [
     "FIGURE_NAMES",
@@ -224,6 +225,8 @@ class RunSeries:
     solve_ms: FloatArray
     """(M, N) estimation + control wall time, ms, NaN where missing."""
     marks: FaultMarks
+    warnings: tuple[str, ...] = ()
+    """What the reader could not read (:func:`swarm.recording.damage.damage_warnings`)."""
 
     @property
     def positions_m(self) -> FloatArray:
@@ -277,43 +280,38 @@ def fault_marks(events: Iterable[Event], faults: Iterable[Faults], *, end_t_s: f
 def load_series(path: Path) -> RunSeries:
     """Read a recording and extract its series.
 
-    A damaged recording (cut short: its recorder was killed; or with a corrupted chunk) is
-    plotted from what is intact (:func:`swarm.recording.logtools.recover` into a temporary file; the
-    titles then say the run was cut short). Raises ValueError for a recording without a
-    ``config.json`` attachment (the formation offsets and limits come from it),
-    :class:`~swarm.core.config.ScenarioError` for an invalid one, and
-    :class:`swarm.recording.logtools.NotMcapError` for a file that is not MCAP at all.
+    One streaming pass of the one reader (:class:`swarm.recording.reader.RecordingReader`): a
+    damaged recording (cut short: its recorder was killed; or with a corrupted chunk) is plotted
+    from what the reader returns, by its policy (docs/architecture.md, section "Offline
+    analysis"); the titles then say the run was cut short, and ``warnings`` says what was lost.
+    Raises ValueError for a recording without a ``config.json`` attachment (the formation
+    offsets and limits come from it), :class:`~swarm.core.config.ScenarioError` for an invalid
+    one, and :class:`swarm.recording.damage.NotMcapError` (a ValueError) for a file that is not
+    MCAP at all.
     """
     path = Path(path)
-    try:
-        rec = read_recording(path)
-    except Exception:  # not a finished file: read what is intact
-        from swarm.recording.logtools import recover
-
-        with tempfile.TemporaryDirectory(prefix="swarm-plot-") as tmp:
-            recovered = Path(tmp) / "recovered.mcap"
-            recover(path, recovered)
-            rec = read_recording(recovered)
-    if rec.config_json is None:
-        raise ValueError(f"{path}: no {CONFIG_ATTACHMENT} attachment: not a swarm recording")
-    scenario = cfg.from_json(rec.config_json, source=f"{path} (config.json)")
-    n = scenario.n_agents
-    ts = scenario.time.ts_s
-    truth: dict[int, Truth] = {}
+    rec = RecordingReader(path)
+    truth: dict[int, list[Truth]] = {}
     telemetry: list[Telemetry] = []
     events: list[Event] = []
     faults: list[Faults] = []
-    for _key, _log_time, msg in rec.messages:
+    for _key, _log_time, msg, _size in rec.entries():
         if isinstance(msg, Truth):
-            if len(msg.states) == n:
-                truth[msg.step] = msg  # the last one wins, should a step be duplicated
+            truth.setdefault(msg.step, []).append(msg)
         elif isinstance(msg, Telemetry):
             telemetry.append(msg)
         elif isinstance(msg, Event):
             events.append(msg)
         elif isinstance(msg, Faults):
             faults.append(msg)
-    frames = [truth[k] for k in sorted(truth)]
+    if rec.config_json is None:
+        raise ValueError(f"{path}: no {CONFIG_ATTACHMENT} attachment: not a swarm recording")
+    scenario = cfg.from_json(rec.config_json, source=f"{path} (config.json)")
+    n = scenario.n_agents
+    ts = scenario.time.ts_s
+    # The last one of the scenario's size wins, should a step be duplicated.
+    valid = {k: [m for m in ms if len(m.states) == n] for k, ms in truth.items()}
+    frames = [valid[k][-1] for k in sorted(valid) if valid[k]]
     t_s = np.array([f.t_s for f in frames], dtype=np.float64)
     states = np.array([f.states for f in frames], dtype=np.float64).reshape(len(frames), n, 6)
     reference = np.array([f.reference_pos_m for f in frames], dtype=np.float64).reshape(-1, 3)
@@ -355,6 +353,7 @@ def load_series(path: Path) -> RunSeries:
         cost=cost,
         solve_ms=solve,
         marks=fault_marks(events, faults, end_t_s=end),
+        warnings=tuple(damage_warnings(rec.damage)),
     )
 
 

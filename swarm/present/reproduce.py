@@ -31,7 +31,8 @@ import numpy as np
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
 from swarm.core.messages import Telemetry
-from swarm.recording.writer import read_recording
+from swarm.recording.damage import damage_warnings
+from swarm.recording.reader import RecordingReader
 from swarm.run.sim import run_sim
 
 GAIN_CASES: tuple[tuple[float, float], ...] = ((0.5, 2.0), (1.0, 4.0), (0.5, 8.0), (2.0, 10.0))
@@ -73,7 +74,10 @@ class Claim:
 
 def _telemetry_arrays(path: Path, n_agents: int) -> tuple[FloatArray, FloatArray]:
     """(steps, N, 6) errors and (steps, N) costs from a recording's telemetry."""
-    telemetry = [m for _k, _t, m in read_recording(path).messages if isinstance(m, Telemetry)]
+    reader = RecordingReader(path)
+    telemetry = [m for _k, _t, m, _n in reader.entries() if isinstance(m, Telemetry)]
+    if reader.damage:  # a run just made here: its recording must be whole
+        raise ValueError(f"{path}: " + "; ".join(damage_warnings(reader.damage)))
     steps = max((m.step for m in telemetry), default=-1) + 1
     errors = np.zeros((steps, n_agents, 6))
     costs = np.zeros((steps, n_agents))

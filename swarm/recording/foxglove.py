@@ -1,9 +1,9 @@
 """Foxglove views of a run, derived from the swarm messages as the recorder writes them.
 
-The recorder (swarm/recording/writer.py) hands every :class:`~swarm.core.messages.Truth` it records to a
-:class:`FoxgloveDeriver`, which returns messages in Foxglove's well-known schemas (JSON encoded)
-plus one plottable channel of this project's own. Nothing extra travels on the bus: ``swarm
-sim`` and the distributed recorder write the same channels.
+The recorder (swarm/recording/writer.py) hands every :class:`~swarm.core.messages.Truth` it
+records to a :class:`FoxgloveDeriver`, which returns messages in Foxglove's well-known schemas
+(JSON encoded) plus one plottable channel of this project's own. Nothing extra travels on the
+bus: ``swarm sim`` and the distributed recorder write the same channels.
 
 Channels (schema encoding ``jsonschema``, message encoding ``json``), in the order written:
 

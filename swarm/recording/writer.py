@@ -22,8 +22,9 @@ counted in ``rejected``, logged, and an :class:`~swarm.core.messages.Event` of k
 ``rejected_message`` (publisher ``recorder``) is written on the run's events channel instead.
 So the swarm channels hold ``recorded + rejected`` messages.
 
-Derived channels (swarm/recording/foxglove.py): after each recorded :class:`~swarm.core.messages.Truth`, the
-recorder writes its Foxglove views, with the Truth's log time:
+Derived channels (swarm/recording/foxglove.py): after each recorded
+:class:`~swarm.core.messages.Truth`, the recorder writes its Foxglove views, with the Truth's log
+time:
 
 - ``/foxglove/scene`` (schema ``foxglove.SceneUpdate``), ``/foxglove/poses``
   (``foxglove.PosesInFrame``), ``/foxglove/transforms`` (``foxglove.FrameTransforms``) and, when
@@ -35,8 +36,10 @@ recorder writes its Foxglove views, with the Truth's log time:
 
 They are counted in ``derived`` (run_end ``derived``), never in ``recorded``: the file holds
 ``recorded + rejected + derived`` messages. A failure while deriving is logged and counted in
-``derive_failures``; it never costs a swarm message. :func:`read_recording` returns only the
-``swarm.`` channels in ``messages``/``channels`` and lists the others in ``other_channels``.
+``derive_failures``; it never costs a swarm message.
+
+Reading is swarm/recording/reader.py's (the one reader); :func:`read_recording` and
+:class:`Recording` are imported here too, for the callers that import them from this module.
 """
 
 from __future__ import annotations
@@ -46,22 +49,16 @@ import io
 import logging
 import threading
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
-from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Final
+from typing import IO, Final
 
 from mcap.exceptions import UnsupportedCompressionError
-from mcap.records import Attachment, Channel, Metadata, Schema
-from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from swarm.core import keys
 from swarm.core.messages import (
-    MESSAGE_TYPES,
     Clock,
     Event,
     Message,
@@ -73,13 +70,27 @@ from swarm.core.messages import (
 )
 from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
 from swarm.recording.foxglove import FoxgloveDeriver
+from swarm.recording.layout import (
+    CONFIG_ATTACHMENT,
+    PROFILE,
+    RECORDER_PUBLISHER,
+    REJECTED_KIND,
+    RUN_END_METADATA,
+    RUN_METADATA,
+    SCHEMA_PREFIX,
+    schema_name,
+)
+from swarm.recording.reader import Recording, read_recording
 from swarm.transport.bus import Bus, Subscription
 
 __all__ = [
     "CONFIG_ATTACHMENT",
     "PROFILE",
+    "RECORDER_PUBLISHER",
+    "REJECTED_KIND",
     "RUN_END_METADATA",
     "RUN_METADATA",
+    "SCHEMA_PREFIX",
     "Recorder",
     "Recording",
     "read_recording",
@@ -87,14 +98,6 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-
-PROFILE: Final = "swarm"
-SCHEMA_PREFIX: Final = "swarm."
-CONFIG_ATTACHMENT: Final = "config.json"
-RUN_METADATA: Final = "run"
-RUN_END_METADATA: Final = "run_end"
-RECORDER_PUBLISHER: Final = "recorder"
-REJECTED_KIND: Final = "rejected_message"
 
 _UINT32 = 1 << 32
 _LOG_FIRST = 10
@@ -105,13 +108,6 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     _VERSION = "0+unknown"
 LIBRARY: Final = f"uav-swarm-sil/{_VERSION} recorder ({LIBRARY_IDENTIFIER})"
-
-_TYPES_BY_NAME: dict[str, type[Message]] = {t.__name__: t for t in MESSAGE_TYPES}
-
-
-def schema_name(message_type: type[Message]) -> str:
-    """The MCAP schema name of a message type: ``swarm.<TypeName>``."""
-    return SCHEMA_PREFIX + message_type.__name__
 
 
 @functools.cache
@@ -403,110 +399,3 @@ class Recorder:
             self.close(status="ok")
         else:
             self.close(status="failed", error=f"{type(exc).__name__}: {exc}")
-
-
-# -- reading ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Recording:
-    """A whole recording in memory (for tests and small analyses)."""
-
-    config_json: bytes | None
-    """The ``config.json`` attachment, or None if absent."""
-    metadata: dict[str, dict[str, str]]
-    """Metadata records by name (``run``, ``run_end``)."""
-    messages: list[tuple[str, int, Message]]
-    """(key, log_time ns, decoded message) of every ``swarm.`` channel, in file order."""
-    channels: dict[str, str]
-    """Key -> schema name, of the ``swarm.`` channels only."""
-    other_channels: dict[str, str] = field(default_factory=dict)
-    """Topic -> schema name ("" without a schema) of the channels that are not the project's
-    messages (the derived ``/foxglove/*`` ones, anything foreign); their messages are skipped."""
-    other_counts: dict[str, int] = field(default_factory=dict)
-    """Messages skipped, per topic of ``other_channels``."""
-
-
-def read_recording(source: IO[bytes] | str | Path) -> Recording:
-    """Read a finished recording in one linear pass.
-
-    Only the channels whose schema is one of the project's messages (``swarm.<TypeName>``)
-    are decoded into ``messages``; every other channel (``/foxglove/*``, anything foreign) is
-    skipped and listed in ``other_channels`` with its message count in ``other_counts``.
-
-    Raises :class:`~swarm.core.messages.MessageError` if a message does not decode against its
-    channel's schema, ValueError for a ``swarm.`` schema that is not a known message type or a
-    ``swarm/`` topic without a schema, and the mcap library's errors for a malformed file.
-    """
-    if isinstance(source, str | Path):
-        with open(source, "rb") as f:
-            return _read(f)
-    return _read(source)
-
-
-def _read(stream: IO[bytes]) -> Recording:
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    config_json: bytes | None = None
-    metadata: dict[str, dict[str, str]] = {}
-    messages: list[tuple[str, int, Message]] = []
-    types: dict[int, type[Message] | None] = {}
-    """Channel id -> its message type, None for a channel that is not ours (skipped); set at
-    the channel's first message, so a bad channel without messages is no error (as before)."""
-    other_counts: dict[str, int] = {}
-    record: Any
-    for record in StreamReader(stream).records:
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, McapMessage):
-            channel = channels[record.channel_id]
-            if record.channel_id not in types:
-                types[record.channel_id] = _type_of_channel(channel, schemas.get(channel.schema_id))
-            message_type = types[record.channel_id]
-            if message_type is None:
-                other_counts[channel.topic] = other_counts.get(channel.topic, 0) + 1
-                continue
-            messages.append((channel.topic, record.log_time, decode(record.data, message_type)))
-        elif isinstance(record, Attachment):
-            if record.name == CONFIG_ATTACHMENT:
-                config_json = bytes(record.data)
-        elif isinstance(record, Metadata):
-            metadata[record.name] = dict(record.metadata)
-    return Recording(
-        config_json=config_json,
-        metadata=metadata,
-        messages=messages,
-        channels={
-            c.topic: _schema_name(c, schemas) for c in channels.values() if _is_ours(c, schemas)
-        },
-        other_channels={
-            c.topic: _schema_name(c, schemas) for c in channels.values() if not _is_ours(c, schemas)
-        },
-        other_counts=other_counts,
-    )
-
-
-def _schema_name(channel: Channel, schemas: Mapping[int, Schema]) -> str:
-    schema = schemas.get(channel.schema_id)
-    return "" if schema is None else schema.name
-
-
-def _is_ours(channel: Channel, schemas: Mapping[int, Schema]) -> bool:
-    """Whether a channel carries the project's messages (its schema is ``swarm.*``)."""
-    return _schema_name(channel, schemas).startswith(SCHEMA_PREFIX)
-
-
-def _type_of_channel(channel: Channel, schema: Schema | None) -> type[Message] | None:
-    """The message type of one of our channels; None for a channel that is not ours."""
-    if schema is None:
-        if channel.topic.startswith(keys.ROOT + "/"):
-            raise ValueError(f"channel {channel.topic!r} has no schema")
-        return None
-    if not schema.name.startswith(SCHEMA_PREFIX):
-        return None
-    message_type = _TYPES_BY_NAME.get(schema.name.removeprefix(SCHEMA_PREFIX))
-    if message_type is None:
-        raise ValueError(f"unknown schema {schema.name!r} in recording")
-    return message_type

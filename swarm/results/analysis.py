@@ -1,85 +1,70 @@
 """Offline analysis of a recording, in one streaming pass (``swarm analyze``, ``swarm compare``).
 
-Everything comes from the MCAP file alone (swarm/recording/writer.py describes its layout): the resolved
-scenario is its ``config.json`` attachment, the run's outcome its ``run_end`` metadata. The file
-is read once, front to back, with the mcap library's :class:`~mcap.stream_reader.StreamReader`;
-one chunk of decoded records is alive at a time. What is kept is small and numeric: per step
-and UAV the true state, applied and commanded input (O(steps x agents) floats), per agent its
-solve times, per publisher a byte per sequence number, per link a count and its delays, and the
-events. Nothing else of a message outlives its handling.
+Everything comes from the MCAP file alone (swarm/recording/writer.py describes its layout): the
+resolved scenario is its ``config.json`` attachment, the run's outcome its ``run_end`` metadata.
+The file is read once, front to back, by the one reader of recordings
+(:class:`swarm.recording.reader.RecordingReader`); one chunk of decoded records is alive at a
+time. What is kept is small and numeric: per step and UAV the true state, applied and commanded
+input (O(steps x agents) floats), per agent its solve times, per publisher a byte per sequence
+number, per link a count and its delays, and the events. Nothing else of a message outlives its
+handling.
 
-A recording cut short (recorder killed, disk full) is analysed as far as it goes: the complete
-records before the cut are read, the chunk the cut falls in is decompressed as far as its bytes
-allow and its whole records are used, and :attr:`RecordingReader.damage` says what is missing;
-:func:`analyze_recording` turns that into warnings such as ``recording ends at step 73 of 150:
-no final clock, no run_end metadata; file truncated at byte 812345 inside a chunk: 212 messages
-recovered from it, about 310 lost``. A chunk that fails its CRC or does not decompress is
-skipped and reported, never returned as data.
+A damaged recording is analysed with the reader's policy (docs/architecture.md, section
+"Offline analysis"): a file cut short is analysed as far as it goes (with the whole records of
+the chunk the cut falls in that its bytes still allow), a chunk failing its CRC is skipped, and
+the reader's damage becomes warnings such as ``recording ends at step 73 of 150: no final clock,
+no run_end metadata; file truncated at byte 812345 inside a chunk record (60 % of it present):
+212 messages recovered from it, about 310 lost``.
 
 Units: m, m/s, m/s^2, rad, s; solve times in ms; log times in ns.
 """
 
 from __future__ import annotations
 
-import io
 import math
-import os
 import re
-import struct
 from array import array
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Final
+from typing import Any, Final
 
 import numpy as np
-from mcap import records as mr
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import InvalidMagic
-from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader, breakup_chunk
 from scipy.spatial import cKDTree
 
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
 from swarm.core.messages import (
-    MESSAGE_TYPES,
     Clock,
     Command,
     Event,
     Faults,
     Message,
-    MessageError,
     Plan,
     Sensors,
     Telemetry,
     Truth,
-    decode,
 )
 from swarm.core.metrics import compute_metrics, formation_errors, settling_time
-from swarm.recording.writer import (
+from swarm.recording.damage import Damage, NotMcapError, damage_warnings
+from swarm.recording.layout import (
     CONFIG_ATTACHMENT,
     RECORDER_PUBLISHER,
     RUN_END_METADATA,
     RUN_METADATA,
-    SCHEMA_PREFIX,
-    schema_name,
 )
+from swarm.recording.reader import Entry, RecordingReader
 
 __all__ = [
     "KINDS",
     "SEPARATION_THRESHOLD_M",
     "AnalysisError",
-    "CorruptChunk",
-    "Damage",
-    "PartialChunk",
-    "RecordingReader",
     "RunAnalysis",
     "Series",
     "analyze_recording",
     "compare_recordings",
-    "damage_warnings",
+    "damage_report",
+    "open_entries",
 ]
 
 SEPARATION_THRESHOLD_M: Final = 1.0
@@ -92,17 +77,10 @@ KINDS: Final = ("clock", "truth", "sensors", "cmd", "plan", "telemetry", "events
 both ``faults``)."""
 END_STATES: Final = ("done", "failed", "interrupted")
 _KIND_CODE: Final = {kind: code for code, kind in enumerate(KINDS, start=1)}
-_TYPES_BY_SCHEMA: Final = {schema_name(t): t for t in MESSAGE_TYPES}
 _SEQ_CAP: Final = 1 << 26
 """Sequence numbers up to this are tracked in a byte array per publisher; beyond, in a dict."""
-_CHUNK_HEAD: Final = struct.Struct("<QQQI")
-_MESSAGE_HEAD: Final = struct.Struct("<HIQQ")
-_RECORD_HEAD: Final = struct.Struct("<BQ")
 _AGENT_IN: Final = re.compile(r"agent/([0-9]+)")
 """The agent of an ``agent_lost`` event's source (its liveliness key)."""
-
-Entry = tuple[str, int, Message, int]
-"""(key, log time ns, decoded message, payload size in bytes)."""
 
 
 class AnalysisError(Exception):
@@ -112,372 +90,55 @@ class AnalysisError(Exception):
 # -- reading ---------------------------------------------------------------------------------
 
 
-@dataclass
-class PartialChunk:
-    """The chunk a truncated file ends in."""
-
-    offset: int
-    """Byte offset of the chunk record in the file."""
-    compressed_present: int
-    """Bytes of its compressed data present in the file."""
-    compressed_size: int
-    """Bytes its compressed data should have."""
-    uncompressed_size: int
-    """Bytes of records it held."""
-    recovered_bytes: int = 0
-    """Bytes of whole records decompressed and read from it."""
-    recovered_messages: int = 0
-    lost_messages_estimate: int = 0
-    """The unread bytes divided by the mean message record size (an estimate: which messages
-    were there is not known)."""
-
-
-@dataclass
-class CorruptChunk:
-    """A complete chunk whose data could not be trusted; its records were skipped."""
-
-    offset: int
-    reason: str
-    messages: int | None
-    """Messages in it, from the message indexes that follow it (None without them)."""
-
-
-@dataclass
-class Damage:
-    """What the reader could not read."""
-
-    file_size: int = 0
-    """Bytes."""
-    footer: bool = False
-    """The footer was read: the file was finished."""
-    data_end: bool = False
-    """The data section's end record was read: every message of the file is there."""
-    truncated: bool = False
-    """The file ends inside a record."""
-    cut_offset: int | None = None
-    """Byte offset of the first record that is not whole (truncated) or not readable."""
-    cut_record: str | None = None
-    """Type of that record (``chunk``, ``message_index``, ...; "" when the file ends between
-    two records)."""
-    error: str | None = None
-    """What the mcap reader raised there."""
-    partial_chunk: PartialChunk | None = None
-    corrupt_chunks: list[CorruptChunk] = field(default_factory=list)
-    undecodable: int = 0
-    """Messages that did not decode against their channel's schema (skipped)."""
-    unknown_schema: int = 0
-    """Messages on a ``swarm.*`` channel of a type this version does not know (skipped)."""
-    unknown_channel: int = 0
-    """Messages on a channel never defined in the readable part of the file, e.g. one first
-    registered in a skipped chunk of a file without its summary (skipped)."""
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "file_size": self.file_size,
-            "footer": self.footer,
-            "data_end": self.data_end,
-            "truncated": self.truncated,
-            "cut_offset": self.cut_offset,
-            "cut_record": self.cut_record,
-            "error": self.error,
-            "partial_chunk": None if self.partial_chunk is None else vars(self.partial_chunk),
-            "corrupt_chunks": [vars(c) for c in self.corrupt_chunks],
-            "undecodable": self.undecodable,
-            "unknown_schema": self.unknown_schema,
-            "unknown_channel": self.unknown_channel,
-        }
-
-
-def _record_name(opcode: int) -> str:
+def open_entries(reader: RecordingReader) -> Iterator[Entry]:
+    """The reader's entries, its errors as :class:`AnalysisError` (a file that cannot be read
+    or is not MCAP; the reader raises for nothing else)."""
     try:
-        return Opcode(opcode).name.lower()
-    except ValueError:
-        return f"unknown (opcode {opcode:#x})"
+        return reader.entries()
+    except NotMcapError as exc:
+        raise AnalysisError(str(exc)) from None
+    except OSError as exc:
+        raise AnalysisError(f"cannot read {reader.path}: {exc.strerror or exc}") from None
 
 
-class RecordingReader:
-    """One pass over a recording: :meth:`entries` yields its messages in file order.
+def damage_report(reader: RecordingReader) -> dict[str, Any]:
+    """The report's ``damage`` entry, from the reader's damage list (its keys as before the one
+    reader: file size, footer and data-end seen, the cut, the cut chunk, the skipped chunks and
+    the skipped messages)."""
+    damage = reader.damage
+    truncated = [d for d in damage if d.kind == "truncated"]
+    cut = next((d for d in truncated), None) or next(
+        (d for d in damage if d.kind == "unreadable" and d.record not in ("Chunk", "Message")),
+        None,
+    )
+    partial = next((d for d in truncated if d.partial is not None), None)
+    undecodable = [d for d in damage if d.kind == "undecodable"]
 
-    The ``config.json`` attachment and the metadata records are kept as they are met
-    (:attr:`config_json`, :attr:`metadata`; in our files the attachment and ``run`` come before
-    the first message, ``run_end`` before the last chunk, which the writer holds until it
-    finishes); :attr:`damage` is complete once the iteration ends. Schemas and channels are
-    taken from the summary section first when the file has one. Raises
-    :class:`AnalysisError` if the file cannot be opened or is not an MCAP file.
-    """
+    def count(items: list[Damage]) -> int:
+        return sum(d.messages_lost or 0 for d in items)
 
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.config_json: bytes | None = None
-        self.metadata: dict[str, dict[str, str]] = {}
-        self.damage = Damage()
-        self.messages = 0
-        """Messages returned so far."""
-        self.message_bytes = 0
-        """Their payload bytes."""
-        self.other_channels: dict[str, int] = {}
-        """Messages per topic of the channels that are not the project's messages (schema not
-        ``swarm.*``: the derived ``/foxglove/*`` views, anything foreign); never decoded."""
-        self._types: dict[int, type[Message] | None] = {}
-        self._schema_names: dict[int, str] = {}
-        self._topics: dict[int, str] = {}
-        self._other: set[int] = set()
-        self._counting: CorruptChunk | None = None
-
-    # Records, whether met at top level or inside a chunk.
-    def _schema(self, record: mr.Schema) -> None:
-        self._schema_names[record.id] = record.name
-
-    def _channel(self, record: mr.Channel) -> None:
-        self._topics[record.id] = record.topic
-        name = self._schema_names.get(record.schema_id, "")
-        self._types[record.id] = _TYPES_BY_SCHEMA.get(name)
-        if not name.startswith(SCHEMA_PREFIX):
-            self._other.add(record.id)
-            self.other_channels.setdefault(record.topic, 0)
-
-    def _message(self, channel_id: int, log_time: int, data: bytes) -> Entry | None:
-        message_type = self._types.get(channel_id)
-        if message_type is None:
-            if channel_id in self._other:
-                topic = self._topics[channel_id]
-                self.other_channels[topic] = self.other_channels.get(topic, 0) + 1
-            elif channel_id in self._topics:
-                self.damage.unknown_schema += 1
-            else:
-                self.damage.unknown_channel += 1
-            return None
-        try:
-            message = decode(data, message_type)
-        except MessageError:
-            self.damage.undecodable += 1
-            return None
-        self.messages += 1
-        self.message_bytes += len(data)
-        return self._topics[channel_id], log_time, message, len(data)
-
-    def _data_record(self, record: Any) -> Entry | None:
-        """A message (its entry, None if skipped), schema or channel record (None)."""
-        if isinstance(record, mr.Message):
-            return self._message(record.channel_id, record.log_time, record.data)
-        if isinstance(record, mr.Schema):
-            self._schema(record)
-        elif isinstance(record, mr.Channel):
-            self._channel(record)
-        return None
-
-    def entries(self) -> Iterator[Entry]:
-        """Every message that can be read, in file order."""
-        try:
-            f = open(self.path, "rb")  # noqa: SIM115 - closed below, across the yields
-        except OSError as exc:
-            raise AnalysisError(f"cannot read {self.path}: {exc.strerror or exc}") from None
-        with f:
-            self.damage.file_size = os.fstat(f.fileno()).st_size
-            self._preload(f)
-            records = iter(StreamReader(f, emit_chunks=True).records)
-            while True:
-                start = f.tell()
-                try:
-                    record = next(records)
-                except StopIteration:
-                    return
-                except InvalidMagic as exc:
-                    if start == 0:
-                        raise AnalysisError(f"{self.path}: not an MCAP file ({exc})") from None
-                    self._cut(start, "closing magic", exc)
-                    return
-                except Exception as exc:  # the mcap reader's errors at a cut or corruption
-                    if start == 0:
-                        raise AnalysisError(f"{self.path}: not an MCAP file ({exc})") from None
-                    yield from self._salvage(f, start, exc)
-                    return
-                if isinstance(record, mr.MessageIndex):
-                    if self._counting is not None:
-                        self._counting.messages = (self._counting.messages or 0) + len(
-                            record.records
-                        )
-                    continue
-                self._counting = None
-                if isinstance(record, mr.Chunk):
-                    yield from self._chunk(record, start)
-                elif isinstance(record, (mr.Message, mr.Schema, mr.Channel)):
-                    entry = self._data_record(record)
-                    if entry is not None:
-                        yield entry
-                elif isinstance(record, mr.Attachment):
-                    if record.name == CONFIG_ATTACHMENT and self.config_json is None:
-                        self.config_json = bytes(record.data)
-                elif isinstance(record, mr.Metadata):
-                    self.metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, mr.DataEnd):
-                    self.damage.data_end = True
-                elif isinstance(record, mr.Footer):
-                    self.damage.footer = True
-
-    def _preload(self, f: IO[bytes]) -> None:
-        """Schemas and channels from the summary section of a finished file (a few records at
-        its end), so that a skipped chunk costs only its own messages, not the definitions of
-        channels first registered in it."""
-        try:
-            summary = make_reader(f).get_summary()
-        except Exception:  # no usable summary (a cut file): the data section defines them
-            summary = None
-        f.seek(0)
-        if summary is None:
-            return
-        for schema in summary.schemas.values():
-            self._schema(schema)
-        for channel in summary.channels.values():
-            self._channel(channel)
-
-    def _chunk(self, chunk: mr.Chunk, offset: int) -> Iterator[Entry]:
-        try:
-            inner = breakup_chunk(chunk, validate_crc=True)
-        except Exception as exc:  # CRC mismatch, or data that does not decompress
-            # Its size in messages comes from the message indexes that follow it, if any.
-            self._counting = CorruptChunk(offset, str(exc), None)
-            self.damage.corrupt_chunks.append(self._counting)
-            return
-        for record in inner:
-            entry = self._data_record(record)
-            if entry is not None:
-                yield entry
-
-    def _cut(self, offset: int, record: str, exc: BaseException) -> None:
-        self.damage.truncated = True
-        self.damage.cut_offset = offset
-        self.damage.cut_record = record
-        self.damage.error = f"{type(exc).__name__}: {exc}".rstrip(": ")
-
-    def _salvage(self, f: IO[bytes], start: int, exc: BaseException) -> Iterator[Entry]:
-        """The reader failed on the record at ``start``: a cut, or a record that is whole but
-        unreadable. From a cut chunk, return the whole records its bytes still hold."""
-        f.seek(start)
-        head = f.read(_RECORD_HEAD.size)
-        if not head:  # the file ends between two records: the rest was never written
-            self._cut(start, "", exc)
-            return
-        if len(head) < _RECORD_HEAD.size:
-            self._cut(start, "record header", exc)
-            return
-        opcode, length = _RECORD_HEAD.unpack(head)
-        name = _record_name(opcode)
-        if start + _RECORD_HEAD.size + length <= self.damage.file_size:
-            # All its bytes are there: not a cut but a record the reader could not parse.
-            self.damage.cut_offset = start
-            self.damage.cut_record = name
-            self.damage.error = f"unreadable {name} record: {type(exc).__name__}: {exc}"
-            return
-        self._cut(start, name, exc)
-        if opcode != Opcode.CHUNK:
-            return
-        body = f.read()
-        fixed = _CHUNK_HEAD.size + 4
-        if len(body) < fixed:
-            return
-        _start_ns, _end_ns, uncompressed_size, _crc = _CHUNK_HEAD.unpack_from(body)
-        (name_len,) = struct.unpack_from("<I", body, _CHUNK_HEAD.size)
-        if len(body) < fixed + name_len + 8:
-            return
-        compression = body[fixed : fixed + name_len].decode("utf-8", "replace")
-        (data_len,) = struct.unpack_from("<Q", body, fixed + name_len)
-        data = body[fixed + name_len + 8 :]
-        partial = PartialChunk(
-            offset=start,
-            compressed_present=len(data),
-            compressed_size=data_len,
-            uncompressed_size=uncompressed_size,
-        )
-        self.damage.partial_chunk = partial
-        yield from self._partial_records(_decompress_prefix(compression, data), partial)
-
-    def _partial_records(self, data: bytes, partial: PartialChunk) -> Iterator[Entry]:
-        view = memoryview(data)
-        pos = 0
-        sizes = 0
-        while pos + _RECORD_HEAD.size <= len(data):
-            opcode, length = _RECORD_HEAD.unpack_from(data, pos)
-            body_at = pos + _RECORD_HEAD.size
-            if body_at + length > len(data):
-                break
-            body = view[body_at : body_at + length]
-            if opcode == Opcode.MESSAGE and length >= _MESSAGE_HEAD.size:
-                channel_id, _seq, log_time, _publish = _MESSAGE_HEAD.unpack_from(body)
-                partial.recovered_messages += 1
-                sizes += _RECORD_HEAD.size + length
-                entry = self._message(channel_id, log_time, bytes(body[_MESSAGE_HEAD.size :]))
-                if entry is not None:
-                    yield entry
-            elif opcode == Opcode.SCHEMA:
-                self._schema(mr.Schema.read(ReadDataStream(io.BytesIO(bytes(body)))))
-            elif opcode == Opcode.CHANNEL:
-                self._channel(mr.Channel.read(ReadDataStream(io.BytesIO(bytes(body)))))
-            pos = body_at + length
-        partial.recovered_bytes = pos
-        unread = max(partial.uncompressed_size - pos, 0)
-        if partial.recovered_messages:
-            mean = sizes / partial.recovered_messages
-        elif self.messages:
-            mean = _RECORD_HEAD.size + _MESSAGE_HEAD.size + self.message_bytes / self.messages
-        else:
-            mean = 0.0
-        partial.lost_messages_estimate = math.ceil(unread / mean) if mean and unread else 0
-
-
-def _decompress_prefix(compression: str, data: bytes) -> bytes:
-    """As much of a cut chunk's records as its compressed prefix yields (whole blocks)."""
-    try:
-        if compression == "zstd":
-            import zstandard
-
-            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
-        if compression == "lz4":
-            import lz4.frame  # type: ignore[import-untyped]
-
-            out: bytes = lz4.frame.LZ4FrameDecompressor().decompress(data)
-            return out
-        if compression == "":
-            return data
-    except Exception:
-        return b""
-    return b""
-
-
-def damage_warnings(damage: Damage) -> list[str]:
-    """What the reader could not read, one sentence each."""
-    out: list[str] = []
-    if damage.truncated and damage.data_end:
-        out.append(
-            f"file truncated at byte {damage.cut_offset} in its summary section (inside a "
-            f"{damage.cut_record} record): no data lost"
-        )
-    elif damage.truncated and not damage.cut_record:
-        out.append(f"file ends at byte {damage.cut_offset}, between two records (not finalised)")
-    elif damage.truncated:
-        text = f"file truncated at byte {damage.cut_offset} inside a {damage.cut_record} record"
-        part = damage.partial_chunk
-        if part is not None:
-            share = part.compressed_present / part.compressed_size if part.compressed_size else 0
-            text += (
-                f" ({100 * share:.0f} % of it present): {part.recovered_messages} messages "
-                f"recovered from it, about {part.lost_messages_estimate} lost"
-            )
-        out.append(text)
-    elif damage.error is not None:
-        out.append(f"file unreadable from byte {damage.cut_offset}: {damage.error}")
-    elif not damage.footer:
-        out.append("file ends without its footer (not finalised)")
-    for chunk in damage.corrupt_chunks:
-        what = "its records" if chunk.messages is None else f"its {chunk.messages} messages"
-        out.append(f"chunk at byte {chunk.offset} skipped ({chunk.reason}): {what} lost")
-    if damage.undecodable:
-        out.append(f"{damage.undecodable} messages did not decode against their schema: skipped")
-    if damage.unknown_schema:
-        out.append(f"{damage.unknown_schema} messages of unknown swarm.* types: skipped")
-    if damage.unknown_channel:
-        out.append(f"{damage.unknown_channel} messages on channels never defined: skipped")
-    return out
+    return {
+        "file_size": reader.size_bytes,
+        "footer": not truncated,
+        "data_end": all(d.messages_lost == 0 for d in truncated),
+        "truncated": any(d.length is not None for d in truncated),
+        "cut_offset": None if cut is None else cut.offset,
+        "cut_record": None if cut is None else cut.record,
+        "error": None if cut is None else cut.detail,
+        "partial_chunk": None
+        if partial is None or partial.partial is None
+        else {"offset": partial.offset, **vars(partial.partial)},
+        "corrupt_chunks": [
+            {"offset": d.offset, "reason": d.detail, "messages": d.messages_lost}
+            for d in damage
+            if d.record == "Chunk" and d.kind in ("crc_mismatch", "unreadable")
+        ],
+        "undecodable": count([d for d in undecodable if "decode" in d.detail]),
+        "unknown_schema": count([d for d in undecodable if "decode" not in d.detail]),
+        "unknown_channel": count(
+            [d for d in damage if d.kind == "unreadable" and d.record == "Message"]
+        ),
+    }
 
 
 # -- accumulating ----------------------------------------------------------------------------
@@ -902,8 +563,10 @@ def _messages(acc: _Accumulator, reader: RecordingReader) -> dict[str, Any]:
         "lost": lost,
         "duplicated": duplicated,
         "lost_unattributed": unattributed,
-        "undecodable": (
-            reader.damage.undecodable + reader.damage.unknown_schema + reader.damage.unknown_channel
+        "undecodable": sum(
+            d.messages_lost or 0
+            for d in reader.damage
+            if d.kind == "undecodable" or (d.kind == "unreadable" and d.record == "Message")
         ),
         "by_publisher": publishers,
         "by_kind": kinds,
@@ -1050,7 +713,7 @@ def analyze_recording(path: str | Path) -> RunAnalysis:
     """
     reader = RecordingReader(path)
     acc = _Accumulator()
-    for key, log_ns, message, size in reader.entries():
+    for key, log_ns, message, size in open_entries(reader):
         acc.add(key, log_ns, message, size)
     scenario = _load_scenario(reader)
     n = scenario.n_agents
@@ -1122,7 +785,7 @@ def analyze_recording(path: str | Path) -> RunAnalysis:
         "complete": acc.final_state is not None,
         "final_state": acc.final_state,
         "warnings": _warnings(reader, acc, last_step=last_step, expected=scenario.time.steps),
-        "damage": reader.damage.as_dict(),
+        "damage": damage_report(reader),
         "metrics": metrics,
         "timing": {
             "steps_per_s": steps_done / stepping_s if stepping_s else None,

@@ -1,9 +1,10 @@
 """Tidy tables from a recording, for users' own tools (``swarm export``).
 
-One streaming pass over the file (:class:`~swarm.results.analysis.RecordingReader`; a truncated
-file is
-exported as far as it goes), rows written as they come, in CSV or Parquet (pyarrow), one file per
-table in the output directory, plus ``config.json`` (the resolved scenario of the run):
+One streaming pass over the file (the one reader,
+:class:`~swarm.recording.reader.RecordingReader`, with its policy for damaged files: a truncated
+file is exported as far as it goes, its damage becomes warnings; docs/architecture.md, section
+"Offline analysis"), rows written as they come, in CSV or Parquet (pyarrow), one file per table
+in the output directory, plus ``config.json`` (the resolved scenario of the run):
 
 - ``states``: one row per recorded step and UAV: the true state, the input applied over the
   period that ended at that step, the wind at the UAV, and the formation error (UAV 1: its
@@ -33,8 +34,10 @@ import numpy as np
 from swarm.core import config as cfg
 from swarm.core.messages import Clock, Event, Faults, Message, Telemetry, Truth
 from swarm.core.metrics import formation_errors
-from swarm.recording.writer import CONFIG_ATTACHMENT, RUN_END_METADATA
-from swarm.results.analysis import END_STATES, AnalysisError, RecordingReader, damage_warnings
+from swarm.recording.damage import damage_warnings
+from swarm.recording.layout import CONFIG_ATTACHMENT, RUN_END_METADATA
+from swarm.recording.reader import RecordingReader
+from swarm.results.analysis import END_STATES, AnalysisError, open_entries
 
 __all__ = ["FORMATS", "TABLES", "ExportError", "ExportResult", "export_recording"]
 
@@ -305,7 +308,7 @@ def export_recording(path: str | Path, out_dir: str | Path, *, fmt: str) -> Expo
         for name, columns in TABLES.items():
             tables[name] = maker(files[name], columns)
         exporter = _Exporter(reader, tables)
-        for key, log_ns, message, size in reader.entries():
+        for key, log_ns, message, size in open_entries(reader):
             exporter.add(key, log_ns, message, size)
     except AnalysisError as exc:
         raise ExportError(str(exc)) from None

@@ -40,11 +40,7 @@ from typing import Any
 import numpy as np
 
 from swarm.core import config as cfg
-from swarm.core.frames import FloatArray
-from swarm.core.messages import Truth
-from swarm.core.metrics import LAST_WINDOW_S, formation_errors, window_rms
 from swarm.faults.options import FaultOptions, fault_fields
-from swarm.recording.writer import read_recording
 
 FAULT_SHORTHANDS: tuple[str, ...] = ("dropout", "burst", "latency", "jitter")
 """Grid names meaning the CLI options of the same name (:class:`FaultOptions` fields)."""
@@ -375,32 +371,6 @@ def load_record(spec: RunSpec) -> Record | None:
     if same and record.get("status") == "ok" and spec.mcap.is_file():
         return record
     return None
-
-
-# --------------------------------------------------------------------------------------------
-# The formation error over the last seconds, from a recording
-
-
-def truth_arrays(messages: Iterable[object]) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(times (K+1,) s, positions (K+1, N, 3) m, reference (K+1, 3) m) from Truth messages,
-    in step order (other messages ignored)."""
-    by_step = {m.step: m for m in messages if isinstance(m, Truth)}
-    frames = [by_step[k] for k in sorted(by_step)]
-    times = np.array([f.t_s for f in frames], dtype=np.float64)
-    positions = np.array([f.states for f in frames], dtype=np.float64)[:, :, :3]
-    reference = np.array([f.reference_pos_m for f in frames], dtype=np.float64)
-    return times, positions, reference
-
-
-def formation_rms_last(
-    path: Path, scenario: cfg.Scenario, window_s: float = LAST_WINDOW_S
-) -> float:
-    """RMS formation error of the followers (m, as ``formation_rms_m`` in swarm/core/metrics.py)
-    over the last ``window_s`` s of the run recorded in ``path``."""
-    recording = read_recording(path)
-    times, positions, reference = truth_arrays(m for _, _, m in recording.messages)
-    offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
-    return window_rms(formation_errors(positions, reference, offsets), times, window_s)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Offline analysis of recordings (swarm/results/analysis.py, ``swarm analyze`` and ``swarm compare``).
+"""Offline analysis of recordings (swarm/results/analysis.py, ``swarm analyze``, ``swarm compare``).
 
 Every recording here is a real file in tmp_path written by ``swarm sim``, ``run_distributed``
 or a

@@ -1,4 +1,4 @@
-"""Damaged recordings (issue 5, item 7): `swarm log info`, `swarm log recover`, swarm/recording/logtools.py.
+"""Damaged recordings (issue 5, item 7): `swarm log info`, `swarm log recover` (swarm/recording/).
 
 Recordings here are real ones (``run_sim``), re-recorded with small chunks where a test needs
 several chunks, then damaged by hand: cut at chosen byte offsets, bytes flipped inside a chunk's
@@ -30,17 +30,11 @@ from typer.testing import CliRunner
 from cli import app
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.recording.logtools import (
-    RECOVERED_METADATA,
-    Damage,
-    LoggedMessage,
-    NotMcapError,
-    format_info,
-    info_dict,
-    iter_messages,
-    recover,
-    scan,
-)
+from swarm.recording.damage import Damage, NotMcapError
+from swarm.recording.info import format_info, info_dict
+from swarm.recording.reader import LoggedMessage, iter_messages
+from swarm.recording.recover import RECOVERED_METADATA, recover
+from swarm.recording.scan import scan
 from swarm.recording.writer import Recorder, read_recording
 from swarm.run.sim import run_sim
 
@@ -318,12 +312,20 @@ def test_a_truncated_recording_is_read_as_far_as_it_goes(
         assert any("linear scan" in note for note in result.notes), name
         got, damage = read_back(path)
         assert [d.kind for d in damage] == [d.kind for d in result.damage], name
-        # Only whole messages, and exactly those of the chunks wholly before the cut.
+        # Only whole messages: those of the chunks wholly before the cut, then the first ones
+        # of the chunk the cut falls in that its compressed prefix still yields.
         complete_chunks = [
             m for offset, msgs in chunks.items() for m in msgs if ends[offset] <= cut
         ]
         assert got == everything[: len(got)], name
-        assert got == complete_chunks, name
+        assert got[: len(complete_chunks)] == complete_chunks, name
+        cut_chunk = [d for d in damage if d.record == "Chunk" and d.kind == "truncated"]
+        salvaged = len(got) - len(complete_chunks)
+        if cut_chunk and cut_chunk[0].partial is not None:
+            assert cut_chunk[0].partial.recovered_messages == salvaged, name
+            assert got[len(complete_chunks) :] == chunks[cut_chunk[0].offset][:salvaged], name
+        else:
+            assert salvaged == 0, name
         assert result.message_count == len(got), name
         format_info(result)  # does not crash
         info_dict(result)

@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from cli import app, resolve_scenario
 from swarm.core import config as cfg
+from swarm.core.metrics import window_rms
 from swarm.faults.options import FaultOptions
 from swarm.present.sweep_plots import wants_log_scale
 from swarm.recording.writer import read_recording
@@ -189,13 +190,13 @@ def test_window_rms_takes_only_the_last_seconds() -> None:
     errors[times < 5.0, 1:] = 9.0
     errors[times >= 5.0, 1] = 3.0
     errors[times >= 5.0, 2] = 4.0
-    assert sw.window_rms(errors, times, 5.0) == pytest.approx(np.sqrt((9 + 16) / 2))
+    assert window_rms(errors, times, 5.0) == pytest.approx(np.sqrt((9 + 16) / 2))
     whole = np.sqrt(np.mean(errors[:, 1:] ** 2))
-    assert sw.window_rms(errors, times, 60.0) == pytest.approx(whole)
-    assert sw.window_rms(errors[:, :1], times, 5.0) == 0.0
+    assert window_rms(errors, times, 60.0) == pytest.approx(whole)
+    assert window_rms(errors[:, :1], times, 5.0) == 0.0
 
 
-def test_formation_rms_last_from_the_recording_matches_the_true_states(tmp_path: Path) -> None:
+def test_formation_rms_last5_of_the_summary_matches_the_true_states(tmp_path: Path) -> None:
     scenario = _base(steps=60)  # 6 s: the last 5 s are t >= 1 s
     mcap = tmp_path / "run.mcap"
     result = run_sim(scenario, out=mcap)
@@ -210,11 +211,7 @@ def test_formation_rms_last_from_the_recording_matches_the_true_states(tmp_path:
     ]
     assert len(squares) == 51 * 3
     expected = float(np.sqrt(np.mean(squares)))
-    assert sw.formation_rms_last(mcap, scenario) == pytest.approx(expected, rel=1e-12)
-    assert sw.formation_rms_last(mcap, scenario, window_s=60.0) == pytest.approx(
-        result.summary["metrics"]["formation_rms_m"], rel=1e-12
-    )
-    # The run's own summary has it too (what the sweep's column is, and `swarm sim` prints).
+    # The run's summary has it (what the sweep's column is, and `swarm sim` prints).
     assert result.summary["metrics"]["formation_rms_last5_m"] == pytest.approx(expected, rel=1e-12)
 
 
