@@ -25,6 +25,7 @@ __all__ = [
     "format_time",
     "losses_unknown",
     "messages_lost",
+    "record_kind",
 ]
 
 _EPOCH_NS: Final = 100_000_000 * 1_000_000_000
@@ -162,8 +163,8 @@ def damage_dict(d: Damage) -> dict[str, Any]:
     }
 
 
-def _snake(record: str) -> str:
-    """``MessageIndex`` -> ``message_index``."""
+def record_kind(record: str) -> str:
+    """A record's name in words of the warnings: ``MessageIndex`` -> ``message_index``."""
     return re.sub(r"(?<!^)(?=[A-Z])", "_", record).lower()
 
 
@@ -175,7 +176,7 @@ def _warning(d: Damage) -> str:
             return f"file ends at byte {d.offset}, between two records (not finalised)"
         if d.messages_lost == 0:
             return f"file truncated at byte {d.offset} in its summary section: no data lost"
-        where = f"a {_snake(d.record)} record" if d.record else "a record header"
+        where = f"a {record_kind(d.record)} record" if d.record else "a record header"
         text = f"file truncated at byte {d.offset} inside {where}"
         part = d.partial
         if part is not None:

@@ -35,7 +35,7 @@ from mcap.records import (
     Metadata,
     Schema,
 )
-from mcap.stream_reader import CRCValidationError, breakup_chunk, get_chunk_data_stream
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
 
 from swarm.recording.damage import Damage, DamageKind, NotMcapError
 from swarm.recording.layout import MAGIC
@@ -46,6 +46,8 @@ FOOTER_BODY: Final = 8 + 8 + 4
 FOOTER_RECORD: Final = HEADER_SIZE + FOOTER_BODY
 MAX_LENGTH: Final = 1 << 32
 """A record length above this is taken as corruption (the recorder's chunks are ~1 MiB)."""
+_MESSAGE_HEAD: Final = struct.Struct("<HIQQ")
+"""A message record's fixed start: channel id, sequence, log time, publish time."""
 KNOWN_OPCODES: Final = frozenset(int(op) for op in Opcode)
 
 
@@ -153,15 +155,56 @@ def attachment_crc_ok(body: bytes) -> bool:
 
 
 def chunk_records(chunk: Chunk) -> list[Any]:
-    """The records of a chunk, its CRC checked (raises CRCValidationError or MalformedError)."""
+    """The schema, channel and message records of a chunk, its CRC checked (raises
+    CRCValidationError or MalformedError).
+
+    The library decompresses the chunk and checks its CRC (``get_chunk_data_stream``); the
+    records are split here, message records with one ``struct`` unpack each (the hot path of
+    every reader: the library's record parser costs several times more per message), schema
+    and channel records by the library's parsers. Unknown records are skipped, as the library
+    does."""
     try:
-        return list(breakup_chunk(chunk, validate_crc=True))
+        stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+        data: bytes = stream.read(size)
     except CRCValidationError:
         raise
-    except Exception as exc:  # zstd/lz4 errors, EndOfFile, struct.error: data-dependent
+    except Exception as exc:  # zstd/lz4 errors, EndOfFile: data-dependent
         raise MalformedError(
             f"cannot decompress or parse its content: {type(exc).__name__}: {exc}"
         ) from None
+    out: list[Any] = []
+    pos = 0
+    unpack_header, unpack_message = RECORD_HEADER.unpack_from, _MESSAGE_HEAD.unpack_from
+    message_op = Opcode.MESSAGE
+    while pos < size:
+        if pos + HEADER_SIZE > size:
+            raise MalformedError("cannot decompress or parse its content: a cut record header")
+        opcode, length = unpack_header(data, pos)
+        body = pos + HEADER_SIZE
+        end = body + length
+        if end > size:
+            raise MalformedError("cannot decompress or parse its content: a record overruns it")
+        if opcode == message_op:
+            if length < _MESSAGE_HEAD.size:
+                raise MalformedError("cannot decompress or parse its content: a short message")
+            channel_id, sequence, log_time, publish_time = unpack_message(data, body)
+            out.append(
+                Message(
+                    channel_id=channel_id,
+                    sequence=sequence,
+                    log_time=log_time,
+                    publish_time=publish_time,
+                    data=data[body + _MESSAGE_HEAD.size : end],
+                )
+            )
+        elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+            try:
+                record, _used = parse_record(opcode, data[body:end])
+            except MalformedError as exc:
+                raise MalformedError(f"cannot decompress or parse its content: {exc}") from None
+            out.append(record)
+        pos = end
+    return out
 
 
 def chunk_check(chunk: Chunk) -> None:
@@ -270,6 +313,16 @@ class McapFile:
             return False
         opcode, length = header
         return opcode in KNOWN_OPCODES and pos + HEADER_SIZE + length <= self.size
+
+    def release(self, start: int, end: int) -> None:
+        """Let the kernel drop the mapped pages of ``[start, end)`` from this process (a read
+        behind the walk: pages read again are faulted back in), so that resident memory stays
+        bounded by what is being read, not by the file's size."""
+        if isinstance(self.buf, mmap.mmap) and hasattr(mmap, "MADV_DONTNEED"):
+            first = -(-start // mmap.PAGESIZE) * mmap.PAGESIZE
+            last = end // mmap.PAGESIZE * mmap.PAGESIZE
+            if last > first:
+                self.buf.madvise(mmap.MADV_DONTNEED, first, last - first)
 
     def body(self, pos: int, length: int) -> bytes:
         return self.buf[pos + HEADER_SIZE : pos + HEADER_SIZE + length]

@@ -101,6 +101,8 @@ from swarm.recording.mcapfile import (
 
 __all__ = ["ChunkSeen", "Msg", "WalkEvent", "Walker", "open_walk"]
 
+_RELEASE_BYTES: Final = 8 << 20
+"""The walk lets the pages it has read go every this many bytes (bounded resident memory)."""
 _CHUNK_HEAD: Final = struct.Struct("<QQQI")
 """A chunk body's fixed start: message start and end time, uncompressed size, CRC."""
 _RESYNC_CHUNKED: Final = frozenset(
@@ -284,7 +286,11 @@ class Walker:
         # A valid footer says where the data section ends: the walk stops there even if the
         # DataEnd record itself is damaged.
         limit = self.limit = f.size if self.tail.data_end is None else self.tail.data_end
+        released = 0
         while pos < limit:
+            if pos - released >= _RELEASE_BYTES:
+                f.release(released, pos)
+                released = pos
             header = f.header_at(pos)
             if header is None:
                 yield from self._flush_pending()

@@ -46,7 +46,7 @@ from swarm.core.messages import (
     Truth,
 )
 from swarm.core.metrics import compute_metrics, formation_errors, settling_time
-from swarm.recording.damage import Damage, NotMcapError, damage_warnings
+from swarm.recording.damage import Damage, NotMcapError, damage_warnings, record_kind
 from swarm.recording.layout import (
     CONFIG_ATTACHMENT,
     RECORDER_PUBLISHER,
@@ -123,7 +123,7 @@ def damage_report(reader: RecordingReader) -> dict[str, Any]:
         "data_end": all(d.messages_lost == 0 for d in truncated),
         "truncated": any(d.length is not None for d in truncated),
         "cut_offset": None if cut is None else cut.offset,
-        "cut_record": None if cut is None else cut.record,
+        "cut_record": None if cut is None else record_kind(cut.record),
         "error": None if cut is None else cut.detail,
         "partial_chunk": None
         if partial is None or partial.partial is None
