@@ -3,9 +3,10 @@
 The low level of the one reader of recordings (swarm/recording/walk.py walks the records,
 swarm/recording/reader.py decodes the messages; docs/architecture.md, section "Offline
 analysis"). The mcap library does the record parsing, the chunk decompression and the chunk CRC
-check (``Chunk.read`` and the other records' ``read``, ``breakup_chunk(..., validate_crc=True)``,
-``SeekingReader.get_summary``); the summary's CRC and the attachments' CRCs, which the library
-does not check, are checked here.
+check (``Chunk.read`` and the other records' ``read``, ``get_chunk_data_stream(...,
+validate_crc=True)``, ``SeekingReader.get_summary``), except for the message records inside a
+chunk, split here with one ``struct`` unpack each (:func:`chunk_records`: the hot path); the
+summary's CRC and the attachments' CRCs, which the library does not check, are checked here.
 """
 
 from __future__ import annotations

@@ -26,12 +26,11 @@ Two kinds of damage happen to such a file:
   and, from the message indexes that follow it, how many messages on which topics were lost)
   and never returned as data. The rest of the file is still read.
 
-Reading: a file with a valid footer and summary (summary CRC checked) is described from its
-summary and indexes without parsing its messages (:func:`scan` still decompresses every chunk to
-check its CRC unless ``verify=False``). Anything else is read by a linear pass over its records.
-The mcap library does the record parsing, the chunk decompression and the chunk CRC check
-(``Chunk.read`` and the other records' ``read``, ``breakup_chunk(..., validate_crc=True)``,
-``SeekingReader.get_summary``). Its ``StreamReader`` is not used for the linear pass because it
+Reading: the walk is one linear pass over the records; a valid summary section (its CRC
+checked) only preloads the schemas and channels, so that a lost chunk costs only its own messages
+(swarm/recording/scan.py describes a file from its summary without walking it). Records are
+parsed by swarm/recording/mcapfile.py (the mcap library's parsers, message records split there).
+The library's ``StreamReader`` is not used for the walk because it
 stops at the first problem: it raises on a truncated record or a CRC mismatch, a generator that
 has raised cannot be resumed, and it does not say where in the file it stopped. So the walk over
 the top-level records is written here. Every record is ``opcode (1 byte) + length (uint64 LE) +
