@@ -100,8 +100,9 @@ from swarm.recording.mcapfile import (
 
 __all__ = ["ChunkSeen", "Msg", "WalkEvent", "Walker", "open_walk"]
 
-_RELEASE_BYTES: Final = 8 << 20
-"""The walk lets the pages it has read go every this many bytes (bounded resident memory)."""
+_RELEASE_BYTES: Final = 1 << 20
+"""The walk lets the pages it has read go every this many bytes (about a chunk): resident memory
+stays bounded by the chunk being read, not by the file."""
 _CHUNK_HEAD: Final = struct.Struct("<QQQI")
 """A chunk body's fixed start: message start and end time, uncompressed size, CRC."""
 _RESYNC_CHUNKED: Final = frozenset(
