@@ -3,7 +3,7 @@
 Each trial is a real ``swarm run`` (``swarm.run.launcher.run_distributed``: world, recorder and
 agent processes over zenoh on loopback). A thread waits until the launcher's observer - a second
 subscriber on the same router - has seen the first step, then a random delay, then SIGKILLs the
-recorder's PID (that PID only). ``swarm log recover`` (swarm/recording/logtools.py) then reads
+recorder's PID (that PID only). ``swarm log recover`` (swarm/recording/recover.py) then reads
 the killed file, and the trial measures what the recovered file lacks:
 
 - ``sim_loss_s``: flight time between the last step the observer had seen at the kill and the
@@ -42,7 +42,7 @@ from mcap.stream_reader import StreamReader
 
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.recording.logtools import recover
+from swarm.recording.recover import recover
 from swarm.run.launcher import Child, RunOptions, run_distributed
 
 SCENARIO = "paper-straight"

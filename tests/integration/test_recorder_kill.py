@@ -22,7 +22,8 @@ from conftest import scenario
 from benchmarks.bench_recorder_kill import BOUND_S, kill_trial
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.recording.logtools import recover, scan
+from swarm.recording.recover import recover
+from swarm.recording.scan import scan
 from swarm.run.launcher import free_port
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
