@@ -4,8 +4,7 @@ The mcap writer holds the open chunk in memory and writes it only when it outgro
 limit; a recorder killed with SIGKILL loses it. This policy bounds what such a kill can cost
 (docs/architecture.md, "Roles and the bus", the recorder; docs/decisions.md, "The recorder
 closes its chunk when it is 0.5 s old, and flushes it"): the open chunk is closed, and the file
-flushed to the
-kernel, as soon as
+flushed to the kernel, as soon as
 
 - ``max_age_wall_s`` of wall clock have passed since the chunk's first message (the bound of a
   lockstep run, whose simulated time runs at whatever pace the swarm reaches), or
