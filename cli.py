@@ -36,7 +36,11 @@ ScenarioArg = Annotated[
 ControllerOpt = Annotated[
     str | None,
     typer.Option(
-        "--controller", "-c", help="dmpc (Algorithm II), backstepping (Algorithm I) or qp."
+        "--controller",
+        "-c",
+        help="dmpc (Algorithm II), backstepping (Algorithm I), qp, none, or your own: an "
+        "installed plugin's name, module:attr or path/to/file.py:attr (docs/controllers.md; "
+        "see `swarm controllers`).",
     ),
 ]
 SeedOpt = Annotated[int | None, typer.Option("--seed", help="Run seed (noise, turbulence, ACO).")]
@@ -219,7 +223,9 @@ def resolve_scenario(
 
             assignments = dict(parse_assignment(a, option="--set", source=source) for a in sets)
             resolved = cfg.set_fields(resolved, assignments, source=source)
-        return resolved
+        from agents.loading import check_controller
+
+        return check_controller(resolved, source=source)
     except cfg.ScenarioError as exc:
         raise _fail(str(exc)) from None
 
@@ -326,6 +332,23 @@ def sim(
         sys.stdout.write(json.dumps(result.summary) + "\n")
     else:
         _print_summary(result.summary)
+        _print_degraded(result.summary)
+    if result.summary.get("degraded"):
+        raise typer.Exit(3)
+
+
+def _print_degraded(summary: dict[str, Any]) -> None:
+    """Why a run is degraded: the agents lost, the controllers that failed."""
+    if summary.get("lost_agents"):
+        err_console.print(
+            f"[yellow]degraded:[/] agents lost during the run: {summary['lost_agents']}"
+        )
+    for f in summary.get("controller_errors", []):
+        err_console.print(
+            f"[yellow]degraded:[/] agent {f['agent']}: controller failed from step "
+            f"{f['first_step']} ({f['periods']} periods held the last command): {f['error']}",
+            highlight=False,
+        )
 
 
 @app.command()
@@ -342,6 +365,41 @@ def scenarios() -> None:
     out_console.print(table)
     out_console.print(
         "Any scenario with --agents N: a generated formation of N UAVs (tree sensing)."
+    )
+
+
+@app.command()
+def controllers(as_json: JsonOpt = False) -> None:
+    """List the controllers: built-ins and installed plugins, with their parameters."""
+    from rich.markup import escape
+
+    from agents.api import ControllerPlugin
+    from agents.loading import available_controllers, parameter_defaults
+
+    rows: list[dict[str, Any]] = []
+    for name, origin, plugin in available_controllers():
+        if isinstance(plugin, ControllerPlugin):
+            params = [
+                {"name": p, "type": t, "default": d} for p, t, d in parameter_defaults(plugin)
+            ]
+            rows.append({"name": name, "origin": origin, "parameters": params, "error": None})
+        else:
+            rows.append({"name": name, "origin": origin, "parameters": [], "error": plugin})
+    if as_json:
+        sys.stdout.write(json.dumps(rows) + "\n")
+        return
+    table = Table(show_header=True)
+    table.add_column("name", style="bold")
+    table.add_column("origin")
+    table.add_column("parameters (default)")
+    for row in rows:
+        text = row["error"] or ", ".join(
+            f"{p['name']}: {p['type']} = {p['default']}" for p in row["parameters"]
+        )
+        table.add_row(escape(row["name"]), escape(row["origin"]), escape(text or "-"))
+    out_console.print(table)
+    out_console.print(
+        "Also: --controller module:attr or path/to/file.py:attr (docs/controllers.md)."
     )
 
 
@@ -680,10 +738,7 @@ def run(
         sys.stdout.write(json.dumps(result.summary) + "\n")
     else:
         _print_summary(result.summary)
-        if result.summary.get("degraded"):
-            err_console.print(
-                f"[yellow]degraded:[/] agents lost during the run: {result.summary['lost_agents']}"
-            )
+        _print_degraded(result.summary)
     raise typer.Exit(result.exit_code)
 
 

@@ -12,11 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.controllers import input_limits, make_controller
+from agents.api import Decision, Neighbour, Observation, OwnState, Reference
+from agents.controllers import input_limits
+from agents.decision_check import checked_decision
 from agents.estimation import NeighbourEstimate, NeighbourEstimator, state_rate_from_input
 from agents.input_record import InputRecord, propagate
-from agents.interface import ControlResult
-from agents.prediction import TrackingProblem
+from agents.loading import agent_rng as agent_rng  # re-exported: its home before the API
+from agents.loading import build_controller
+from agents.problem import reference_points
 from swarm.core.config import Scenario, sensing_targets
 from swarm.core.dynamics import PlantLimits, saturate_input
 from swarm.core.frames import FloatArray, circular_mean, direction, wrap_angle
@@ -38,18 +41,16 @@ class _Pose:
     step: int
 
 
-def agent_rng(seed: int, agent: int) -> np.random.Generator:
-    """The generator of agent ``agent`` (1-based), derived from the run seed."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, agent)))
-
-
 @dataclass(frozen=True)
 class AgentOutput:
     u_mps2: FloatArray  # (3,) the input to apply over the coming period
-    result: ControlResult | None  # None when the agent had no reference and held its input
+    result: Decision | None  # None when the agent had no reference, or its controller failed
     error: FloatArray  # (6,) e = x_ref - x against the mean reference (zeros if none)
     neighbours_seen: int
     solve_ms: float
+    failure: str | None = None
+    """The controller's exception with its traceback, or why its decision was refused
+    (docs/controllers.md "Failures"); the agent then holds its last command."""
 
 
 def _rotation_z(angle_rad: float) -> FloatArray:
@@ -77,7 +78,8 @@ class AgentLogic:
             position_std_m=est.kalman_position_std_m,
         )
         self._lost_after_s = est.lost_after_s
-        self.controller = make_controller(scenario.controller, rng=agent_rng(scenario.seed, agent))
+        self.controller, self.controller_name = build_controller(scenario, agent)
+        """Built once and reset (docs/controllers.md "Lifecycle"), stepped each period."""
         self._u_prev = np.zeros(3)
         self._wind_prev: tuple[float, FloatArray] | None = None
         self._poses: dict[float, _Pose] = {}
@@ -163,18 +165,18 @@ class AgentLogic:
                 )  # fmt: skip
                 self._estimator.update(m.target, np.asarray(pos), m.t_s, pose.wind_mps)
 
-        refs_pos, refs_state, refs_rate, refs_wind, refs_input = [], [], [], [], []
-        plan_inputs: list[FloatArray] = []
+        reference: Reference | None = None
+        neighbours: list[Neighbour] = []
         if self.is_leader and sensors.reference is not None:
             ref = sensors.reference
-            refs_pos.append(np.asarray(ref.pos_m))
-            refs_state.append(np.asarray(ref.state))
-            refs_rate.append(np.asarray(ref.state_rate))
-            refs_wind.append(np.zeros(3))  # the virtual navigator is not moved by the wind
-            refs_input.append(np.asarray(ref.input_mps2))
-            wind_difference_rate = -wind_rate
+            reference = Reference(
+                pos_m=np.asarray(ref.pos_m),
+                state=np.asarray(ref.state),
+                state_rate=np.asarray(ref.state_rate),
+                input_mps2=np.asarray(ref.input_mps2),
+            )
         else:
-            wind_difference_rate = np.zeros(3)  # uniform wind moves neighbour and self alike
+            ts = self._scenario.time.ts_s
             for target in self.targets:
                 est = self._estimator.estimate(
                     target,
@@ -188,17 +190,25 @@ class AgentLogic:
                 record = self._records.get(target) if self._records is not None else None
                 if record is not None:
                     est = self._through_record(target, record, est, sensors, ground_velocity) or est
-                refs_pos.append(est.pos_m + self._formation_offset(target, float(est.state[1])))
-                refs_state.append(est.state)
-                refs_rate.append(est.state_rate)
-                refs_wind.append(own_wind)
-                refs_input.append(est.input_mps2)
+                plan = None
                 if plans and self._plans_over_horizon:
-                    plan_inputs.append(
-                        self._plan_inputs(plans.get(target), sensors.step, est.input_mps2)
+                    plan = self._plan_inputs(plans.get(target), sensors.step, est.input_mps2)
+                neighbours.append(
+                    Neighbour(
+                        agent=target,
+                        pos_m=est.pos_m,
+                        ground_velocity_mps=est.ground_velocity_mps,
+                        state=est.state,
+                        state_rate=est.state_rate,
+                        input_mps2=est.input_mps2,
+                        age_s=est.age_s,
+                        fresh=est.age_s < ts,
+                        offset_m=self._formation_offset(target, float(est.state[1])),
+                        plan_mps2=plan,
                     )
+                )
 
-        if not refs_pos:
+        if reference is None and not neighbours:
             # Nobody to follow (documented fallback, docs/decisions.md): before the first sighting
             # hold the last input; once every neighbour is lost, fly on straight (zero input:
             # constant speed, heading and flight-path angle) rather than keep turning blind.
@@ -213,26 +223,29 @@ class AgentLogic:
             solve_ms = (time.perf_counter() - started) * 1e3
             return AgentOutput(u, None, np.zeros(6), 0, solve_ms)
 
-        problem = TrackingProblem(
-            own_pos_m=own_pos,
-            own_state=own_state,
+        observation = Observation(
+            step=sensors.step,
+            t_s=sensors.t_s,
+            own=OwnState(
+                pos_m=own_pos,
+                state=own_state,
+                ground_velocity_mps=ground_velocity,
+                wind_mps=own_wind,
+                wind_rate_mps2=wind_rate,
+            ),
             u_prev_mps2=self._u_prev.copy(),
-            ref_pos_m=np.array(refs_pos),
-            ref_state=np.array(refs_state),
-            ref_state_rate=np.array(refs_rate),
-            ref_wind_mps=np.array(refs_wind),
-            ref_input_mps2=np.array(refs_input),
-            own_wind_mps=own_wind,
-            wind_difference_rate_mps2=wind_difference_rate,
-            ts_s=self._scenario.time.ts_s,
-            limits=self._limits,
-            ref_input_plan_mps2=np.stack(plan_inputs, axis=1) if plan_inputs else None,
+            neighbours=tuple(neighbours),
+            reference=reference,
         )
-        result = self.controller.solve(problem)
-        self._u_prev = result.u_mps2.copy()
+        decision, failure = checked_decision(self.controller, observation)
+        seen = len(neighbours) if reference is None else 1
+        if decision is not None:
+            self._u_prev = decision.u_mps2.copy()
         solve_ms = (time.perf_counter() - started) * 1e3  # estimation + control, not telemetry
-        error = self._mean_error(problem)
-        return AgentOutput(result.u_mps2, result, error, len(refs_pos), solve_ms)
+        error = self._mean_error(observation)
+        if decision is None:  # hold the last command (docs/controllers.md "Failures")
+            return AgentOutput(self._u_prev.copy(), None, error, seen, solve_ms, failure)
+        return AgentOutput(decision.u_mps2, decision, error, seen, solve_ms)
 
     def _winds_over(self, first_step: int, last_step: int) -> FloatArray | None:
         """Own wind estimates of steps first_step .. last_step, (K + 1, 3), from the pose
@@ -296,10 +309,10 @@ class AgentLogic:
         )
 
     @staticmethod
-    def _mean_error(problem: TrackingProblem) -> FloatArray:
-        e_pos = problem.ref_pos_m.mean(axis=0) - problem.own_pos_m
-        ref_s = problem.ref_state
+    def _mean_error(observation: Observation) -> FloatArray:
+        ref_pos, ref_s = reference_points(observation)
+        e_pos = ref_pos.mean(axis=0) - observation.own.pos_m
         mean_s = np.concatenate([[ref_s[:, 0].mean()], circular_mean(ref_s[:, 1:], axis=0)])
-        e_s = mean_s - problem.own_state
+        e_s = mean_s - observation.own.state
         e_s[1] = float(wrap_angle(e_s[1]))
         return np.concatenate([e_pos, e_s])

@@ -92,6 +92,7 @@ class DmpcController:
         self._pairs = config.horizon if config.gains_per_step else 1
         self._fixed = np.tile(np.asarray(fixed_gains, dtype=np.float64), self._pairs)
         self._previous = self._fixed.copy()
+        """The gains chosen at the last step (the search's warm start and move suppression)."""
         self._lower = np.full(2 * self._pairs, config.gain_min)
         self._upper = np.full(2 * self._pairs, config.gain_max)
         self._settings = AcoSettings(
@@ -102,6 +103,10 @@ class DmpcController:
             xi=config.xi,
             initial=config.initial,
         )
+
+    def reset(self) -> None:
+        """Forget the gains of earlier steps: the warm start is the fixed pair again."""
+        self._previous = self._fixed.copy()
 
     def solve(self, problem: TrackingProblem) -> ControlResult:
         seeds = (

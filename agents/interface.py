@@ -1,6 +1,8 @@
-"""What a controller is to an agent: a ``solve`` of its tracking problem into a result.
+"""The built-in solvers' interface: a ``solve`` of a tracking problem into a result.
 
-The built-in controllers (agents/controllers.py, agents/qp.py) implement :class:`Controller`.
+The built-in controllers (agents/controllers.py, agents/qp.py) implement :class:`Controller`;
+agents/builtin_controllers.py puts each on the public controller API (agents/api.py,
+docs/controllers.md), the interface an agent actually calls.
 """
 
 from __future__ import annotations

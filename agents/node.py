@@ -14,6 +14,7 @@ import threading
 from collections import deque
 
 import msgspec
+import numpy as np
 
 from agents.agent import AgentLogic
 from swarm.core import keys
@@ -87,6 +88,7 @@ class AgentNode:
         self._last_step = -1
         self.rejected = 0
         self.processed = 0
+        self.controller_errors = 0
         # The last few plans of each neighbour: a step-k solve uses the newest made before k,
         # whichever order plans and sensors arrive in.
         self._plans: dict[int, deque[Plan]] = {}
@@ -175,8 +177,11 @@ class AgentNode:
         result = out.result
         # The plan first: a neighbour that records the inputs applied (plan_use 'record')
         # then has it before the world, which waits for this command, sends the next bundle.
+        if out.failure is not None:
+            self._controller_error(out.failure, step=step, t_s=sensors.t_s)
         if self._communication:  # holding its input, the agent's plan is that input
-            inputs = result.plan_mps2 if result is not None else out.u_mps2[None, :]
+            shared = result.plan_mps2 if result is not None else None
+            inputs = shared if shared is not None else out.u_mps2[None, :]
             self._pub.send(
                 self._plan_key,
                 Plan(
@@ -204,13 +209,22 @@ class AgentNode:
                 step=step,
                 seq=self._pub.next_seq(),
                 agent=self.agent,
-                controller=self.logic.controller.name,
+                controller=self.logic.controller_name,
                 solve_ms=out.solve_ms,
-                cost=result.cost if result is not None else 0.0,
-                gains=result.gains.ravel().tolist() if result is not None else [],
+                cost=float(result.cost) if result is not None else 0.0,
+                gains=(
+                    np.asarray(result.gains).ravel().tolist()
+                    if result is not None and result.gains is not None
+                    else []
+                ),
                 error=tuple(out.error.tolist()),
                 u_mps2=_vec3(out.u_mps2),
                 neighbours_seen=out.neighbours_seen,
+                values=(
+                    {name: float(v) for name, v in result.telemetry.items()}
+                    if result is not None
+                    else {}
+                ),
             ),
         )
         impairments = self._links.take_impairments()
@@ -271,6 +285,24 @@ class AgentNode:
         history = self._plans.setdefault(plan.agent, deque(maxlen=3))
         if not history or plan.step > history[-1].step:  # a reordered older plan adds nothing
             history.append(plan)
+
+    def _controller_error(self, failure: str, *, step: int, t_s: float) -> None:
+        """The controller raised or returned what cannot be applied: say so, with the
+        traceback; the command sent is the last one (docs/controllers.md "Failures")."""
+        self.controller_errors += 1
+        _log.error("%s: controller failed at step %d: %s", self.name, step, failure)
+        self._pub.send(
+            keys.events(self.run_id),
+            Event(
+                publisher=self.name,
+                step=step,
+                seq=self._pub.next_seq(),
+                t_s=t_s,
+                kind="controller_error",
+                detail=f"agent {self.agent}, {self.logic.controller_name}: {failure}",
+                source=f"agent/{self.agent}",
+            ),
+        )
 
     def _reject(self, key: str, reason: str, *, step: int) -> None:
         self.rejected += 1

@@ -125,8 +125,9 @@ def record_scenario(scenario: cfg.Scenario) -> list[RecordedProblem]:
 
     def prepare(agents: list[AgentLogic]) -> None:
         for logic in agents:
-            spy = RecordingController(logic.controller)
-            logic.controller = spy
+            builtin = logic.controller  # a built-in on the API (agents/builtin_controllers.py)
+            spy = RecordingController(builtin.solver)  # type: ignore[attr-defined]
+            builtin.solver = spy  # type: ignore[attr-defined]
             spies.append(spy)
 
     def observe(k: int, agents: list[AgentLogic]) -> None:

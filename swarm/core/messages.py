@@ -128,6 +128,8 @@ class Telemetry(Message, frozen=True, kw_only=True):
     u_mps2: Vec3
     neighbours_seen: int
     """How many sensing neighbours had a usable estimate at this step."""
+    values: dict[str, Finite] = msgspec.field(default_factory=dict)
+    """The controller's named telemetry values (``Decision.telemetry``, docs/controllers.md)."""
 
 
 class Event(Message, frozen=True, kw_only=True):

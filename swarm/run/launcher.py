@@ -34,6 +34,7 @@ from swarm.core.messages import Clock, Event, MessageError, Telemetry, Truth, de
 from swarm.core.metrics import compute_metrics
 from swarm.faults.process import faulted_agents
 from swarm.recording.writer import read_recording
+from swarm.run.failures import controller_failures
 from swarm.run.runtime import (
     EXIT_DEGRADED,
     EXIT_FAILED,
@@ -448,6 +449,7 @@ def summarise(
             "messages": {"published": 0, "recorded": 0, "lost": 0, "duplicated": 0},
             "degraded": False,
             "lost_agents": [],
+            "controller_errors": [],
             "events": {},
             "status": f"no recording ({type(exc).__name__}: {exc})",
         }
@@ -480,6 +482,7 @@ def summarise(
     lost_agents = sorted(
         {int(e.source.split("/")[-2]) for e in recorded_events if e.kind == "agent_lost"}
     )
+    failures = controller_failures(recorded_events)
     return {
         "scenario": scenario.name,
         "controller": scenario.controller.kind,
@@ -498,9 +501,10 @@ def summarise(
             "lost": lost,
             "duplicated": duplicated,
         },
-        "degraded": bool(lost_agents),
+        "degraded": bool(lost_agents) or bool(failures),
         "complete": bool(ended),
         "lost_agents": lost_agents,
+        "controller_errors": failures,
         "events": {
             kind: sum(1 for e in recorded_events if e.kind == kind)
             for kind in sorted({e.kind for e in recorded_events})

@@ -81,7 +81,8 @@ def default_recording(
 ) -> Path:
     """The default recording path of ``resolved`` (loaded as ``base``), for ``swarm sim`` or
     ``swarm run`` (``-run`` suffix)."""
-    stem = f"{resolved.name}-{resolved.controller.kind}-seed{resolved.seed}"
+    label = cfg.parse_controller_ref(resolved.controller.kind).label  # no path in a name
+    stem = f"{resolved.name}-{label}-seed{resolved.seed}"
     changes = changed_fields(base, resolved)
     if changes:
         listed = "-".join(f"{_short(p)}={_text(v)}" for p, v in changes)

@@ -9,6 +9,7 @@ deterministic for a seed except the measured solve and wall times.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import time
 from collections.abc import Callable
@@ -21,10 +22,13 @@ import numpy as np
 
 from agents.node import AgentNode
 from swarm.core import config as cfg
+from swarm.core import keys
+from swarm.core.messages import Event, MessageError, decode
 from swarm.core.metrics import compute_metrics
 from swarm.faults.process import ProcessAction, process_schedule
 from swarm.recording.writer import Recorder
 from swarm.run.collector import RunCollector
+from swarm.run.failures import controller_failures
 from swarm.transport.bus import InMemoryBus
 from world.node import WorldNode
 
@@ -109,6 +113,13 @@ def run_sim(
             recorder.attach(bus)
             collector = RunCollector(scenario.n_agents)
             collector.attach(bus, run_id)
+            events: list[Event] = []
+
+            def on_event(_key: str, payload: bytes) -> None:
+                with contextlib.suppress(MessageError):
+                    events.append(decode(payload, Event))
+
+            bus.subscribe(keys.events(run_id), on_event)
             agents: dict[int, AgentNode] = {
                 i: AgentNode(bus, run_id=run_id, scenario=scenario, agent=i)
                 for i in range(1, scenario.n_agents + 1)
@@ -133,6 +144,7 @@ def run_sim(
             finally:
                 published = bus.published
                 bus.close()
+    failures = controller_failures(events)
     positions, reference, inputs = collector.arrays()
     metrics = compute_metrics(
         positions_m=positions,
@@ -153,5 +165,7 @@ def run_sim(
         "wall_time_s": time.perf_counter() - started,
         "metrics": metrics,
         "messages": {"published": published, "recorded": recorder.recorded},
+        "degraded": bool(failures),
+        "controller_errors": failures,
     }
     return SimResult(summary=summary, states=collector.states())

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.loading import check_controller
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
 from swarm.core.messages import Truth
@@ -220,7 +221,7 @@ def resolve_point(
     where = f"{source} (grid point {point_label(params)}, seed {seed})"
     fields = point_fields(params, base=base, faults=faults, source=where)
     fields["seed"] = seed
-    return cfg.set_fields(base, fields, source=where)
+    return check_controller(cfg.set_fields(base, fields, source=where), source=where)
 
 
 # --------------------------------------------------------------------------------------------

@@ -18,6 +18,8 @@ from swarm.recording import foxglove
 runner = CliRunner()
 
 SUMMARY_KEYS = {
+    "degraded",
+    "controller_errors",
     "scenario",
     "controller",
     "agents",

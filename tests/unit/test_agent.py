@@ -158,14 +158,14 @@ def test_problem_wind_terms(monkeypatch: pytest.MonkeyPatch) -> None:
     agents = [AgentLogic(scenario, i) for i in range(1, scenario.n_agents + 1)]
     seen: list[list[TrackingProblem]] = [[] for _ in agents]
     for index, agent in enumerate(agents):
-        solve = agent.controller.solve
+        solve = agent.controller.solver.solve
 
         def spy(problem: TrackingProblem, _solve: Any = solve, _i: int = index) -> ControlResult:
             seen[_i].append(problem)
             result: ControlResult = _solve(problem)
             return result
 
-        monkeypatch.setattr(agent.controller, "solve", spy)
+        monkeypatch.setattr(agent.controller.solver, "solve", spy)
     winds = []
     for _ in range(scenario.time.steps):
         winds.append(world.wind_now()[0].copy())

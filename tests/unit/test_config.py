@@ -338,9 +338,9 @@ def test_validate_normalises_ints_to_floats() -> None:
         ("[4, 2], [4, 3]]", '[4, 2], [4, "3"]]', "formation.sensing[3][1]", "expected int"),
         (
             'kind = "dmpc"',
-            'kind = "pid"',
+            'kind = "p i d"',
             "controller.kind",
-            "'backstepping', 'dmpc', 'none', 'qp'",
+            "not a built-in (dmpc, backstepping, qp, none), an entry-point name",
         ),
         ('kind = "paper"', 'kind = "storm"', "wind.components[0].kind", "'paper', 'constant'"),
         ('frame = "inertial"', 'frame = "body"', "formation.frame", "'heading', 'inertial'"),
@@ -534,7 +534,8 @@ def test_apply_overrides_agents_generates_a_formation() -> None:
     [
         ({"steps": 0}, "time.steps"),
         ({"seed": -1}, "seed"),
-        ({"controller": "pid"}, "controller.kind"),
+        ({"controller": "p i d"}, "controller.kind"),
+        ({"controller": "mod:not-an-attr"}, "controller.kind"),
         ({"agents": 0}, "agents (--agents)"),
         ({"agents": 3, "seed": -2}, "seed"),
     ],

@@ -5,6 +5,7 @@ module (docs/architecture.md, "Configuration"):
 
 - ``schema``: the msgspec structs, :class:`Scenario` and its tables;
 - ``faults``: the ``[faults]`` table's structs (docs/faults.md);
+- ``controller_ref``: the four forms ``[controller] kind`` may take (built-in, plugin);
 - ``paths``: dotted field paths (``formation.offsets_m[2]``) and the schema types at one;
 - ``errors``: :class:`ScenarioError` and msgspec's validation errors turned into it;
 - ``bounds``: the bound checks of one field; ``sensing``: the sensing graph's rules;
@@ -22,6 +23,12 @@ This package re-exports the public names, so ``from swarm.core import config as 
 
 from __future__ import annotations
 
+from swarm.core.config.controller_ref import (
+    BUILTIN_CONTROLLERS,
+    ControllerRef,
+    absolute_kind,
+    parse_controller_ref,
+)
 from swarm.core.config.errors import ScenarioError
 from swarm.core.config.faults import LINK_KINDS, FaultsConfig, LinkFaults, LinkKind
 from swarm.core.config.generate import GRID_SPACING_M, generated_scenario
@@ -59,12 +66,14 @@ from swarm.core.config.serialise import from_json, to_json
 from swarm.core.config.validate import validate
 
 __all__ = [
+    "BUILTIN_CONTROLLERS",
     "DEFAULT_SCENARIO",
     "GRID_SPACING_M",
     "LINK_KINDS",
     "BacksteppingConfig",
     "ConstantWind",
     "ControllerConfig",
+    "ControllerRef",
     "DmpcConfig",
     "DrydenWind",
     "EstimatorConfig",
@@ -85,12 +94,14 @@ __all__ = [
     "VehicleConfig",
     "WindComponent",
     "WindConfig",
+    "absolute_kind",
     "apply_overrides",
     "builtin_scenario_dir",
     "builtin_scenarios",
     "from_json",
     "generated_scenario",
     "load_scenario",
+    "parse_controller_ref",
     "parse_scenario",
     "parse_value",
     "sensing_targets",

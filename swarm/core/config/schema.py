@@ -14,7 +14,7 @@ section 9); the defaults below are the same choices.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import msgspec
 
@@ -237,9 +237,15 @@ class DmpcConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class ControllerConfig(_Cfg, frozen=True, kw_only=True):
-    kind: Literal["dmpc", "backstepping", "qp", "none"] = "dmpc"
-    """'dmpc': Algorithm II; 'backstepping': Algorithm I; 'qp': the exact-QP reference solver;
-    'none': zero input without solving (the runtime's no-work floor, for benchmarks)."""
+    kind: str = "dmpc"
+    """A built-in - 'dmpc': Algorithm II; 'backstepping': Algorithm I; 'qp': the exact-QP
+    reference solver; 'none': zero input without solving (the runtime's no-work floor, for
+    benchmarks) - or a plugin: an entry-point name, ``module:attr`` or ``file.py:attr``
+    (swarm/core/config/controller_ref.py, docs/controllers.md "Loading")."""
+    params: dict[str, Any] = msgspec.field(default_factory=dict)
+    """A plugin's parameter table, checked against the structure it declares before anything
+    runs (agents/loading.py); after that check it holds every parameter, defaults included.
+    Empty for the built-ins, whose parameters are the tables below."""
     backstepping: BacksteppingConfig = msgspec.field(default_factory=BacksteppingConfig)
     dmpc: DmpcConfig = msgspec.field(default_factory=DmpcConfig)
     communication: bool = False

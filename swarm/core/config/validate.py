@@ -26,6 +26,7 @@ from swarm.core.config.bounds import (
     check_gt,
     check_within,
 )
+from swarm.core.config.controller_ref import BUILTIN_CONTROLLERS, parse_controller_ref
 from swarm.core.config.errors import ScenarioError, from_validation_error
 from swarm.core.config.faults import LINK_KINDS, LinkFaults
 from swarm.core.config.paths import join_path
@@ -69,6 +70,9 @@ def _non_finite(obj: object, path: str) -> Iterator[tuple[str, float]]:
     if isinstance(obj, msgspec.Struct):
         for name in obj.__struct_fields__:
             yield from _non_finite(getattr(obj, name), join_path(path, name))
+    elif isinstance(obj, dict):
+        for key, item in obj.items():
+            yield from _non_finite(item, join_path(path, str(key)))
     elif isinstance(obj, list | tuple):
         for i, item in enumerate(obj):
             yield from _non_finite(item, f"{path}[{i}]")
@@ -119,6 +123,17 @@ def _check_vehicle(s: Scenario, source: str) -> None:
 
 
 def _check_controller(s: Scenario, source: str) -> None:
+    try:
+        parse_controller_ref(s.controller.kind)
+    except ValueError as exc:
+        raise ScenarioError(source, "controller.kind", str(exc)) from None
+    if s.controller.params and s.controller.kind in BUILTIN_CONTROLLERS:
+        raise ScenarioError(
+            source,
+            "controller.params",
+            f"the built-in {s.controller.kind!r} takes no [controller.params]; its parameters "
+            "are [controller.dmpc] and [controller.backstepping]",
+        )
     b = s.controller.backstepping
     check_gt(source, "controller.backstepping.k1", b.k1, 0.0)
     check_gt(source, "controller.backstepping.k2", b.k2, 0.0)
