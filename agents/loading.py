@@ -213,7 +213,10 @@ def check_controller(
             return scenario
         return msgspec.structs.replace(scenario, controller=msgspec.structs.replace(c, kind=kind))
     params = parse_params(loaded.plugin, c.params, source=source)
-    complete = msgspec.to_builtins(params)
+    # Field by field: msgspec.to_builtins of a dataclass that msgspec.convert made leaves out
+    # the fields that took their defaults.
+    names = _param_names(loaded.plugin.params) or []
+    complete = msgspec.to_builtins({name: getattr(params, name) for name in names})
     resolved = msgspec.structs.replace(
         scenario, controller=msgspec.structs.replace(c, kind=kind, params=complete)
     )
