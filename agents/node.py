@@ -290,7 +290,8 @@ class AgentNode:
         """The controller raised or returned what cannot be applied: say so, with the
         traceback; the command sent is the last one (docs/controllers.md "Failures")."""
         self.controller_errors += 1
-        _log.error("%s: controller failed at step %d: %s", self.name, step, failure)
+        level = logging.ERROR if self.controller_errors == 1 else logging.DEBUG  # once in full
+        _log.log(level, "%s: controller failed at step %d: %s", self.name, step, failure)
         self._pub.send(
             keys.events(self.run_id),
             Event(

@@ -1,0 +1,156 @@
+"""Your own controller over real processes and real zenoh (docs/controllers.md): a plugin by
+file path, by module path and by entry point flies in `swarm sim` and `swarm run`, recording
+the same truth bit for bit (with and without faults); a failing one is refused before any
+process starts (exit 2), or, failing mid-run, is recorded with its traceback, held, and ends
+the run "degraded" (exit 3) naming the agent and the exception."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import truth_hash
+
+from swarm.core.messages import Event, Telemetry
+from swarm.recording.writer import read_recording
+
+ROOT = Path(__file__).resolve().parents[2]
+STEPS = "30"
+FAULTS = ("--dropout", "0.3", "--latency", "0.2")
+
+
+def _swarm(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """`swarm ARGS` as a process, from the repository root (relative file paths)."""
+    return subprocess.run(
+        [sys.executable, "-m", "cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        cwd=ROOT,
+        env=env,
+    )
+
+
+def _fly(mode: str, out: Path, *args: str, env: dict[str, str] | None = None) -> dict[str, Any]:
+    done = _swarm(mode, "paper-straight", "--steps", STEPS, *args, "--out", str(out), "--json",
+                  env=env)  # fmt: skip
+    assert done.returncode in (0, 3), done.stdout[-2000:] + done.stderr[-3000:]
+    summary: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    summary["returncode"] = done.returncode
+    summary["stderr"] = done.stderr
+    return summary
+
+
+@pytest.mark.parametrize("faults", [(), FAULTS], ids=["clean", "faults"])
+def test_a_file_plugin_flies_the_same_in_sim_and_run(
+    tmp_path: Path, faults: tuple[str, ...]
+) -> None:
+    kind = ("--controller", "examples/formation_pd.py:PLUGIN", "--seed", "2", *faults)
+    sim = _fly("sim", tmp_path / "sim.mcap", *kind)
+    run = _fly("run", tmp_path / "run.mcap", *kind)
+    assert sim["returncode"] == run["returncode"] == 0
+    assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
+    telemetry = [m for _k, _t, m in read_recording(tmp_path / "run.mcap").messages
+                 if isinstance(m, Telemetry)]  # fmt: skip
+    assert telemetry and all(m.controller == "formation-pd" for m in telemetry)
+    stepped = [m for m in telemetry if m.neighbours_seen]  # the others had no one to follow
+    assert stepped and all(set(m.values) == {"position_error_m"} for m in stepped)
+
+
+def _entry_point_env(tmp_path: Path, name: str, value: str) -> dict[str, str]:
+    """The environment of a process that sees an installed distribution registering ``name``
+    under ``uav_swarm_sil.controllers`` (what `pip install` leaves in site-packages)."""
+    site = tmp_path / "site"
+    info = site / "swarm_test_plugin-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: swarm-test-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[uav_swarm_sil.controllers]\n{name} = {value}\n")
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(site), str(ROOT), env.get("PYTHONPATH", "")])
+    return env
+
+
+def test_an_entry_point_plugin_flies_the_same_in_sim_and_run(tmp_path: Path) -> None:
+    env = _entry_point_env(tmp_path, "pd-test", "examples.formation_pd:PLUGIN")
+    listed = _swarm("controllers", "--json", env=env)
+    assert listed.returncode == 0, listed.stderr
+    rows = {r["name"]: r for r in json.loads(listed.stdout)}
+    assert (
+        rows["pd-test"]["origin"] == "entry point examples.formation_pd:PLUGIN (swarm-test-plugin)"
+    )
+    assert [p["name"] for p in rows["pd-test"]["parameters"]] == ["kp_per_s2", "kd_per_s"]
+    args = ("--controller", "pd-test", "--set", "controller.params.kd_per_s=1.5")
+    sim = _fly("sim", tmp_path / "sim.mcap", *args, env=env)
+    run = _fly("run", tmp_path / "run.mcap", *args, env=env)
+    assert sim["returncode"] == run["returncode"] == 0
+    assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
+
+
+def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path) -> None:
+    args = ("--controller", "tests.helpers.plugins:RAISES", "--set", "controller.params.at_step=10")
+    sim = _fly("sim", tmp_path / "sim.mcap", *args)
+    run = _fly("run", tmp_path / "run.mcap", *args)
+    for summary in (sim, run):
+        assert summary["returncode"] == 3
+        assert summary["degraded"] is True
+        assert summary["controller_errors"] == [
+            {
+                "agent": 2,
+                "first_step": 10,
+                "periods": int(STEPS) - 10,
+                "error": "ZeroDivisionError: the plugin divided by zero",
+            }
+        ]
+    assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
+    shown = _swarm("sim", "paper-straight", "--steps", STEPS, *args, "--out", str(tmp_path / "h"))
+    assert shown.returncode == 3
+    assert "degraded: agent 2: controller failed from step 10 (20 periods held the last " in (
+        " ".join(shown.stderr.split())
+    )
+    assert "ZeroDivisionError: the plugin divided by zero" in shown.stderr
+    events = [m for _k, _t, m in read_recording(tmp_path / "run.mcap").messages
+              if isinstance(m, Event) and m.kind == "controller_error"]  # fmt: skip
+    assert len(events) == int(STEPS) - 10
+    assert "Traceback" in events[0].detail and "plugins.py" in events[0].detail
+
+
+def test_a_non_finite_input_by_entry_point_is_refused_the_same_way(tmp_path: Path) -> None:
+    env = _entry_point_env(tmp_path, "nan-test", "tests.helpers.plugins:NAN")
+    run = _fly("run", tmp_path / "run.mcap", "--controller", "nan-test", env=env)
+    assert run["returncode"] == 3
+    assert run["controller_errors"][0]["agent"] == 2
+    assert "non-finite input u_mps2" in run["controller_errors"][0]["error"]
+
+
+@pytest.mark.parametrize(
+    ("kind", "message"),
+    [
+        ("no_such_module_xyz:PLUGIN", "module 'no_such_module_xyz' failed to import"),
+        ("tests.helpers.plugins:MISSING", "has no attribute 'MISSING'"),
+        ("tests.helpers.plugins:NOT_A_PLUGIN", "not an agents.api.ControllerPlugin"),
+        ("tests.helpers.plugins:REQUIRED", "controller.params.gain: required parameter"),
+    ],
+)
+def test_a_bad_plugin_fails_before_any_process_starts(
+    tmp_path: Path, kind: str, message: str
+) -> None:
+    out = tmp_path / "run.mcap"
+    done = _swarm("run", "paper-straight", "--controller", kind, "--out", str(out))
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert message in done.stderr and "paper-straight:" in done.stderr
+    assert not out.exists()
+
+
+def test_a_plugin_in_realtime_records_its_telemetry(tmp_path: Path) -> None:
+    out = tmp_path / "rt.mcap"
+    run = _fly("run", out, "--controller", "examples/formation_pd.py:PLUGIN",
+               "--time", "realtime", "--speed", "2")  # fmt: skip
+    assert run["returncode"] == 0, run["stderr"]
+    telemetry = [m for _k, _t, m in read_recording(out).messages if isinstance(m, Telemetry)]
+    assert telemetry and all("position_error_m" in m.values for m in telemetry)
