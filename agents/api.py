@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class OwnState:
     """The agent's own estimated state at the period's start (its navigation reading)."""
 
@@ -53,7 +53,7 @@ class OwnState:
     """(3,) its backward difference over the last period, m/s^2 (zeros at the first)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Neighbour:
     """One sensing neighbour j as the agent's estimator sees it (docs/model.md section 4)."""
 
@@ -82,7 +82,7 @@ class Neighbour:
     None."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Reference:
     """The virtual navigator x_r(t) (Assumption 1: only the leader, UAV 1, receives it)."""
 
@@ -96,7 +96,7 @@ class Reference:
     """(3,) the navigator's input u_r, m/s^2."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Observation:
     """What ``Controller.step`` receives each period (the agent's view at step ``step``)."""
 
@@ -114,7 +114,7 @@ class Observation:
     """The navigator (leader only), else None."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Setup:
     """What a controller is built with, once per agent."""
 
@@ -133,7 +133,7 @@ class Setup:
     "Randomness"): the only randomness a controller may use, so runs replay exactly."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Decision:
     """What ``Controller.step`` returns."""
 
@@ -161,7 +161,7 @@ class Controller(Protocol):
         event and the agent holds its last command (docs/controllers.md "Failures")."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ControllerPlugin:
     """What ``kind`` names: a controller with its typed parameters.
 

@@ -16,24 +16,38 @@ import numpy as np
 from agents.api import Controller, Decision, Observation
 
 
+def _all_finite(values: np.ndarray) -> bool:
+    """Every element finite. A sum with a NaN or an infinity in it is NaN or infinite, so a
+    finite sum is the common, cheap answer; only a non-finite one needs the element check
+    (it may be the overflow of finite values)."""
+    return math.isfinite(float(values.sum())) or bool(np.isfinite(values).all())
+
+
 def _refusal(decision: object) -> str | None:
-    """Why ``decision`` cannot be applied, or None."""
+    """Why ``decision`` cannot be applied, or None (cheap on the built-ins' arrays: the
+    check runs every period, docs/controllers.md "Failures")."""
     if not isinstance(decision, Decision):
         return f"step returned a {type(decision).__name__}, not an agents.api.Decision"
-    u = np.asarray(decision.u_mps2)
-    if u.shape != (3,) or not np.issubdtype(u.dtype, np.number):
-        return f"u_mps2 must be 3 numbers, got shape {u.shape} of {u.dtype}"
-    if not np.all(np.isfinite(u)):
+    u = decision.u_mps2
+    if not isinstance(u, np.ndarray) or u.dtype.kind not in "fiu":
+        u = np.asarray(u)
+        if u.dtype.kind not in "fiu":
+            return f"u_mps2 must be 3 numbers, got {u.dtype}"
+    if u.shape != (3,):
+        return f"u_mps2 must be 3 numbers, got shape {u.shape}"
+    if not all(map(math.isfinite, u.tolist())):
         return f"non-finite input u_mps2 = {u.tolist()}"
     if decision.plan_mps2 is not None:
         plan = np.asarray(decision.plan_mps2)
-        if plan.ndim != 2 or plan.shape[1] != 3 or plan.shape[0] < 1:
-            return f"plan_mps2 must be (H, 3), got shape {plan.shape}"
-        if not np.all(np.isfinite(plan)):
+        if plan.ndim != 2 or plan.shape[1] != 3 or plan.shape[0] < 1 or plan.dtype.kind != "f":
+            return f"plan_mps2 must be (H, 3) floats, got shape {plan.shape} of {plan.dtype}"
+        if not _all_finite(plan):
             return "non-finite plan_mps2"
-    if decision.gains is not None and not np.all(np.isfinite(np.asarray(decision.gains))):
-        return "non-finite gains"
-    if not (isinstance(decision.cost, numbers.Real) and math.isfinite(decision.cost)):
+    if decision.gains is not None:
+        gains = np.asarray(decision.gains)
+        if gains.dtype.kind not in "fiu" or not _all_finite(gains):
+            return "gains must be finite numbers"
+    if not (isinstance(decision.cost, float | int) and math.isfinite(decision.cost)):
         return f"cost must be a finite number, got {decision.cost!r}"
     for name, value in decision.telemetry.items():
         if not isinstance(name, str) or not name:

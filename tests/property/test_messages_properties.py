@@ -57,6 +57,8 @@ def strategy_for(tp: Any) -> st.SearchStrategy[Any]:
         return st.tuples(*(strategy_for(a) for a in args))
     if origin is list:
         return st.lists(strategy_for(args[0]), max_size=4)
+    if origin is dict:
+        return st.dictionaries(strategy_for(args[0]), strategy_for(args[1]), max_size=3)
     if origin in (Union, types.UnionType):
         return st.one_of(*(strategy_for(a) for a in args))
     if isinstance(tp, type) and issubclass(tp, msgspec.Struct):
