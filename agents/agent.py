@@ -7,6 +7,7 @@ telemetry that explains it. The process loop (agents/node.py) feeds it messages 
 from __future__ import annotations
 
 import time
+import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -15,10 +16,10 @@ import numpy as np
 from agents.api import Decision, Neighbour, Observation, OwnState, Reference
 from agents.controllers import input_limits
 from agents.decision_check import checked_decision
-from agents.estimation import NeighbourEstimate, NeighbourEstimator, state_rate_from_input
+from agents.estimation import NeighbourEstimate, state_rate_from_input
 from agents.input_record import InputRecord, propagate
 from agents.loading import agent_rng as agent_rng  # re-exported: its home before the API
-from agents.loading import build_controller
+from agents.loading import build_controller, build_estimator
 from agents.problem import reference_points
 from swarm.core.config import Scenario, sensing_targets
 from swarm.core.dynamics import PlantLimits, saturate_input
@@ -71,13 +72,9 @@ class AgentLogic:
         self._limits = input_limits(scenario.vehicle)
         self._plant = PlantLimits.from_config(scenario.vehicle)
         """The plant's U_i and state clamps (the fallback's command, the record's model)."""
-        est = scenario.estimator
-        self._estimator = NeighbourEstimator(
-            method=est.method,
-            accel_std_mps2=est.kalman_accel_std_mps2,
-            position_std_m=est.kalman_position_std_m,
-        )
-        self._lost_after_s = est.lost_after_s
+        self._estimator = build_estimator(scenario, agent)
+        """The neighbour estimator: a built-in or a plugin (docs/controllers.md)."""
+        self._lost_after_s = scenario.estimator.lost_after_s
         self.controller, self.controller_name = build_controller(scenario, agent)
         """Built once and reset (docs/controllers.md "Lifecycle"), stepped each period."""
         self._u_prev = np.zeros(3)
@@ -131,6 +128,18 @@ class AgentLogic:
         return result
 
     def step(self, sensors: Sensors, plans: Mapping[int, Plan] | None = None) -> AgentOutput:
+        """Process one sensor bundle (:meth:`_step`); an exception on the way (a plugin
+        estimator's) holds the last command and is reported like a controller's
+        (docs/controllers.md "Failures")."""
+        started = time.perf_counter()
+        try:
+            return self._step(sensors, plans)
+        except Exception:
+            failure = "in the agent's pipeline (estimator): " + traceback.format_exc()
+            solve_ms = (time.perf_counter() - started) * 1e3
+            return AgentOutput(self._u_prev.copy(), None, np.zeros(6), 0, solve_ms, failure)
+
+    def _step(self, sensors: Sensors, plans: Mapping[int, Plan] | None) -> AgentOutput:
         """Process one sensor bundle (paper Steps 2-3) and return the input to apply.
 
         ``plans``: the latest plan of each sensing neighbour (communication mode, 'horizon'

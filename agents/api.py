@@ -10,7 +10,8 @@ Lifecycle (docs/controllers.md "Lifecycle"): an agent builds its controller once
 ``plugin.build(params, setup)``, then calls ``reset()`` before its first period; each period
 in which it has someone to follow it calls ``step(observation)`` and applies the returned
 :class:`Decision`. A restarted agent (a process fault, docs/faults.md) is a new process: it
-builds and resets a new controller.
+builds and resets a new controller. The neighbour estimator is replaceable the same way,
+separately (:class:`EstimatorPlugin`, docs/controllers.md "The neighbour estimator").
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from agents.estimation import NeighbourEstimate
 from agents.prediction import InputLimits
 from swarm.core.frames import FloatArray
 
@@ -28,8 +30,12 @@ __all__ = [
     "Controller",
     "ControllerPlugin",
     "Decision",
+    "Estimator",
+    "EstimatorPlugin",
+    "EstimatorSetup",
     "InputLimits",
     "Neighbour",
+    "NeighbourEstimate",
     "Observation",
     "OwnState",
     "Reference",
@@ -173,4 +179,58 @@ class ControllerPlugin:
     """Recorded as ``Telemetry.controller``."""
     params: type[Any]
     build: Callable[[Any, Setup], Controller]
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorSetup:
+    """What a neighbour estimator is built with, once per agent."""
+
+    agent: int
+    """This agent's id i, 1-based."""
+    ts_s: float
+    """Control period Ts, s."""
+    rng: np.random.Generator
+    """A generator of its own, derived from the run seed (not the controller's)."""
+
+
+class Estimator(Protocol):
+    """Tracks of the sensing neighbours of one agent, from vision (docs/model.md section 4).
+
+    Each period the agent calls ``update`` for every measurement that reached it (positions
+    already reconstructed from the vision reading, inertial ENU, m), then ``estimate`` for
+    each neighbour it follows; the result becomes the observation's :class:`Neighbour`.
+    """
+
+    def reset(self) -> None:
+        """Forget every track (called once after the build)."""
+
+    def update(self, target: int, pos_m: FloatArray, t_s: float, own_wind_mps: FloatArray) -> None:
+        """One position of neighbour ``target`` measured at ``t_s`` (s); the agent's wind
+        estimate (m/s, ENU) of that time turns ground into air velocity."""
+
+    def seen(self, target: int) -> bool:
+        """True once ``target`` has been measured."""
+
+    def estimate(
+        self,
+        target: int,
+        t_s: float,
+        *,
+        fallback_velocity_mps: FloatArray,
+        own_wind_mps: FloatArray,
+        own_wind_rate_mps2: FloatArray | None = None,
+    ) -> NeighbourEstimate | None:
+        """``target`` at ``t_s``, predicted forward by the age of its newest measurement;
+        None if never seen. ``fallback_velocity_mps``: the agent's own ground velocity, for a
+        neighbour measured once."""
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorPlugin:
+    """What ``[estimator] method`` names: an estimator with its typed parameters."""
+
+    name: str
+    params: type[Any]
+    build: Callable[[Any, EstimatorSetup], Estimator]
     description: str = ""

@@ -179,6 +179,10 @@ class NeighbourEstimator:
         track.covariance = P - np.outer(gain, P[0, :])
         return x[0], x[1]
 
+    def reset(self) -> None:
+        """Forget every track."""
+        self._tracks.clear()
+
     def seen(self, target: int) -> bool:
         """True once neighbour ``target`` has been measured."""
         return target in self._tracks

@@ -30,13 +30,23 @@ from typing import Any, Final
 import msgspec
 import numpy as np
 
-from agents.api import Controller, ControllerPlugin, Setup
+from agents.api import (
+    Controller,
+    ControllerPlugin,
+    Estimator,
+    EstimatorPlugin,
+    EstimatorSetup,
+    Setup,
+)
 from agents.builtin_controllers import BUILTINS
+from agents.builtin_estimators import ESTIMATOR_BUILTINS
 from agents.controllers import input_limits
 from swarm.core import config as cfg
 
 ENTRY_POINT_GROUP: Final = "uav_swarm_sil.controllers"
 """The entry-point group a pip-installed controller registers under."""
+ESTIMATOR_ENTRY_POINT_GROUP: Final = "uav_swarm_sil.estimators"
+"""The entry-point group a pip-installed neighbour estimator registers under."""
 
 
 class PluginError(Exception):
@@ -50,8 +60,8 @@ class LoadedPlugin:
     """Where it came from: ``built-in``, ``entry point <dist>``, ``module m``, ``file p``."""
 
 
-def _entry_points() -> list[importlib.metadata.EntryPoint]:
-    return list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
+def _entry_points(group: str = "uav_swarm_sil.controllers") -> list[importlib.metadata.EntryPoint]:
+    return list(importlib.metadata.entry_points(group=group))
 
 
 def _attribute(module: Any, attr: str, where: str) -> Any:
@@ -100,22 +110,45 @@ def _import(module: str) -> Any:
 
 
 def load_plugin(kind: str) -> LoadedPlugin:
-    """The plugin ``kind`` names; :class:`PluginError` saying why when it cannot be had."""
+    """The controller ``kind`` names; :class:`PluginError` saying why when it cannot be had."""
+    plugin, origin = _load(
+        kind, group=ENTRY_POINT_GROUP, builtins=BUILTINS, plugin_type=ControllerPlugin
+    )
+    return LoadedPlugin(plugin, origin)
+
+
+def load_estimator(method: str) -> tuple[EstimatorPlugin, str]:
+    """The estimator ``method`` names, and its origin; :class:`PluginError` otherwise."""
+    plugin, origin = _load(
+        method,
+        group=ESTIMATOR_ENTRY_POINT_GROUP,
+        builtins=ESTIMATOR_BUILTINS,
+        plugin_type=EstimatorPlugin,
+    )
+    return plugin, origin
+
+
+def _load(
+    kind: str, *, group: str, builtins: Mapping[str, Any], plugin_type: type[Any]
+) -> tuple[Any, str]:
+    names = tuple(builtins)
     try:
-        ref = cfg.parse_controller_ref(kind)
+        ref = cfg.parse_controller_ref(kind, names)
     except ValueError as exc:
         raise PluginError(str(exc)) from None
     if ref.form == "builtin":
-        return LoadedPlugin(BUILTINS[ref.target], "built-in")
+        return builtins[ref.target], "built-in"
     if ref.form == "entry_point":
-        found = [ep for ep in _entry_points() if ep.name == ref.target]
+        points = _entry_points(group)
+        found = [ep for ep in points if ep.name == ref.target]
         if not found:
-            names = sorted({*BUILTINS, *(ep.name for ep in _entry_points())})
-            close = difflib.get_close_matches(ref.target, names, n=1)
+            close = difflib.get_close_matches(
+                ref.target, sorted({*names, *(ep.name for ep in points)}), n=1
+            )
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise PluginError(
-                f"no controller {ref.target!r}: not a built-in ({', '.join(BUILTINS)}) nor an "
-                f"installed entry point of {ENTRY_POINT_GROUP!r}{hint}"
+                f"no {plugin_type.__name__.removesuffix('Plugin').lower()} {ref.target!r}: not "
+                f"a built-in ({', '.join(names)}) nor an installed entry point of {group!r}{hint}"
             )
         ep = found[0]
         try:
@@ -136,12 +169,12 @@ def load_plugin(kind: str) -> LoadedPlugin:
             raise PluginError(f"file path {ref.target!r} is not absolute (validate resolves it)")
         obj = _attribute(_load_file(path), ref.attr, str(path))
         origin = f"file {path}"
-    if not isinstance(obj, ControllerPlugin):
+    if not isinstance(obj, plugin_type):
         raise PluginError(
-            f"{kind} is a {type(obj).__name__}, not an agents.api.ControllerPlugin "
+            f"{kind} is a {type(obj).__name__}, not an agents.api.{plugin_type.__name__} "
             "(docs/controllers.md)"
         )
-    return LoadedPlugin(obj, origin)
+    return obj, origin
 
 
 def _param_names(params_type: type[Any]) -> list[str] | None:
@@ -152,17 +185,26 @@ def _param_names(params_type: type[Any]) -> list[str] | None:
     return None
 
 
+_KIND: Final = {"controller": "kind", "estimator": "method"}
+"""The field that names the plugin, per table."""
+
 _AT_PATH = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.DOTALL)
 
 
-def parse_params(plugin: ControllerPlugin, raw: Mapping[str, Any], *, source: str) -> Any:
-    """``raw`` (``[controller.params]``) as an instance of the plugin's structure;
-    :class:`~swarm.core.config.ScenarioError` naming ``controller.params.NAME`` otherwise."""
+def parse_params(
+    plugin: ControllerPlugin | EstimatorPlugin,
+    raw: Mapping[str, Any],
+    *,
+    source: str,
+    table: str = "controller",
+) -> Any:
+    """``raw`` (``[<table>.params]``) as an instance of the plugin's structure;
+    :class:`~swarm.core.config.ScenarioError` naming ``<table>.params.NAME`` otherwise."""
     names = _param_names(plugin.params)
     if names is None:
         raise cfg.ScenarioError(
             source,
-            "controller.kind",
+            f"{table}.{_KIND[table]}",
             f"plugin {plugin.name!r}: params is {plugin.params!r}, not a msgspec.Struct or "
             "dataclass type",
         )
@@ -175,51 +217,66 @@ def parse_params(plugin: ControllerPlugin, raw: Mapping[str, Any], *, source: st
                 else f"unknown parameter of {plugin.name!r}; parameters: "
                 + (", ".join(names) or "none")
             )
-            raise cfg.ScenarioError(source, f"controller.params.{name}", reason)
+            raise cfg.ScenarioError(source, f"{table}.params.{name}", reason)
     try:
         return msgspec.convert(dict(raw), plugin.params, strict=True)
     except msgspec.ValidationError as exc:
         m = _AT_PATH.match(str(exc))
         msg, path = (m["msg"], m["path"] or "") if m else (str(exc), "")
-        field = "controller.params" + path if path else "controller.params"
+        field = f"{table}.params" + path if path else f"{table}.params"
         missing = re.match(r"^Object missing required field `(?P<name>[^`]*)`$", msg)
         if missing:
-            field, msg = f"controller.params.{missing['name']}", "required parameter is missing"
+            field, msg = f"{table}.params.{missing['name']}", "required parameter is missing"
         reason = msg.replace("`", "")
         raise cfg.ScenarioError(source, field, reason[:1].lower() + reason[1:]) from None
     except Exception as exc:  # the structure's own __post_init__ checks
-        raise cfg.ScenarioError(
-            source, "controller.params", f"{type(exc).__name__}: {exc}"
-        ) from None
+        raise cfg.ScenarioError(source, f"{table}.params", f"{type(exc).__name__}: {exc}") from None
+
+
+def _complete(plugin: ControllerPlugin | EstimatorPlugin, params: Any) -> dict[str, Any]:
+    """Every parameter of ``params``, defaults included, as builtins (field by field:
+    msgspec.to_builtins of a dataclass that msgspec.convert made leaves out the defaults)."""
+    names = _param_names(plugin.params) or []
+    complete: dict[str, Any] = msgspec.to_builtins({n: getattr(params, n) for n in names})
+    return complete
 
 
 def check_controller(
     scenario: cfg.Scenario, *, source: str, base: Path | None = None
 ) -> cfg.Scenario:
-    """Load the scenario's controller and check its parameters (before anything starts).
+    """Load the scenario's controller and neighbour estimator and check their parameters
+    (before anything starts).
 
     Returns the scenario with a relative file path made absolute against ``base`` (default:
-    the working directory) and, for a plugin, ``[controller.params]`` complete: every
-    parameter with its default filled in, so the recording's configuration says them all.
+    the working directory) and, for a plugin, ``[controller.params]`` (``[estimator.params]``)
+    complete: every parameter with its default filled in, so the recording's configuration
+    says them all.
     """
-    c = scenario.controller
+    here = base or Path.cwd()
+    c, e = scenario.controller, scenario.estimator
     try:
-        kind = cfg.absolute_kind(c.kind, base=base or Path.cwd())
-        loaded = load_plugin(kind)
+        kind = cfg.absolute_kind(c.kind, base=here)
+        controller = load_plugin(kind).plugin
     except (ValueError, PluginError) as exc:
         raise cfg.ScenarioError(source, "controller.kind", str(exc)) from None
-    if loaded.plugin.params is cfg.ControllerConfig:
-        if kind == c.kind:
-            return scenario
-        return msgspec.structs.replace(scenario, controller=msgspec.structs.replace(c, kind=kind))
-    params = parse_params(loaded.plugin, c.params, source=source)
-    # Field by field: msgspec.to_builtins of a dataclass that msgspec.convert made leaves out
-    # the fields that took their defaults.
-    names = _param_names(loaded.plugin.params) or []
-    complete = msgspec.to_builtins({name: getattr(params, name) for name in names})
-    resolved = msgspec.structs.replace(
-        scenario, controller=msgspec.structs.replace(c, kind=kind, params=complete)
-    )
+    try:
+        method = cfg.absolute_kind(e.method, base=here, builtins=cfg.BUILTIN_ESTIMATORS)
+        estimator, _origin = load_estimator(method)
+    except (ValueError, PluginError) as exc:
+        raise cfg.ScenarioError(source, "estimator.method", str(exc)) from None
+    if controller.params is not cfg.ControllerConfig:
+        params = parse_params(controller, c.params, source=source)
+        c = msgspec.structs.replace(c, kind=kind, params=_complete(controller, params))
+    elif kind != c.kind:
+        c = msgspec.structs.replace(c, kind=kind)
+    if estimator.params is not cfg.EstimatorConfig:
+        params = parse_params(estimator, e.params, source=source, table="estimator")
+        e = msgspec.structs.replace(e, method=method, params=_complete(estimator, params))
+    elif method != e.method:
+        e = msgspec.structs.replace(e, method=method)
+    if c is scenario.controller and e is scenario.estimator:
+        return scenario
+    resolved = msgspec.structs.replace(scenario, controller=c, estimator=e)
     return cfg.validate(resolved, source=source)
 
 
@@ -248,6 +305,22 @@ def build_controller(scenario: cfg.Scenario, agent: int) -> tuple[Controller, st
     controller = plugin.build(params, setup)
     controller.reset()
     return controller, plugin.name
+
+
+def build_estimator(scenario: cfg.Scenario, agent: int) -> Estimator:
+    """Agent ``agent``'s neighbour estimator, built and reset (the scenario is one
+    :func:`check_controller` accepted)."""
+    plugin, _origin = load_estimator(scenario.estimator.method)
+    if plugin.params is cfg.EstimatorConfig:
+        params: Any = scenario.estimator
+    else:
+        params = parse_params(
+            plugin, scenario.estimator.params, source=scenario.name, table="estimator"
+        )
+    rng = np.random.default_rng(np.random.SeedSequence(scenario.seed, spawn_key=(4, agent)))
+    estimator = plugin.build(params, EstimatorSetup(agent=agent, ts_s=scenario.time.ts_s, rng=rng))
+    estimator.reset()
+    return estimator
 
 
 def available_controllers() -> list[tuple[str, str, ControllerPlugin | str]]:

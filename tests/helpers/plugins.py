@@ -8,7 +8,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.api import ControllerPlugin, Decision, Observation, Setup
+from agents.api import (
+    ControllerPlugin,
+    Decision,
+    EstimatorPlugin,
+    EstimatorSetup,
+    NeighbourEstimate,
+    Observation,
+    Setup,
+)
+from agents.estimation import NeighbourEstimator
+from swarm.core.frames import FloatArray
 
 
 @dataclass(frozen=True)
@@ -52,3 +62,50 @@ REQUIRED = ControllerPlugin(
 )
 
 NOT_A_PLUGIN = object()
+
+
+@dataclass(frozen=True)
+class DelegateParams:
+    method: str = "difference"
+    """The built-in estimator method this plugin hands every call to."""
+    fail_at_s: float = -1.0
+    """From this time on, ``estimate`` raises (< 0: never)."""
+
+
+class _Delegating:
+    def __init__(self, params: DelegateParams, setup: EstimatorSetup) -> None:
+        self._inner = NeighbourEstimator(method=params.method)
+        self._fail_at_s = params.fail_at_s
+        self.agent = setup.agent
+
+    def reset(self) -> None:
+        self._inner.reset()
+
+    def update(self, target: int, pos_m: FloatArray, t_s: float, own_wind_mps: FloatArray) -> None:
+        self._inner.update(target, pos_m, t_s, own_wind_mps)
+
+    def seen(self, target: int) -> bool:
+        return self._inner.seen(target)
+
+    def estimate(
+        self,
+        target: int,
+        t_s: float,
+        *,
+        fallback_velocity_mps: FloatArray,
+        own_wind_mps: FloatArray,
+        own_wind_rate_mps2: FloatArray | None = None,
+    ) -> NeighbourEstimate | None:
+        if 0.0 <= self._fail_at_s <= t_s:
+            raise RuntimeError("the estimator plugin gave up")
+        return self._inner.estimate(
+            target,
+            t_s,
+            fallback_velocity_mps=fallback_velocity_mps,
+            own_wind_mps=own_wind_mps,
+            own_wind_rate_mps2=own_wind_rate_mps2,
+        )
+
+
+DELEGATING_ESTIMATOR = EstimatorPlugin(name="delegating", params=DelegateParams, build=_Delegating)
+"""A plugin estimator that is a built-in one behind the API: the same trajectory, bit for bit."""

@@ -174,3 +174,48 @@ def test_build_gives_each_agent_its_seeded_generator() -> None:
     assert name == "dmpc"
     ra, rb = a.solver._rng, b.solver._rng  # type: ignore[attr-defined]
     assert ra is not rb and ra.random() == rb.random()
+
+
+def _estimated_by(name: str, **params: Any) -> cfg.Scenario:
+    base = scenario("paper-straight", steps=12)
+    e = msgspec.structs.replace(base.estimator, method=name, params=dict(params))
+    s = cfg.validate(msgspec.structs.replace(base, estimator=e), source="t")
+    return check_controller(s, source="t")
+
+
+def test_an_estimator_plugin_behind_the_api_flies_the_builtin_bit_for_bit() -> None:
+    builtin = _fly(_estimated_by("kalman"))
+    plugin = _estimated_by("tests.helpers.plugins:DELEGATING_ESTIMATOR", method="kalman")
+    assert plugin.estimator.params == {"method": "kalman", "fail_at_s": -1.0}
+    flown = _fly(plugin)
+    for a, b in zip(builtin, flown, strict=True):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x.u_mps2, y.u_mps2)
+    assert any(o.neighbours_seen for outs in flown for o in outs)
+
+
+@pytest.mark.parametrize(
+    ("method", "params", "field", "reason"),
+    [
+        ("kalmann", {}, "estimator.method", "did you mean 'kalman'?"),
+        ("tests.helpers.plugins:RAISES", {}, "estimator.method", "not an agents.api.Estimator"),
+        ("difference", {"x": 1}, "estimator.params", "takes no [estimator.params]"),
+        ("tests.helpers.plugins:DELEGATING_ESTIMATOR", {"fail_at": 1}, "estimator.params.fail_at",
+         "did you mean `fail_at_s`?"),
+    ],
+)  # fmt: skip
+def test_a_bad_estimator_is_refused(
+    method: str, params: dict[str, Any], field: str, reason: str
+) -> None:
+    with pytest.raises(ScenarioError) as info:
+        _estimated_by(method, **params)
+    assert info.value.field == field and reason in info.value.reason, str(info.value)
+
+
+def test_an_estimator_that_raises_holds_the_last_command() -> None:
+    s = _estimated_by("tests.helpers.plugins:DELEGATING_ESTIMATOR", fail_at_s=0.5)
+    outputs = _fly(s)
+    late = outputs[8][1]  # agent 2 at t = 0.8 s
+    assert late.failure is not None and "the estimator plugin gave up" in late.failure
+    np.testing.assert_array_equal(late.u_mps2, outputs[4][1].u_mps2)  # held since t = 0.5 s
+    assert outputs[8][0].failure is None  # the leader estimates no one

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from swarm.core.config.controller_ref import (
     BUILTIN_CONTROLLERS,
+    BUILTIN_ESTIMATORS,
     ControllerRef,
     absolute_kind,
     parse_controller_ref,
@@ -67,6 +68,7 @@ from swarm.core.config.validate import validate
 
 __all__ = [
     "BUILTIN_CONTROLLERS",
+    "BUILTIN_ESTIMATORS",
     "DEFAULT_SCENARIO",
     "GRID_SPACING_M",
     "LINK_KINDS",

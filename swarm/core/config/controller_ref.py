@@ -22,6 +22,9 @@ from typing import Final, Literal
 
 BUILTIN_CONTROLLERS: Final = ("dmpc", "backstepping", "qp", "none")
 """The controllers shipped with the emulator, in the order ``swarm controllers`` lists them."""
+BUILTIN_ESTIMATORS: Final = ("difference", "kalman", "polynomial")
+"""The neighbour estimators shipped with the emulator (``[estimator] method``, the same four
+forms; docs/controllers.md "The neighbour estimator")."""
 
 _ATTR = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _MODULE = _ATTR
@@ -46,14 +49,17 @@ class ControllerRef:
         return self.attr or self.target
 
 
-def parse_controller_ref(kind: str) -> ControllerRef:
-    """The form of ``kind``; ``ValueError`` with the reason when it has none of the four."""
+def parse_controller_ref(
+    kind: str, builtins: tuple[str, ...] = BUILTIN_CONTROLLERS
+) -> ControllerRef:
+    """The form of ``kind``; ``ValueError`` with the reason when it has none of the four.
+    ``builtins``: the built-in names (:data:`BUILTIN_ESTIMATORS` for ``[estimator] method``)."""
     text = kind.strip()
     if text != kind or not text:
         raise ValueError(
             "expected a built-in name, an entry-point name, module:attr or file.py:attr"
         )
-    if text in BUILTIN_CONTROLLERS:
+    if text in builtins:
         return ControllerRef("builtin", text)
     if ":" in text:
         target, _, attr = text.rpartition(":")
@@ -66,16 +72,16 @@ def parse_controller_ref(kind: str) -> ControllerRef:
         return ControllerRef("module", target, attr)
     if not _ENTRY_POINT.match(text):
         raise ValueError(
-            f"{text!r} is not a built-in ({', '.join(BUILTIN_CONTROLLERS)}), an entry-point "
+            f"{text!r} is not a built-in ({', '.join(builtins)}), an entry-point "
             "name, module:attr or file.py:attr"
         )
     return ControllerRef("entry_point", text)
 
 
-def absolute_kind(kind: str, *, base: Path) -> str:
+def absolute_kind(kind: str, *, base: Path, builtins: tuple[str, ...] = BUILTIN_CONTROLLERS) -> str:
     """``kind`` with a relative file path made absolute against ``base`` (any other form as
     it is): agent processes resolve the same file wherever they start."""
-    ref = parse_controller_ref(kind)
+    ref = parse_controller_ref(kind, builtins)
     if ref.form != "file":
         return kind
     path = Path(ref.target).expanduser()

@@ -173,11 +173,16 @@ class SensorConfig(_Cfg, frozen=True, kw_only=True):
 class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
     """Neighbour state estimation (docs/model.md section 4)."""
 
-    method: Literal["difference", "kalman", "polynomial"] = "difference"
+    method: str = "difference"
     """'difference': the paper's eqs. 4-8 with a backward difference; beyond the paper,
     'kalman' (constant velocity, for noisy sensors) and 'polynomial' (delay-aware: a cubic
     through the last four measurements, the neighbour predicted to the present with its
-    velocity and acceleration; for exact, late or lost measurements, docs/faults.md)."""
+    velocity and acceleration; for exact, late or lost measurements, docs/faults.md); or a
+    plugin, in the forms of ``controller.kind`` (docs/controllers.md "The neighbour
+    estimator")."""
+    params: dict[str, Any] = msgspec.field(default_factory=dict)
+    """A plugin estimator's parameter table (as ``controller.params``); empty for the
+    built-ins, whose parameters are the fields below."""
     kalman_accel_std_mps2: float = 2.0
     """Process noise of the constant-velocity Kalman filter (white acceleration), m/s^2 (> 0)."""
     kalman_position_std_m: float = 0.1

@@ -26,7 +26,11 @@ from swarm.core.config.bounds import (
     check_gt,
     check_within,
 )
-from swarm.core.config.controller_ref import BUILTIN_CONTROLLERS, parse_controller_ref
+from swarm.core.config.controller_ref import (
+    BUILTIN_CONTROLLERS,
+    BUILTIN_ESTIMATORS,
+    parse_controller_ref,
+)
 from swarm.core.config.errors import ScenarioError, from_validation_error
 from swarm.core.config.faults import LINK_KINDS, LinkFaults
 from swarm.core.config.paths import join_path
@@ -160,6 +164,21 @@ def _check_controller(s: Scenario, source: str) -> None:
             source,
             "controller.plan_use",
             f"{s.controller.plan_use!r} needs plans: set controller.communication = true",
+        )
+
+
+def _check_estimator(s: Scenario, source: str) -> None:
+    e = s.estimator
+    try:
+        parse_controller_ref(e.method, BUILTIN_ESTIMATORS)
+    except ValueError as exc:
+        raise ScenarioError(source, "estimator.method", str(exc)) from None
+    if e.params and e.method in BUILTIN_ESTIMATORS:
+        raise ScenarioError(
+            source,
+            "estimator.params",
+            f"the built-in {e.method!r} takes no [estimator.params]; its parameters are the "
+            "[estimator] table's own fields",
         )
 
 
@@ -316,6 +335,7 @@ def validate(scenario: Scenario, *, source: str) -> Scenario:
     _check_time(s, source)
     _check_vehicle(s, source)
     _check_controller(s, source)
+    _check_estimator(s, source)
     _check_sensors(s, source)
     _check_reference_and_initial(s, source)
     _check_wind(s, source)
