@@ -370,25 +370,34 @@ def scenarios() -> None:
 
 @app.command()
 def controllers(as_json: JsonOpt = False) -> None:
-    """List the controllers: built-ins and installed plugins, with their parameters."""
+    """List the controllers and neighbour estimators: built-ins and installed plugins, with
+    their parameters (docs/controllers.md)."""
     from rich.markup import escape
 
-    from agents.api import ControllerPlugin
-    from agents.loading import available_controllers, parameter_defaults
+    from agents.api import ControllerPlugin, EstimatorPlugin
+    from agents.loading import available_controllers, available_estimators, parameter_defaults
 
     rows: list[dict[str, Any]] = []
-    for name, origin, plugin in available_controllers():
-        if isinstance(plugin, ControllerPlugin):
+    listed: list[tuple[str, str, str, ControllerPlugin | EstimatorPlugin | str]] = [
+        ("controller", *r) for r in available_controllers()
+    ]
+    listed += [("estimator", *r) for r in available_estimators()]
+    for role, name, origin, plugin in listed:
+        if isinstance(plugin, ControllerPlugin | EstimatorPlugin):
             params = [
                 {"name": p, "type": t, "default": d} for p, t, d in parameter_defaults(plugin)
             ]
-            rows.append({"name": name, "origin": origin, "parameters": params, "error": None})
+            error = None
         else:
-            rows.append({"name": name, "origin": origin, "parameters": [], "error": plugin})
+            params, error = [], plugin
+        rows.append(
+            {"role": role, "name": name, "origin": origin, "parameters": params, "error": error}
+        )
     if as_json:
         sys.stdout.write(json.dumps(rows) + "\n")
         return
     table = Table(show_header=True)
+    table.add_column("role")
     table.add_column("name", style="bold")
     table.add_column("origin")
     table.add_column("parameters (default)")
@@ -396,7 +405,7 @@ def controllers(as_json: JsonOpt = False) -> None:
         text = row["error"] or ", ".join(
             f"{p['name']}: {p['type']} = {p['default']}" for p in row["parameters"]
         )
-        table.add_row(escape(row["name"]), escape(row["origin"]), escape(text or "-"))
+        table.add_row(row["role"], escape(row["name"]), escape(row["origin"]), escape(text or "-"))
     out_console.print(table)
     out_console.print(
         "Also: --controller module:attr or path/to/file.py:attr (docs/controllers.md)."

@@ -339,13 +339,31 @@ def available_controllers() -> list[tuple[str, str, ControllerPlugin | str]]:
     return rows
 
 
-def parameter_defaults(plugin: ControllerPlugin) -> list[tuple[str, str, str]]:
+def available_estimators() -> list[tuple[str, str, EstimatorPlugin | str]]:
+    """(name, origin, plugin or the reason it does not load) of every built-in estimator and
+    every installed one (``uav_swarm_sil.estimators``), for ``swarm controllers``."""
+    rows: list[tuple[str, str, EstimatorPlugin | str]] = [
+        (name, "built-in", plugin) for name, plugin in ESTIMATOR_BUILTINS.items()
+    ]
+    for ep in sorted(_entry_points(ESTIMATOR_ENTRY_POINT_GROUP), key=lambda e: e.name):
+        try:
+            plugin, origin = load_estimator(ep.name)
+        except PluginError as exc:
+            rows.append((ep.name, f"entry point {ep.value}", str(exc)))
+        else:
+            rows.append((ep.name, origin, plugin))
+    return rows
+
+
+def parameter_defaults(plugin: ControllerPlugin | EstimatorPlugin) -> list[tuple[str, str, str]]:
     """(name, type, default or 'required') of each parameter of a plugin."""
     if plugin.params is cfg.ControllerConfig:
         return [
             ("controller.dmpc", "table", "the scenario's"),
             ("controller.backstepping", "table", "the scenario's"),
         ]
+    if plugin.params is cfg.EstimatorConfig:
+        return [("estimator", "table", "the scenario's")]
     info = msgspec.inspect.type_info(plugin.params)
     fields = getattr(info, "fields", ())
     rows = []

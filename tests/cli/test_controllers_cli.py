@@ -22,6 +22,8 @@ def test_controllers_lists_the_builtins_with_their_tables() -> None:
     rows = json.loads(result.stdout)
     assert [r["name"] for r in rows[:4]] == ["dmpc", "backstepping", "qp", "none"]
     assert all(r["origin"] == "built-in" for r in rows[:4])
+    estimators = [r["name"] for r in rows if r["role"] == "estimator"]
+    assert estimators == ["difference", "kalman", "polynomial"]
     assert [p["name"] for p in rows[0]["parameters"]] == [
         "controller.dmpc",
         "controller.backstepping",
