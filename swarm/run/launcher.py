@@ -34,6 +34,7 @@ from swarm.core.messages import Clock, Event, Telemetry, Truth
 from swarm.core.metrics import compute_metrics
 from swarm.faults.process import faulted_agents
 from swarm.recording.writer import Recorder, read_recording
+from swarm.run.failures import controller_failures
 from swarm.run.kernels import cold_kernels
 from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from swarm.run.sim import run_metadata
@@ -426,6 +427,7 @@ def summarise(
             "messages": {"published": 0, "recorded": 0, "lost": 0, "duplicated": 0},
             "degraded": False,
             "lost_agents": [],
+            "controller_errors": [],
             "events": {},
             "status": f"no recording ({type(exc).__name__}: {exc})",
         }
@@ -458,6 +460,7 @@ def summarise(
     lost_agents = sorted(
         {int(e.source.split("/")[-2]) for e in recorded_events if e.kind == "agent_lost"}
     )
+    failures = controller_failures(recorded_events)
     return {
         "scenario": scenario.name,
         "controller": scenario.controller.kind,
@@ -476,9 +479,10 @@ def summarise(
             "lost": lost,
             "duplicated": duplicated,
         },
-        "degraded": bool(lost_agents),
+        "degraded": bool(lost_agents) or bool(failures),
         "complete": bool(ended),
         "lost_agents": lost_agents,
+        "controller_errors": failures,
         "events": {
             kind: sum(1 for e in recorded_events if e.kind == kind)
             for kind in sorted({e.kind for e in recorded_events})

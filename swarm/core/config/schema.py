@@ -14,7 +14,7 @@ section 9); the defaults below are the same choices.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import msgspec
 
@@ -173,11 +173,16 @@ class SensorConfig(_Cfg, frozen=True, kw_only=True):
 class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
     """Neighbour state estimation (docs/model.md section 4)."""
 
-    method: Literal["difference", "kalman", "polynomial"] = "difference"
+    method: str = "difference"
     """'difference': the paper's eqs. 4-8 with a backward difference; beyond the paper,
     'kalman' (constant velocity, for noisy sensors) and 'polynomial' (delay-aware: a cubic
     through the last four measurements, the neighbour predicted to the present with its
-    velocity and acceleration; for exact, late or lost measurements, docs/faults.md)."""
+    velocity and acceleration; for exact, late or lost measurements, docs/faults.md); or a
+    plugin, in the forms of ``controller.kind`` (docs/controllers.md "The neighbour
+    estimator")."""
+    params: dict[str, Any] = msgspec.field(default_factory=dict)
+    """A plugin estimator's parameter table (as ``controller.params``); empty for the
+    built-ins, whose parameters are the fields below."""
     kalman_accel_std_mps2: float = 2.0
     """Process noise of the constant-velocity Kalman filter (white acceleration), m/s^2 (> 0)."""
     kalman_position_std_m: float = 0.1
@@ -237,9 +242,15 @@ class DmpcConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class ControllerConfig(_Cfg, frozen=True, kw_only=True):
-    kind: Literal["dmpc", "backstepping", "qp", "none"] = "dmpc"
-    """'dmpc': Algorithm II; 'backstepping': Algorithm I; 'qp': the exact-QP reference solver;
-    'none': zero input without solving (the runtime's no-work floor, for benchmarks)."""
+    kind: str = "dmpc"
+    """A built-in - 'dmpc': Algorithm II; 'backstepping': Algorithm I; 'qp': the exact-QP
+    reference solver; 'none': zero input without solving (the runtime's no-work floor, for
+    benchmarks) - or a plugin: an entry-point name, ``module:attr`` or ``file.py:attr``
+    (swarm/core/config/controller_ref.py, docs/controllers.md "Loading")."""
+    params: dict[str, Any] = msgspec.field(default_factory=dict)
+    """A plugin's parameter table, checked against the structure it declares before anything
+    runs (agents/loading.py); after that check it holds every parameter, defaults included.
+    Empty for the built-ins, whose parameters are the tables below."""
     backstepping: BacksteppingConfig = msgspec.field(default_factory=BacksteppingConfig)
     dmpc: DmpcConfig = msgspec.field(default_factory=DmpcConfig)
     communication: bool = False

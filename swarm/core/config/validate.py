@@ -26,6 +26,11 @@ from swarm.core.config.bounds import (
     check_gt,
     check_within,
 )
+from swarm.core.config.controller_ref import (
+    BUILTIN_CONTROLLERS,
+    BUILTIN_ESTIMATORS,
+    parse_controller_ref,
+)
 from swarm.core.config.errors import ScenarioError, from_validation_error
 from swarm.core.config.faults import LINK_KINDS, LinkFaults
 from swarm.core.config.paths import join_path
@@ -69,6 +74,9 @@ def _non_finite(obj: object, path: str) -> Iterator[tuple[str, float]]:
     if isinstance(obj, msgspec.Struct):
         for name in obj.__struct_fields__:
             yield from _non_finite(getattr(obj, name), join_path(path, name))
+    elif isinstance(obj, dict):
+        for key, item in obj.items():
+            yield from _non_finite(item, join_path(path, str(key)))
     elif isinstance(obj, list | tuple):
         for i, item in enumerate(obj):
             yield from _non_finite(item, f"{path}[{i}]")
@@ -119,6 +127,17 @@ def _check_vehicle(s: Scenario, source: str) -> None:
 
 
 def _check_controller(s: Scenario, source: str) -> None:
+    try:
+        parse_controller_ref(s.controller.kind)
+    except ValueError as exc:
+        raise ScenarioError(source, "controller.kind", str(exc)) from None
+    if s.controller.params and s.controller.kind in BUILTIN_CONTROLLERS:
+        raise ScenarioError(
+            source,
+            "controller.params",
+            f"the built-in {s.controller.kind!r} takes no [controller.params]; its parameters "
+            "are [controller.dmpc] and [controller.backstepping]",
+        )
     b = s.controller.backstepping
     check_gt(source, "controller.backstepping.k1", b.k1, 0.0)
     check_gt(source, "controller.backstepping.k2", b.k2, 0.0)
@@ -145,6 +164,21 @@ def _check_controller(s: Scenario, source: str) -> None:
             source,
             "controller.plan_use",
             f"{s.controller.plan_use!r} needs plans: set controller.communication = true",
+        )
+
+
+def _check_estimator(s: Scenario, source: str) -> None:
+    e = s.estimator
+    try:
+        parse_controller_ref(e.method, BUILTIN_ESTIMATORS)
+    except ValueError as exc:
+        raise ScenarioError(source, "estimator.method", str(exc)) from None
+    if e.params and e.method in BUILTIN_ESTIMATORS:
+        raise ScenarioError(
+            source,
+            "estimator.params",
+            f"the built-in {e.method!r} takes no [estimator.params]; its parameters are the "
+            "[estimator] table's own fields",
         )
 
 
@@ -301,6 +335,7 @@ def validate(scenario: Scenario, *, source: str) -> Scenario:
     _check_time(s, source)
     _check_vehicle(s, source)
     _check_controller(s, source)
+    _check_estimator(s, source)
     _check_sensors(s, source)
     _check_reference_and_initial(s, source)
     _check_wind(s, source)
