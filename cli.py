@@ -24,14 +24,19 @@ if __name__ == "__main__" and sys.argv[1:2] == ["run"]:  # a run's children keep
 
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
+import msgspec
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from swarm.core import config as cfg
+from swarm.results import strict_json
+
+if TYPE_CHECKING:
+    from swarm.results.summary import RunSummary
 
 app = typer.Typer(
     name="swarm",
@@ -243,63 +248,69 @@ def resolve_scenario(
         raise _fail(str(exc)) from None
 
 
-def _print_no_results(summary: dict[str, Any]) -> None:
+def _print_no_results(summary: RunSummary) -> None:
     """A ``swarm run`` that ended before its first step: why, instead of metrics of nothing."""
-    ended = summary["exit"]
-    outcome = ended.get("outcome", "failed")
+    ended = summary.exit
+    outcome = "failed" if ended is None else ended.outcome
+    reason = None if ended is None else ended.reason
     err_console.print(
-        f"[bold red]no results:[/] the run ended before step 1 ({outcome}: {ended.get('reason')})",
+        f"[bold red]no results:[/] the run ended before step 1 ({outcome}: {reason})",
         highlight=False,
         soft_wrap=True,
     )
-    for role, info in ended.get("startup", {}).items():
-        err_console.print(f"  [bold]{role}[/]: {info['cause']}", highlight=False, soft_wrap=True)
-        for line in info["tail"]:
+    startup = {} if ended is None or ended.startup is None else ended.startup
+    for role, info in startup.items():
+        err_console.print(f"  [bold]{role}[/]: {info.cause}", highlight=False, soft_wrap=True)
+        for line in info.tail:
             err_console.print(f"    | {line}", highlight=False, markup=False, soft_wrap=True)
-    if ended.get("logs"):
-        err_console.print(f"  logs: {ended['logs']}", highlight=False, soft_wrap=True)
+    if ended is not None and ended.logs:
+        err_console.print(f"  logs: {ended.logs}", highlight=False, soft_wrap=True)
     err_console.print(
-        f"  recording: {summary['mcap']} ({summary['status']})", highlight=False, soft_wrap=True
+        f"  recording: {summary.mcap} ({summary.status})", highlight=False, soft_wrap=True
     )
 
 
-def _print_summary(summary: dict[str, Any]) -> None:
-    m = summary["metrics"]
-    table = Table(title=f"{summary['scenario']} - {summary['controller']}", show_header=False)
+def _print_summary(summary: RunSummary) -> None:
+    table = Table(title=f"{summary.scenario} - {summary.controller}", show_header=False)
     table.add_column("metric", style="bold")
     table.add_column("value", justify="right")
-    settle = m["settling_time_s"]
     rows = [
-        ("agents x steps", f"{summary['agents']} x {summary['steps']} (Ts = {summary['dt']} s)"),
-        ("seed", str(summary["seed"])),
-        ("formation error RMS", f"{m['formation_rms_m']:.3f} m"),
-        ("formation error RMS, last 5 s", f"{m['formation_rms_last5_m']:.3f} m"),
-        ("formation error, final (max)", f"{m['formation_final_m']:.3f} m"),
-        ("leader tracking RMS", f"{m['leader_tracking_rms_m']:.3f} m"),
-        ("settling time (< 0.5 m)", "never" if settle is None else f"{settle:.1f} s"),
-        ("IAE of the errors", f"{m['iae_m_s']:.2f} m s"),
-        ("control total variation", f"{m['control_tv']:.1f} m/s^2"),
-        ("control effort", f"{m['control_effort']:.1f} m^2/s^3"),
-        ("min separation", f"{m['min_separation_m']:.2f} m"),
-        (
-            "solve time p50 / p99 / max",
-            " / ".join(f"{m['solve_ms'][k]:.3f}" for k in ("p50", "p99", "max")) + " ms",
-        ),
-        (
-            "messages published / recorded",
-            f"{summary['messages']['published']} / {summary['messages']['recorded']}",
-        ),
-        ("wall time", f"{summary['wall_time_s']:.2f} s"),
-        ("recording", summary["mcap"]),
+        ("agents x steps", f"{summary.agents} x {summary.steps} (Ts = {summary.dt} s)"),
+        ("seed", str(summary.seed)),
     ]
-    if "steps_per_s" in summary:  # swarm run
-        msgs = summary["messages"]
-        sps, startup = summary["steps_per_s"], summary["startup_s"]
+    m = summary.metrics
+    if m is None:
+        rows.append(("metrics", "none: no truth recorded"))
+    else:
+        settle, separation = m.settling_time_s, m.min_separation_m
+        rows += [
+            ("formation error RMS", f"{m.formation_rms_m:.3f} m"),
+            ("formation error RMS, last 5 s", f"{m.formation_rms_last5_m:.3f} m"),
+            ("formation error, final (max)", f"{m.formation_final_m:.3f} m"),
+            ("leader tracking RMS", f"{m.leader_tracking_rms_m:.3f} m"),
+            ("settling time (< 0.5 m)", "never" if settle is None else f"{settle:.1f} s"),
+            ("IAE of the errors", f"{m.iae_m_s:.2f} m s"),
+            ("control total variation", f"{m.control_tv:.1f} m/s^2"),
+            ("control effort", f"{m.control_effort:.1f} m^2/s^3"),
+            ("min separation", "-" if separation is None else f"{separation:.2f} m"),
+            (
+                "solve time p50 / p99 / max",
+                f"{m.solve_ms.p50:.3f} / {m.solve_ms.p99:.3f} / {m.solve_ms.max:.3f} ms",
+            ),
+        ]
+    msgs = summary.messages
+    rows += [
+        ("messages published / recorded", f"{msgs.published} / {msgs.recorded}"),
+        ("wall time", f"{summary.wall_time_s:.2f} s"),
+        ("recording", summary.mcap),
+    ]
+    if summary.exit is not None:  # swarm run
+        sps, startup = summary.steps_per_s, summary.startup_s
         rows[-2:-2] = [
-            ("lost / duplicated", f"{msgs['lost']} / {msgs['duplicated']}"),
+            ("lost / duplicated", f"{msgs.lost} / {msgs.duplicated}"),
             ("steps per second", "-" if sps is None else f"{sps:.1f}"),
             ("startup (launch to step 0)", "-" if startup is None else f"{startup:.2f} s"),
-            ("agents lost", ", ".join(map(str, summary["lost_agents"])) or "none"),
+            ("agents lost", ", ".join(map(str, summary.lost_agents)) or "none"),
         ]
     for name, value in rows:
         table.add_row(name, value)
@@ -362,7 +373,7 @@ def sim(
         except OSError as exc:
             raise _fail(f"cannot write {path}: {exc}", code=1) from None
     if as_json:
-        sys.stdout.write(json.dumps(result.summary) + "\n")
+        sys.stdout.write(strict_json.dumps(result.summary) + "\n")
     else:
         _print_summary(result.summary)
 
@@ -722,20 +733,19 @@ def run(
             stop=stop,
             on_state=on_state,
         )
+    summary = result.summary
     if as_json:
-        sys.stdout.write(json.dumps(result.summary) + "\n")
-    elif result.summary["steps"] == 0:
-        _print_no_results(result.summary)
+        sys.stdout.write(strict_json.dumps(summary) + "\n")
+    elif summary.steps == 0:
+        _print_no_results(summary)
     else:
-        _print_summary(result.summary)
-        if result.summary.get("degraded"):
+        _print_summary(summary)
+        if summary.degraded:
             err_console.print(
-                f"[yellow]degraded:[/] agents lost during the run: {result.summary['lost_agents']}"
+                f"[yellow]degraded:[/] agents lost during the run: {summary.lost_agents}"
             )
-        if result.summary["exit"].get("logs"):
-            err_console.print(
-                f"logs kept: {result.summary['exit']['logs']}", highlight=False, soft_wrap=True
-            )
+        if summary.exit is not None and summary.exit.logs:
+            err_console.print(f"logs kept: {summary.exit.logs}", highlight=False, soft_wrap=True)
     raise typer.Exit(result.exit_code)
 
 
@@ -985,9 +995,9 @@ def analyze(recording: RecordingArg, as_json: JsonOpt = False) -> None:
         result = analyze_recording(recording)
     except AnalysisError as exc:
         raise _fail(escape(str(exc))) from None
-    _print_recording_warnings(result.report["warnings"])
+    _print_recording_warnings(result.report.warnings)
     if as_json:
-        sys.stdout.write(json.dumps(result.report) + "\n")
+        sys.stdout.write(strict_json.dumps(result.report) + "\n")
         return
     for table in report_tables(result.report):
         out_console.print(table)
@@ -1007,7 +1017,8 @@ def compare(
     from rich.markup import escape
 
     from swarm.present.analysis_view import comparison_table, plot_comparison
-    from swarm.results.analysis import AnalysisError, compare_recordings
+    from swarm.results.compare import compare_recordings
+    from swarm.results.reading import AnalysisError
 
     if len(recordings) < 2:
         raise _fail("compare: give at least two recordings")
@@ -1015,21 +1026,21 @@ def compare(
         analyses, report = compare_recordings(recordings)
     except AnalysisError as exc:
         raise _fail(escape(str(exc))) from None
-    labels = [entry["label"] for entry in report["recordings"]]
-    for entry in report["recordings"]:
-        _print_recording_warnings(entry["warnings"], prefix=f"{entry['label']}: ")
-    report["plot"] = None
+    labels = [entry.label for entry in report.recordings]
+    for entry in report.recordings:
+        _print_recording_warnings(entry.warnings, prefix=f"{entry.label}: ")
+    plot: str | None = None
     if out is not None:
         try:
-            report["plot"] = str(plot_comparison(analyses, labels, out / "compare.png"))
+            plot = str(plot_comparison(analyses, labels, out / "compare.png"))
         except OSError as exc:
             raise _fail(escape(f"cannot write {out}: {exc}"), code=1) from None
     if as_json:
-        sys.stdout.write(json.dumps(report) + "\n")
+        sys.stdout.write(strict_json.dumps(msgspec.structs.replace(report, plot=plot)) + "\n")
         return
     out_console.print(comparison_table(analyses, labels))
-    if report["plot"]:
-        out_console.print(f"plot: {escape(report['plot'])}", highlight=False)
+    if plot:
+        out_console.print(f"plot: {escape(plot)}", highlight=False)
 
 
 @app.command()

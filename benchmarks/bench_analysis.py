@@ -39,16 +39,16 @@ result = analyze_recording(sys.argv[1])
 seconds = time.perf_counter() - t0
 after = peak_kb()
 r = result.report
-kinds = r["messages"]["by_kind"]
+kinds = r.messages.by_kind
 print(json.dumps({
     "seconds": seconds,
     "rss_before_mb": before / 1024,
     "rss_peak_mb": after / 1024,
-    "messages": r["messages"]["recorded"],
-    "payload_mb": sum(k["bytes"] for k in kinds) / 1e6,
-    "steps": r["steps"],
-    "agents": r["agents"],
-    "warnings": r["warnings"],
+    "messages": r.messages.recorded,
+    "payload_mb": sum(k.bytes for k in kinds) / 1e6,
+    "steps": r.steps,
+    "agents": r.agents,
+    "warnings": r.warnings,
 }))
 """
 

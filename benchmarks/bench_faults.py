@@ -83,9 +83,11 @@ def _last5(job: tuple[dict[str, object], str]) -> float:
     from swarm.run.sim import run_sim
 
     fields, out = job
-    value = run_sim(_scenario(fields), out=Path(out)).summary["metrics"]["formation_rms_last5_m"]
+    metrics = run_sim(_scenario(fields), out=Path(out)).summary.metrics
     Path(out).unlink()
-    return float(value)
+    if metrics is None:
+        raise RuntimeError(f"{out}: no truth recorded")
+    return metrics.formation_rms_last5_m
 
 
 def robustness(configs: list[str], seeds: int, jobs: int, tmp: Path) -> list[dict[str, Any]]:

@@ -37,7 +37,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +58,8 @@ from swarm.core.messages import (
     encode,
 )
 from swarm.recording.writer import read_recording
+from swarm.results.strict_json import to_builtins
+from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.launcher import Child, RunOptions, run_distributed
 from world.simulation import WorldModel
 
@@ -254,14 +256,33 @@ class CpuWatch:
         return out
 
 
-def _launch(
-    scenario: cfg.Scenario, *, out: Path, options: RunOptions, label: str
-) -> tuple[dict[str, Any], int]:
-    """Run ``scenario`` as processes; a launcher error becomes a failed run's summary.
+@dataclass(frozen=True)
+class Launched:
+    """One launch: its summary (None if the launcher raised), exit code (-1 then), wall time,
+    ``shutdown`` (when the recorder and the last agent process exited, after the world) and
+    ``cpu`` (CPU time per step of each process, :class:`CpuWatch`)."""
 
-    The summary gets ``shutdown``: when the recorder and the last agent process exited, after
-    the world; and ``cpu``: CPU time per step of each process (:class:`CpuWatch`).
-    """
+    summary: RunSummary | None
+    exit_code: int
+    wall_time_s: float
+    error: str | None = None
+    shutdown: dict[str, Any] = field(default_factory=dict)
+    cpu: Any = None
+
+    @property
+    def messages(self) -> MessageCounts:
+        if self.summary is None:
+            return MessageCounts(published=0, recorded=0, lost=0, duplicated=0)
+        return self.summary.messages
+
+    @property
+    def logs(self) -> str | None:
+        ended = None if self.summary is None else self.summary.exit
+        return None if ended is None else ended.logs
+
+
+def _launch(scenario: cfg.Scenario, *, out: Path, options: RunOptions, label: str) -> Launched:
+    """Run ``scenario`` as processes; a launcher error becomes a failed launch."""
     report = progress_printer(f"  {label}", scenario.time.steps)
     started = time.perf_counter()
     watch = ExitWatch()
@@ -286,21 +307,19 @@ def _launch(
     except Exception as exc:  # e.g. no readable recording: measure the rest regardless
         watch.shutdown()
         print(f"  {label}: launcher raised {type(exc).__name__}: {exc}", file=sys.stderr)
-        failed: dict[str, Any] = {
-            "steps": 0,
-            "steps_per_s": None,
-            "startup_s": None,
-            "wall_time_s": time.perf_counter() - started,
-            "messages": {"published": 0, "recorded": 0, "lost": 0, "duplicated": 0},
-            "exit": {"final_state": f"error: {exc}", "processes": {}, "logs": None},
-        }
-        return failed, -1
-    summary = dict(result.summary, shutdown=watch.shutdown(), cpu=cpu.result())
+        return Launched(None, -1, time.perf_counter() - started, error=str(exc))
+    launched = Launched(
+        result.summary,
+        result.exit_code,
+        result.summary.wall_time_s,
+        shutdown=watch.shutdown(),
+        cpu=cpu.result(),
+    )
     print(
         f"  {label}: exit {result.exit_code}, {time.perf_counter() - started:.1f} s",
         file=sys.stderr,
     )
-    return summary, result.exit_code
+    return launched
 
 
 def _lost_detail(messages: list[tuple[str, int, Message]]) -> list[str]:
@@ -333,12 +352,11 @@ def run_lockstep(layout: Layout, controller: str, *, steps: int, tmp: Path) -> R
         startup_timeout_s=STARTUP_TIMEOUT_S,
         run_id=f"bench-{uuid.uuid4().hex[:8]}",
     )
-    summary, exit_code = _launch(
-        scenario, out=out, options=options, label=f"{layout.label} {controller}"
-    )
+    launched = _launch(scenario, out=out, options=options, label=f"{layout.label} {controller}")
+    exit_code = launched.exit_code
     messages = read_recording(out).messages if exit_code >= 0 and out.exists() else []
-    row = _row(layout, controller, steps, summary, exit_code, messages)
-    _cleanup(out, summary, keep_logs=not row["clean"])
+    row = _row(layout, controller, steps, launched, messages)
+    _cleanup(out, launched, keep_logs=not row["clean"])
     return Run(row=row, messages=messages)
 
 
@@ -346,31 +364,33 @@ def _row(
     layout: Layout,
     controller: str,
     steps: int,
-    summary: dict[str, Any],
-    exit_code: int,
+    launched: Launched,
     messages: list[tuple[str, int, Message]],
 ) -> dict[str, Any]:
+    summary, exit_code = launched.summary, launched.exit_code
     solve_by_agent: dict[int, list[float]] = {}
     for _k, _t, m in messages:
         if isinstance(m, Telemetry):
             solve_by_agent.setdefault(m.agent, []).append(m.solve_ms)
     p50_by_agent = [float(np.percentile(v, 50)) for v in solve_by_agent.values()]
-    steps_per_s = summary.get("steps_per_s")
-    startup_s = summary.get("startup_s")
-    wall_s = float(summary["wall_time_s"])
-    steps_done = int(summary.get("steps", 0))
+    steps_per_s = None if summary is None else summary.steps_per_s
+    startup_s = None if summary is None else summary.startup_s
+    wall_s = launched.wall_time_s
+    steps_done = 0 if summary is None else summary.steps
     stepping_s = steps_done / steps_per_s if steps_per_s else None
     stop_s = (
         wall_s - startup_s - stepping_s
         if startup_s is not None and stepping_s is not None
         else None
     )
-    counts = summary["messages"]
-    solve = summary.get("metrics", {}).get("solve_ms", {})
-    processes: dict[str, int | None] = summary["exit"]["processes"]
+    counts = launched.messages
+    metrics = None if summary is None else summary.metrics
+    solve = None if metrics is None else metrics.solve_ms
+    ended = None if summary is None else summary.exit
+    processes: dict[str, int | None] = {} if ended is None else ended.processes
     signalled = sorted(role for role, code in processes.items() if code is not None and code < 0)
     failed = sorted(role for role, code in processes.items() if code is None or code > 0)
-    shutdown = summary.get("shutdown", {})
+    shutdown = launched.shutdown
     final_clock_ns = [
         t for _k, t, m in messages if isinstance(m, Clock) and m.state in ("done", "failed")
     ]
@@ -380,9 +400,7 @@ def _row(
         if world_exit_ns is not None and final_clock_ns
         else None
     )
-    clean = (
-        exit_code == 0 and counts["lost"] == 0 and counts["duplicated"] == 0 and steps_done == steps
-    )
+    clean = exit_code == 0 and counts.lost == 0 and counts.duplicated == 0 and steps_done == steps
     return {
         "config": layout.label,
         "role": layout.role,
@@ -396,15 +414,15 @@ def _row(
         "startup_s": startup_s,
         "wall_time_s": wall_s,
         "stop_s": stop_s,
-        "messages": dict(counts),
-        "lost_detail": _lost_detail(messages) if counts["lost"] or counts["duplicated"] else [],
-        "solve_p50_ms": solve.get("p50"),
-        "solve_p99_ms": solve.get("p99"),
+        "messages": to_builtins(counts),
+        "lost_detail": _lost_detail(messages) if counts.lost or counts.duplicated else [],
+        "solve_p50_ms": None if solve is None else solve.p50,
+        "solve_p99_ms": None if solve is None else solve.p99,
         "solve_p50_sum_over_agents_ms": float(sum(p50_by_agent)),
         "exit_code": exit_code,
-        "final_state": summary["exit"]["final_state"],
-        "status": summary.get("status"),
-        "events": summary.get("events", {}),
+        "final_state": f"error: {launched.error}" if ended is None else ended.final_state,
+        "status": None if summary is None else summary.status,
+        "events": {} if summary is None else summary.events or {},
         "world_exit": processes.get("world"),
         "recorder_exit": processes.get("recorder"),
         "signalled_at_stop": signalled,
@@ -413,14 +431,14 @@ def _row(
         "recorder_after_world_s": shutdown.get("recorder_after_world_s"),
         "last_agent_after_world_s": shutdown.get("last_agent_after_world_s"),
         "clean": clean,
-        "cpu_ms_per_step": summary.get("cpu"),
+        "cpu_ms_per_step": launched.cpu,
     }
 
 
-def _cleanup(out: Path, summary: dict[str, Any], *, keep_logs: bool) -> None:
+def _cleanup(out: Path, launched: Launched, *, keep_logs: bool) -> None:
     """Delete the recording, and the launcher's work directory (logs) unless the run was bad."""
     out.unlink(missing_ok=True)
-    logs = summary.get("exit", {}).get("logs")
+    logs = launched.logs
     if not logs:
         return
     if keep_logs:
@@ -552,9 +570,8 @@ def run_realtime(agents: int, *, steps: int, speed: float, tmp: Path) -> dict[st
         startup_timeout_s=STARTUP_TIMEOUT_S,
         run_id=f"bench-{uuid.uuid4().hex[:8]}",
     )
-    summary, exit_code = _launch(
-        scenario, out=out, options=options, label=f"realtime N={agents} x{speed:g}"
-    )
+    launched = _launch(scenario, out=out, options=options, label=f"realtime N={agents} x{speed:g}")
+    exit_code = launched.exit_code
     messages = read_recording(out).messages if exit_code >= 0 and out.exists() else []
     clocks = sorted(
         (m for _k, _t, m in messages if isinstance(m, Clock) and m.state == "running"),
@@ -563,7 +580,7 @@ def run_realtime(agents: int, *, steps: int, speed: float, tmp: Path) -> dict[st
     wall = np.array([m.wall_s for m in clocks], dtype=np.float64)
     period_s = scenario.time.ts_s / speed
     errors_ms = 1e3 * np.abs(np.diff(wall) - period_s)
-    counts = summary["messages"]
+    counts = launched.messages
     result: dict[str, Any] = {
         "agents": agents,
         "steps": steps,
@@ -574,13 +591,13 @@ def run_realtime(agents: int, *, steps: int, speed: float, tmp: Path) -> dict[st
         "error_p99_ms": float(np.percentile(errors_ms, 99)) if errors_ms.size else None,
         "error_max_ms": float(errors_ms.max()) if errors_ms.size else None,
         "mean_period_ms": float(1e3 * np.mean(np.diff(wall))) if errors_ms.size else None,
-        "startup_s": summary.get("startup_s"),
-        "messages": dict(counts),
-        "events": summary.get("events", {}),
+        "startup_s": None if launched.summary is None else launched.summary.startup_s,
+        "messages": to_builtins(counts),
+        "events": {} if launched.summary is None else launched.summary.events or {},
         "exit_code": exit_code,
     }
-    clean = exit_code == 0 and not counts["lost"] and not counts["duplicated"]
-    _cleanup(out, summary, keep_logs=not clean)
+    clean = exit_code == 0 and not counts.lost and not counts.duplicated
+    _cleanup(out, launched, keep_logs=not clean)
     return result
 
 

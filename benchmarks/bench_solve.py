@@ -10,7 +10,7 @@ version). Two measurements:
    one fresh controller per agent, fed that agent's problems in step order, so the DMPC replays
    its closed-loop warm starts exactly; a few untimed solves warm up each controller kind first.
 2. The whole ``AgentLogic.step`` (estimation + problem + solve), from the telemetry of
-   ``swarm.run.sim.run_sim`` (``summary["metrics"]["solve_ms"]``) on paper-straight and paper-8 with
+   ``swarm.run.sim.run_sim`` (``summary.metrics.solve_ms``) on paper-straight and paper-8 with
    each controller in the loop.
 
 Wall-clock ms on this machine, with whatever else it is running; the garbage collector is left on.
@@ -117,15 +117,17 @@ def agent_step_times(scenario_name: str, kind: str, *, steps: int | None) -> dic
     scenario = scenario_for(scenario_name, controller=kind, steps=steps)
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_sim(scenario, out=Path(tmp) / "bench.mcap").summary
-    solve = summary["metrics"]["solve_ms"]
+    if summary.metrics is None:
+        raise RuntimeError(f"{scenario_name}: no truth recorded")
+    solve = summary.metrics.solve_ms
     return {
         "scenario": scenario_name,
         "controller": kind,
         "n": scenario.n_agents * scenario.time.steps,
-        "p50_ms": float(solve["p50"]),
-        "p99_ms": float(solve["p99"]),
-        "max_ms": float(solve["max"]),
-        "wall_time_s": float(summary["wall_time_s"]),
+        "p50_ms": solve.p50,
+        "p99_ms": solve.p99,
+        "max_ms": solve.max,
+        "wall_time_s": summary.wall_time_s,
     }
 
 

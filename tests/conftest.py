@@ -91,8 +91,45 @@ def sim_json(*args: str) -> dict[str, Any]:
 
     result = CliRunner().invoke(app, ["sim", *args, "--json"])
     assert result.exit_code == 0, result.output
-    summary: dict[str, Any] = json.loads(result.stdout)
+    summary: dict[str, Any] = strict_json_loads(result.stdout)
     return summary
+
+
+def _not_json(constant: str) -> None:
+    raise AssertionError(f"{constant} is not JSON (strict JSON has no Infinity or NaN)")
+
+
+def strict_json_loads(text: str) -> Any:
+    """``json.loads`` that rejects what strict JSON does not have (Infinity, NaN)."""
+    return json.loads(text, parse_constant=_not_json)
+
+
+def report_json(path: Path) -> dict[str, Any]:
+    """The analysis report of ``path`` as ``swarm analyze --json`` prints it (strict JSON)."""
+    from swarm.results.analysis import analyze_recording
+    from swarm.results.strict_json import dumps
+
+    report: dict[str, Any] = strict_json_loads(dumps(analyze_recording(path).report))
+    return report
+
+
+def count_sequences(messages: list[tuple[str, int, Any]]) -> tuple[int, int, int]:
+    """(published, lost, duplicated) from the per-publisher sequence numbers of a recording,
+    counted directly from a list (the oracle of the accumulator's streaming count,
+    swarm/results/accumulate.py)."""
+    seqs: dict[str, list[int]] = {}
+    for _key, _t, message in messages:
+        if message.publisher == "recorder":
+            continue
+        seqs.setdefault(message.publisher, []).append(message.seq)
+    published = lost = duplicated = 0
+    for values in seqs.values():
+        unique = set(values)
+        expected = max(unique) + 1
+        published += expected
+        lost += expected - len(unique)
+        duplicated += len(values) - len(unique)
+    return published, lost, duplicated
 
 
 def truth_hash(path: Path) -> tuple[int, str]:

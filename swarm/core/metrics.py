@@ -8,6 +8,9 @@ runtime and offline analysis compute the same numbers the same way.
 
 from __future__ import annotations
 
+import math
+
+import msgspec
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -68,15 +71,55 @@ def window_rms(errors_m: FloatArray, times_s: FloatArray, window_s: float) -> fl
     return float(np.sqrt(np.mean(followers[keep] ** 2)))
 
 
-def percentiles_ms(samples: list[float]) -> dict[str, float]:
+class SolveStats(msgspec.Struct, frozen=True, kw_only=True):
+    """Percentiles of the agents' solve times (estimation + control wall time), ms; 0.0 when
+    no telemetry was recorded."""
+
+    p50: float
+    p99: float
+    max: float
+
+
+class Metrics(msgspec.Struct, frozen=True, kw_only=True):
+    """The run metrics (the summary's and the analysis report's ``metrics``), from truth and
+    telemetry. Errors as in :func:`formation_errors`; every field is present, the ones a run
+    may lack are None (docs/decisions.md, "Typed results")."""
+
+    formation_rms_m: float
+    """RMS of the followers' formation errors over the run, m (0.0 without followers)."""
+    formation_rms_last5_m: float
+    """The same over the last :data:`LAST_WINDOW_S`, m (:func:`window_rms`)."""
+    formation_final_m: float
+    """Largest follower error at the last step, m."""
+    leader_tracking_rms_m: float
+    """RMS of |p_1 - p_ref|, m."""
+    settling_time_s: float | None
+    """:func:`settling_time`; None if the errors never settle."""
+    iae_m_s: float
+    """Integral of the summed absolute errors (trapezoid), m s."""
+    control_tv: float
+    """Total variation of the applied inputs, m/s^2."""
+    control_effort: float
+    """Sum of squared applied inputs times Ts, m^2/s^3."""
+    min_separation_m: float | None
+    """:func:`min_separation`; None for one UAV (no pair: the distance is not finite)."""
+    solve_ms: SolveStats
+
+
+def percentiles_ms(samples: list[float]) -> SolveStats:
     if not samples:
-        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+        return SolveStats(p50=0.0, p99=0.0, max=0.0)
     a = np.asarray(samples)
-    return {
-        "p50": float(np.percentile(a, 50)),
-        "p99": float(np.percentile(a, 99)),
-        "max": float(a.max()),
-    }
+    return SolveStats(
+        p50=float(np.percentile(a, 50)),
+        p99=float(np.percentile(a, 99)),
+        max=float(a.max()),
+    )
+
+
+def finite_or_none(value: float) -> float | None:
+    """``value``, or None if it is infinite or NaN (strict JSON has neither)."""
+    return value if math.isfinite(value) else None
 
 
 def compute_metrics(
@@ -87,21 +130,21 @@ def compute_metrics(
     offsets_m: FloatArray,
     ts_s: float,
     solve_ms: list[float],
-) -> dict[str, object]:
+) -> Metrics:
     """The summary metrics. inputs_mps2 (K, N, 3) are the inputs applied over each period."""
     err = formation_errors(positions_m, reference_m, offsets_m)
     followers = err[:, 1:]
     du = np.diff(inputs_mps2, axis=0)
     times_s: FloatArray = np.arange(err.shape[0], dtype=np.float64) * ts_s
-    return {
-        "formation_rms_m": float(np.sqrt(np.mean(followers**2))) if followers.size else 0.0,
-        "formation_rms_last5_m": window_rms(err, times_s, LAST_WINDOW_S),
-        "formation_final_m": float(followers[-1].max()) if followers.size else 0.0,
-        "leader_tracking_rms_m": float(np.sqrt(np.mean(err[:, 0] ** 2))),
-        "settling_time_s": settling_time(err, ts_s),
-        "iae_m_s": float(np.trapezoid(err.sum(axis=1), dx=ts_s)),
-        "control_tv": float(np.abs(du).sum()),
-        "control_effort": float((inputs_mps2**2).sum() * ts_s),
-        "min_separation_m": min_separation(positions_m),
-        "solve_ms": percentiles_ms(solve_ms),
-    }
+    return Metrics(
+        formation_rms_m=float(np.sqrt(np.mean(followers**2))) if followers.size else 0.0,
+        formation_rms_last5_m=window_rms(err, times_s, LAST_WINDOW_S),
+        formation_final_m=float(followers[-1].max()) if followers.size else 0.0,
+        leader_tracking_rms_m=float(np.sqrt(np.mean(err[:, 0] ** 2))),
+        settling_time_s=settling_time(err, ts_s),
+        iae_m_s=float(np.trapezoid(err.sum(axis=1), dx=ts_s)),
+        control_tv=float(np.abs(du).sum()),
+        control_effort=float((inputs_mps2**2).sum() * ts_s),
+        min_separation_m=finite_or_none(min_separation(positions_m)),
+        solve_ms=percentiles_ms(solve_ms),
+    )

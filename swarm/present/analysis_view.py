@@ -17,7 +17,9 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
-from swarm.results.analysis import COMPARED, RunAnalysis
+from swarm.results.analysis import RunAnalysis
+from swarm.results.compare import COMPARED
+from swarm.results.report import AnalysisReport, Separation
 
 
 def plot_comparison(analyses: Sequence[RunAnalysis], labels: Sequence[str], path: Path) -> Path:
@@ -77,81 +79,83 @@ def comparison_table(analyses: Sequence[RunAnalysis], labels: Sequence[str]) -> 
         # One line per part (scenario/, controller/, seed): narrow columns break between them.
         table.add_column(escape(label.replace("/", "/\n")), justify="right", overflow="fold")
     reports = [a.report for a in analyses]
-    table.add_row("agents x steps", *[f"{r['agents']} x {r['steps']}" for r in reports])
-    for key, name, spec in COMPARED:
-        table.add_row(name, *[_fmt(r["metrics"].get(key), spec) for r in reports])
+    table.add_row("agents x steps", *[f"{r.agents} x {r.steps}" for r in reports])
+    for name, spec, metric in COMPARED:
+        table.add_row(
+            name, *[_fmt(None if r.metrics is None else metric(r.metrics), spec) for r in reports]
+        )
     table.add_row(
         "solve time p50 / p99 (ms)",
         *[
-            " / ".join(_fmt(r["metrics"].get("solve_ms", {}).get(k)) for k in ("p50", "p99"))
+            "- / -"
+            if r.metrics is None
+            else f"{_fmt(r.metrics.solve_ms.p50)} / {_fmt(r.metrics.solve_ms.p99)}"
             for r in reports
         ],
     )
     table.add_row(
         "messages lost / published",
-        *[f"{r['messages']['lost']} / {r['messages']['published']}" for r in reports],
+        *[f"{r.messages.lost} / {r.messages.published}" for r in reports],
     )
-    table.add_row("status", *[str(r["status"]) for r in reports])
+    table.add_row("status", *[str(r.status) for r in reports])
     return table
 
 
 EVENTS_SHOWN: Final = 40
 
 
-def report_tables(report: dict[str, Any]) -> list[Table]:
+def report_tables(report: AnalysisReport) -> list[Table]:
     """``swarm analyze``'s tables: summary, per agent, messages, links, constraints, events."""
-    m = report["metrics"]
+    m = report.metrics
     summary = Table(
-        title=escape(f"{report['scenario']} - {report['controller']} ({report['mcap']})"),
+        title=escape(f"{report.scenario} - {report.controller} ({report.mcap})"),
         show_header=False,
     )
     summary.add_column("metric", style="bold")
     summary.add_column("value", justify="right")
-    msgs = report["messages"]
+    msgs = report.messages
     rows = [
         (
             "agents x steps",
-            f"{report['agents']} x {report['steps']} of {report['steps_expected']} "
-            f"(Ts = {report['dt']} s)",
+            f"{report.agents} x {report.steps} of {report.steps_expected} (Ts = {report.dt} s)",
         ),
-        ("seed, mode", f"{report['seed']}, {report['mode']}"),
-        ("status", f"{report['status']} (final clock: {report['final_state'] or 'none'})"),
+        ("seed, mode", f"{report.seed}, {report.mode}"),
+        ("status", f"{report.status} (final clock: {report.final_state or 'none'})"),
     ]
-    if m:
+    if m is not None:
+        solve = m.solve_ms
         rows += [
-            ("formation error RMS", f"{m['formation_rms_m']:.3f} m"),
-            ("formation error RMS, last 5 s", _fmt(m.get("formation_rms_last5_m"), "{:.3f} m")),
-            ("formation error, final (max)", f"{m['formation_final_m']:.3f} m"),
-            ("leader tracking RMS", f"{m['leader_tracking_rms_m']:.3f} m"),
-            ("settling time (< 0.5 m)", _fmt(m["settling_time_s"], "{:.1f} s")),
-            ("IAE of the errors", f"{m['iae_m_s']:.2f} m s"),
-            ("control total variation", f"{m['control_tv']:.1f} m/s^2"),
-            ("control effort", f"{m['control_effort']:.1f} m^2/s^3"),
-            ("min separation", _fmt(m["min_separation_m"], "{:.2f} m")),
+            ("formation error RMS", f"{m.formation_rms_m:.3f} m"),
+            ("formation error RMS, last 5 s", _fmt(m.formation_rms_last5_m, "{:.3f} m")),
+            ("formation error, final (max)", f"{m.formation_final_m:.3f} m"),
+            ("leader tracking RMS", f"{m.leader_tracking_rms_m:.3f} m"),
+            ("settling time (< 0.5 m)", _fmt(m.settling_time_s, "{:.1f} s")),
+            ("IAE of the errors", f"{m.iae_m_s:.2f} m s"),
+            ("control total variation", f"{m.control_tv:.1f} m/s^2"),
+            ("control effort", f"{m.control_effort:.1f} m^2/s^3"),
+            ("min separation", _fmt(m.min_separation_m, "{:.2f} m")),
             (
                 "solve time p50 / p99 / max",
-                " / ".join(f"{m['solve_ms'][k]:.3f}" for k in ("p50", "p99", "max")) + " ms",
+                f"{solve.p50:.3f} / {solve.p99:.3f} / {solve.max:.3f} ms",
             ),
         ]
     rows += [
         (
             "messages published / recorded",
-            f"{msgs['published']} / {msgs['recorded']}",
+            f"{msgs.published} / {msgs.recorded}",
         ),
-        ("lost / duplicated", f"{msgs['lost']} / {msgs['duplicated']}"),
-        ("agents lost", ", ".join(map(str, report["lost_agents"])) or "none"),
+        ("lost / duplicated", f"{msgs.lost} / {msgs.duplicated}"),
+        ("agents lost", ", ".join(map(str, report.lost_agents)) or "none"),
     ]
-    if report["mode"] != "sim":  # swarm sim logs simulated time: no pacing to measure
-        rows.append(("steps per second", _fmt(report["timing"]["steps_per_s"], "{:.1f}")))
-    other = report["other_channels"]
+    if report.mode != "sim":  # swarm sim logs simulated time: no pacing to measure
+        rows.append(("steps per second", _fmt(report.timing.steps_per_s, "{:.1f}")))
+    other = report.other_channels
     if other:
         rows.append(("other channels (not decoded)", f"{len(other)}, {sum(other.values())} msgs"))
     for name, value in rows:
         summary.add_row(name, value)
-    if report["warnings"]:
-        summary.caption = Text(
-            "\n".join(f"warning: {w}" for w in report["warnings"]), style="yellow"
-        )
+    if report.warnings:
+        summary.caption = Text("\n".join(f"warning: {w}" for w in report.warnings), style="yellow")
         summary.caption_justify = "left"
     tables = [summary]
 
@@ -170,76 +174,76 @@ def report_tables(report: dict[str, Any]) -> list[Table]:
         "over Ts",
     ):
         agents.add_column(col, justify="right")
-    for a in report["per_agent"]:
-        s = a["solve_ms"]
+    for a in report.per_agent:
+        s = a.solve_ms
         agents.add_row(
-            str(a["uav"]),
-            _fmt(a.get("error_rms_m")),
-            _fmt(a.get("error_final_m")),
-            _fmt(a.get("error_max_m")),
-            _fmt(a.get("settling_time_s"), "{:.1f}"),
-            _fmt(a.get("control_effort"), "{:.1f}"),
-            _fmt(a.get("control_tv"), "{:.1f}"),
-            _fmt(s["p50"]),
-            _fmt(s["p99"]),
-            _fmt(s["max"]),
-            str(s["over_budget"]),
+            str(a.uav),
+            _fmt(a.error_rms_m),
+            _fmt(a.error_final_m),
+            _fmt(a.error_max_m),
+            _fmt(a.settling_time_s, "{:.1f}"),
+            _fmt(a.control_effort, "{:.1f}"),
+            _fmt(a.control_tv, "{:.1f}"),
+            _fmt(s.p50),
+            _fmt(s.p99),
+            _fmt(s.max),
+            str(s.over_budget),
         )
     tables.append(agents)
 
     publishers = Table(title="messages per publisher (from sequence numbers) and per kind")
     for col in ("publisher / kind", "published", "recorded", "lost", "duplicated", "MB"):
         publishers.add_column(col, justify="right")
-    for p in msgs["by_publisher"]:
+    for p in msgs.by_publisher:
         publishers.add_row(
-            Text(p["publisher"]),
-            str(p["published"]),
-            str(p["recorded"]),
-            str(p["lost"]),
-            str(p["duplicated"]),
+            Text(p.publisher),
+            str(p.published),
+            str(p.recorded),
+            str(p.lost),
+            str(p.duplicated),
             "",
         )
     publishers.add_section()
-    for k in msgs["by_kind"]:
+    for k in msgs.by_kind:
         publishers.add_row(
-            k["kind"],
+            k.kind,
             "",
-            str(k["recorded"]),
-            str(k["lost"]),
-            str(k["duplicated"]),
-            f"{k['bytes'] / 1e6:.2f}",
+            str(k.recorded),
+            str(k.lost),
+            str(k.duplicated),
+            f"{k.bytes / 1e6:.2f}",
         )
-    if msgs["lost_unattributed"]:
-        publishers.add_row("(lost, kind unknown)", "", "", str(msgs["lost_unattributed"]), "", "")
+    if msgs.lost_unattributed:
+        publishers.add_row("(lost, kind unknown)", "", "", str(msgs.lost_unattributed), "", "")
     tables.append(publishers)
 
-    links = report["links"]
-    impaired = [r for r in links["by_link"] if r["dropped"] or r["delayed"]]
+    links = report.links
+    impaired = [r for r in links.by_link if r.dropped or r.delayed]
     link_table = Table(
         title="links (fault records): every kind; each directed link with an impairment",
         caption=None if len(impaired) <= EVENTS_SHOWN else f"{len(impaired)} links; see --json",
     )
     for col in ("link", "sent", "dropped", "lost", "down", "delayed", "delay p50 s", "p90", "max"):
         link_table.add_column(col, justify="right")
-    for r in [*links["by_kind"], *impaired[:EVENTS_SHOWN]]:
-        name = r["kind"] if "source" not in r else f"{r['kind']} {r['source']} -> {r['target']}"
-        d = r["delay_s"]
+    for r in [*links.by_kind, *impaired[:EVENTS_SHOWN]]:
+        name = r.kind if r.source is None else f"{r.kind} {r.source} -> {r.target}"
+        d = r.delay_s
         link_table.add_row(
             name,
-            str(r["sent"]),
-            str(r["dropped"]),
-            str(r["lost"]),
-            str(r["link_down"]),
-            str(r["delayed"]),
-            _fmt(d["p50"]),
-            _fmt(d["p90"]),
-            _fmt(d["max"]),
+            str(r.sent),
+            str(r.dropped),
+            str(r.lost),
+            str(r.link_down),
+            str(r.delayed),
+            _fmt(d.p50),
+            _fmt(d.p90),
+            _fmt(d.max),
         )
-    for f in links["sensor_faults"]:
+    for f in links.sensor_faults:
         link_table.add_row(
-            f"{f['sensor']} fault {f['action']} (agent {f['agent']}, of {f['source']})",
+            f"{f.sensor} fault {f.action} (agent {f.agent}, of {f.source})",
             "",
-            str(f["count"]),
+            str(f.count),
             "",
             "",
             "",
@@ -252,27 +256,26 @@ def report_tables(report: dict[str, Any]) -> list[Table]:
     constraints = Table(title="constraint violations (vehicle limits of the scenario)")
     for col in ("constraint", "limit", "count", "steps", "worst", "at step", "where"):
         constraints.add_column(col, justify="right")
-    for name, c in report["constraints"].items():
-        limit = c["limit"]
-        where = (
-            f"UAVs {c['worst_pair'][0]}, {c['worst_pair'][1]}"
-            if c.get("worst_pair")
-            else (f"UAV {c['worst_uav']}" if c.get("worst_uav") else "")
-        )
-        if c.get("worst_axis"):
-            where += f" {c['worst_axis']}"
+    for name, c in report.constraints.named() if report.constraints is not None else []:
+        limit = c.limit
+        if isinstance(c, Separation):
+            where = f"UAVs {c.worst_pair[0]}, {c.worst_pair[1]}" if c.worst_pair else ""
+        else:
+            where = f"UAV {c.worst_uav}" if c.worst_uav else ""
+            if c.worst_axis:
+                where += f" {c.worst_axis}"
         constraints.add_row(
             name,
             " ".join(f"{x:g}" for x in limit) if isinstance(limit, list) else f"{limit:g}",
-            str(c["count"]),
-            str(c["steps"]),
-            _fmt(c["worst"], "{:.4g}"),
-            _fmt(c["worst_step"], "{}"),
+            str(c.count),
+            str(c.steps),
+            _fmt(c.worst, "{:.4g}"),
+            _fmt(c.worst_step, "{}"),
             where,
         )
     tables.append(constraints)
 
-    timeline = report["events"]["timeline"]
+    timeline = report.events.timeline
     events = Table(
         title=f"events ({len(timeline)})",
         caption=None
@@ -283,9 +286,9 @@ def report_tables(report: dict[str, Any]) -> list[Table]:
         events.add_column(col)
     for e in timeline[:EVENTS_SHOWN]:
         events.add_row(
-            str(e["step"]),
-            f"{e['t_s']:.2f}",
-            *(Text(e[k]) for k in ("kind", "detail", "source", "publisher")),
+            str(e.step),
+            f"{e.t_s:.2f}",
+            *(Text(t) for t in (e.kind, e.detail, e.source, e.publisher)),
         )
     tables.append(events)
     return tables

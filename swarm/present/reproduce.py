@@ -24,13 +24,13 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
 from swarm.core.messages import Telemetry
+from swarm.core.metrics import Metrics
 from swarm.recording.damage import damage_warnings
 from swarm.recording.reader import RecordingReader
 from swarm.run.sim import run_sim
@@ -58,7 +58,7 @@ class RunOutcome:
     label: str  # "Algorithm I", "Case 2 (k1 = 1, k2 = 4)", ...
     scenario: cfg.Scenario
     mcap: Path
-    metrics: dict[str, Any]
+    metrics: Metrics
     mean_cost: float  # mean over UAVs and steps of the predicted eq. 12 cost (telemetry)
     position_convergence_s: float | None  # follower formation error settles (< 0.5 m)
     state_convergence_s: float | None  # velocity/heading/pitch errors reach their final band
@@ -106,6 +106,9 @@ def convergence_time_s(signal: FloatArray, ts_s: float, fraction: float = 0.1) -
 
 def _measure(experiment: str, label: str, scenario: cfg.Scenario, out: Path) -> RunOutcome:
     result = run_sim(scenario, out=out)
+    metrics = result.summary.metrics
+    if metrics is None:  # a run just made here has every step
+        raise ValueError(f"{out}: no truth recorded")
     errors, costs = _telemetry_arrays(out, scenario.n_agents)
     ts = scenario.time.ts_s
     state_error = np.abs(errors[:, :, 3:]).max(axis=(1, 2))  # worst of v, chi, gamma errors
@@ -114,9 +117,9 @@ def _measure(experiment: str, label: str, scenario: cfg.Scenario, out: Path) -> 
         label=label,
         scenario=scenario,
         mcap=out,
-        metrics=result.summary["metrics"],
+        metrics=metrics,
         mean_cost=float(costs.mean()) if costs.size else math.nan,
-        position_convergence_s=result.summary["metrics"]["settling_time_s"],
+        position_convergence_s=metrics.settling_time_s,
         state_convergence_s=convergence_time_s(state_error, ts),
     )
 
@@ -244,25 +247,25 @@ def check_claims(outcomes: Sequence[RunOutcome]) -> list[Claim]:
         claims.append(
             Claim(
                 f"{experiment} ({title}): Algorithm II converges faster than Algorithm I",
-                _settle(m2["settling_time_s"]) < _settle(m1["settling_time_s"]),
-                f"settling (all errors < 0.5 m) {_fmt_s(m2['settling_time_s'])} (II) vs "
-                f"{_fmt_s(m1['settling_time_s'])} (I)",
+                _settle(m2.settling_time_s) < _settle(m1.settling_time_s),
+                f"settling (all errors < 0.5 m) {_fmt_s(m2.settling_time_s)} (II) vs "
+                f"{_fmt_s(m1.settling_time_s)} (I)",
             )
         )
         claims.append(
             Claim(
                 f"{experiment} ({title}): Algorithm II has the smaller error",
-                m2["iae_m_s"] < m1["iae_m_s"],
-                f"IAE of the errors {m2['iae_m_s']:.2f} (II) vs {m1['iae_m_s']:.2f} m s (I); "
-                f"formation RMS {m2['formation_rms_m']:.3f} vs {m1['formation_rms_m']:.3f} m",
+                m2.iae_m_s < m1.iae_m_s,
+                f"IAE of the errors {m2.iae_m_s:.2f} (II) vs {m1.iae_m_s:.2f} m s (I); "
+                f"formation RMS {m2.formation_rms_m:.3f} vs {m1.formation_rms_m:.3f} m",
             )
         )
         claims.append(
             Claim(
                 f"{experiment} ({title}): Algorithm II's inputs jitter less",
-                m2["control_tv"] < m1["control_tv"],
-                f"control total variation {m2['control_tv']:.1f} (II) vs "
-                f"{m1['control_tv']:.1f} m/s^2 (I)",
+                m2.control_tv < m1.control_tv,
+                f"control total variation {m2.control_tv:.1f} (II) vs "
+                f"{m1.control_tv:.1f} m/s^2 (I)",
             )
         )
         ts_ms = two.scenario.time.ts_s * 1e3
@@ -270,25 +273,25 @@ def check_claims(outcomes: Sequence[RunOutcome]) -> list[Claim]:
             Claim(
                 f"{experiment} ({title}): Algorithm II's solution time per UAV-step stays "
                 f"below Ts = {ts_ms:g} ms",
-                m2["solve_ms"]["max"] < ts_ms,
-                f"estimation + solve p50 {m2['solve_ms']['p50']:.3f}, p99 "
-                f"{m2['solve_ms']['p99']:.3f}, max {m2['solve_ms']['max']:.3f} ms on this machine",
+                m2.solve_ms.max < ts_ms,
+                f"estimation + solve p50 {m2.solve_ms.p50:.3f}, p99 "
+                f"{m2.solve_ms.p99:.3f}, max {m2.solve_ms.max:.3f} ms on this machine",
             )
         )
     return claims
 
 
 _COLUMNS: tuple[tuple[str, Callable[[RunOutcome], str]], ...] = (
-    ("formation RMS m", lambda o: f"{o.metrics['formation_rms_m']:.3f}"),
-    ("final m", lambda o: f"{o.metrics['formation_final_m']:.3f}"),
-    ("leader RMS m", lambda o: f"{o.metrics['leader_tracking_rms_m']:.3f}"),
-    ("settling s", lambda o: _fmt_s(o.metrics["settling_time_s"]).removesuffix(" s")),
-    ("IAE m s", lambda o: f"{o.metrics['iae_m_s']:.2f}"),
-    ("control TV", lambda o: f"{o.metrics['control_tv']:.1f}"),
-    ("effort", lambda o: f"{o.metrics['control_effort']:.1f}"),
+    ("formation RMS m", lambda o: f"{o.metrics.formation_rms_m:.3f}"),
+    ("final m", lambda o: f"{o.metrics.formation_final_m:.3f}"),
+    ("leader RMS m", lambda o: f"{o.metrics.leader_tracking_rms_m:.3f}"),
+    ("settling s", lambda o: _fmt_s(o.metrics.settling_time_s).removesuffix(" s")),
+    ("IAE m s", lambda o: f"{o.metrics.iae_m_s:.2f}"),
+    ("control TV", lambda o: f"{o.metrics.control_tv:.1f}"),
+    ("effort", lambda o: f"{o.metrics.control_effort:.1f}"),
     ("mean cost", lambda o: f"{o.mean_cost:.2f}"),
-    ("solve p50 / p99 ms", lambda o: f"{o.metrics['solve_ms']['p50']:.3f} / "
-                                      f"{o.metrics['solve_ms']['p99']:.3f}"),
+    ("solve p50 / p99 ms", lambda o: f"{o.metrics.solve_ms.p50:.3f} / "
+                                      f"{o.metrics.solve_ms.p99:.3f}"),
 )  # fmt: skip
 
 

@@ -37,7 +37,8 @@ from swarm.core.metrics import formation_errors
 from swarm.recording.damage import damage_warnings
 from swarm.recording.layout import CONFIG_ATTACHMENT, RUN_END_METADATA
 from swarm.recording.reader import RecordingReader
-from swarm.results.analysis import END_STATES, AnalysisError, open_entries
+from swarm.results.accumulate import END_STATES
+from swarm.results.reading import AnalysisError, open_entries
 
 __all__ = ["FORMATS", "TABLES", "ExportError", "ExportResult", "export_recording"]
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 
-import numpy as np
+from numpy.typing import ArrayLike
 
 from swarm.core import keys
-from swarm.core.frames import FloatArray
 from swarm.core.messages import MessageError, Telemetry, Truth, decode
+from swarm.core.truth_series import TruthSeries, truth_series
 from swarm.transport.bus import Bus, Subscription
 
 
@@ -50,20 +50,9 @@ class RunCollector:
             sub.close()
         self._subs.clear()
 
-    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(positions (K+1, N, 3), reference (K+1, 3), applied inputs (K, N, 3)) in step order."""
-        with self._lock:
-            steps = sorted(self.truth)
-            frames = [self.truth[k] for k in steps]
-        states = np.array([f.states for f in frames], dtype=np.float64)
-        reference = np.array([f.reference_pos_m for f in frames], dtype=np.float64)
-        inputs = np.array([f.inputs_mps2 for f in frames[1:]], dtype=np.float64)
-        if inputs.size == 0:
-            inputs = np.zeros((0, self.n_agents, 3))
-        return states[:, :, :3], reference, inputs
-
-    def states(self) -> FloatArray:
-        """All true states (K+1, N, 6) in step order."""
+    def series(self, offsets_m: ArrayLike) -> TruthSeries:
+        """The gathered truth as arrays, in step order (:func:`swarm.core.truth_series.
+        truth_series`, the conversion every reader of truth shares)."""
         with self._lock:
             frames = [self.truth[k] for k in sorted(self.truth)]
-        return np.array([f.states for f in frames], dtype=np.float64)
+        return truth_series(frames, n_agents=self.n_agents, offsets_m=offsets_m)

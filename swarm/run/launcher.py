@@ -25,15 +25,14 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-import numpy as np
+import msgspec
 
 from swarm.core import config as cfg
-from swarm.core.messages import Clock, Event, Telemetry, Truth
-from swarm.core.metrics import compute_metrics
+from swarm.core.messages import Event
 from swarm.faults.process import faulted_agents
-from swarm.recording.writer import Recorder, read_recording
+from swarm.recording.writer import Recorder
+from swarm.results.summary import ExitReport, RunSummary, StartupDetail, summarise
 from swarm.run.kernels import cold_kernels
 from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from swarm.run.sim import run_metadata
@@ -158,7 +157,7 @@ class RunOptions:
 
 @dataclass
 class RunResult:
-    summary: dict[str, Any]
+    summary: RunSummary
     exit_code: int
 
 
@@ -204,7 +203,7 @@ def _likely_cause(child: Child, tail: list[str]) -> str:
     return f"{child.role} did not announce itself"
 
 
-def _startup_details(report: Report, control: PopenControl) -> dict[str, dict[str, Any]]:
+def _startup_details(report: Report, control: PopenControl) -> dict[str, StartupDetail]:
     """For a failed start, each missing or exited process's log, last lines and likely cause,
     read before the launcher's signals add to the logs."""
     if report.outcome is not Outcome.STARTUP_FAILED:
@@ -216,11 +215,9 @@ def _startup_details(report: Report, control: PopenControl) -> dict[str, dict[st
         if child is not None:
             tail = log_tail(child.log_path)
             child.process.poll()
-            details[role] = {
-                "log": str(child.log_path),
-                "tail": tail,
-                "cause": _likely_cause(child, tail),
-            }
+            details[role] = StartupDetail(
+                log=str(child.log_path), tail=tail, cause=_likely_cause(child, tail)
+            )
     return details
 
 
@@ -323,7 +320,7 @@ def run_distributed(
             ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=timeout_s)
         )
 
-    startup: dict[str, dict[str, Any]] = {}
+    startup: dict[str, StartupDetail] = {}
     supervisor = Supervisor(
         scenario=scenario,
         run_id=run_id,
@@ -359,129 +356,24 @@ def run_distributed(
         _write_empty_recording(scenario, out, run_id, report.outcome.value)
     wall = time.perf_counter() - launched
     summary = summarise(scenario, out=out, wall_time_s=wall, launched_ns=launched_ns)
-    summary["exit"] = {
-        "code": exit_code,
-        "outcome": report.outcome.value,
-        "reason": report.reason,
-        "final_state": report.final_clock,
-        "logs": str(work),
-        "processes": {child.role: child.process.returncode for child in control.children},
-        "missing": report.missing,
-        "rejected_fault_requests": report.rejected_requests,
-        "transitions": [[round(t.t_s, 3), t.state.value, t.why] for t in report.transitions],
-    }
-    if report.outcome is Outcome.STARTUP_FAILED:
-        summary["exit"]["startup"] = startup
-    if exit_code == EXIT_OK and not summary.get("complete", False):
+    if exit_code == EXIT_OK and not summary.complete:
         exit_code = EXIT_FAILED  # the recording lacks the world's final clock: its tail is lost
-    if exit_code == EXIT_OK and summary["degraded"]:
+    if exit_code == EXIT_OK and summary.degraded:
         exit_code = EXIT_DEGRADED
-    summary["exit"]["code"] = exit_code
+    logs: str | None = str(work)
     if exit_code in (EXIT_OK, EXIT_INTERRUPTED) and not options.keep_logs:
         shutil.rmtree(work, ignore_errors=True)
-        summary["exit"]["logs"] = None
-    return RunResult(summary=summary, exit_code=exit_code)
-
-
-def count_sequences(messages: list[tuple[str, int, Any]]) -> tuple[int, int, int]:
-    """(published, lost, duplicated) from the per-publisher sequence numbers of a recording."""
-    seqs: dict[str, list[int]] = {}
-    for _key, _t, message in messages:
-        if message.publisher == "recorder":
-            continue
-        seqs.setdefault(message.publisher, []).append(message.seq)
-    published = lost = duplicated = 0
-    for values in seqs.values():
-        unique = set(values)
-        expected = max(unique) + 1
-        published += expected
-        lost += expected - len(unique)
-        duplicated += len(values) - len(unique)
-    return published, lost, duplicated
-
-
-def summarise(
-    scenario: cfg.Scenario,
-    *,
-    out: Path,
-    wall_time_s: float,
-    launched_ns: int,
-) -> dict[str, Any]:
-    """The run summary, computed from the recording alone (plus the launcher's timings)."""
-    try:
-        rec = read_recording(out)
-    except Exception as exc:  # missing or unreadable: say so, with what the launcher knows
-        return {
-            "scenario": scenario.name,
-            "controller": scenario.controller.kind,
-            "agents": scenario.n_agents,
-            "steps": 0,
-            "seed": scenario.seed,
-            "dt": scenario.time.ts_s,
-            "mcap": str(out),
-            "wall_time_s": wall_time_s,
-            "steps_per_s": None,
-            "startup_s": None,
-            "metrics": {},
-            "messages": {"published": 0, "recorded": 0, "lost": 0, "duplicated": 0},
-            "degraded": False,
-            "lost_agents": [],
-            "events": {},
-            "status": f"no recording ({type(exc).__name__}: {exc})",
-        }
-    clocks = [(t, m) for _k, t, m in rec.messages if isinstance(m, Clock)]
-    running = [t for t, m in clocks if m.state == "running"]
-    ended = [t for t, m in clocks if m.state in ("done", "failed", "interrupted")]
-    startup_s = (running[0] - launched_ns) / 1e9 if running else None
-    stepping_s = (ended[-1] - running[0]) / 1e9 if running and ended else None
-    truth = sorted((m for k, _t, m in rec.messages if isinstance(m, Truth)), key=lambda m: m.step)
-    solve = [m.solve_ms for _k, _t, m in rec.messages if isinstance(m, Telemetry)]
-    recorded_events = [m for _k, _t, m in rec.messages if isinstance(m, Event)]
-    steps_done = max(len(truth) - 1, 0)
-    if truth:
-        positions = np.array([m.states for m in truth], dtype=np.float64)[:, :, :3]
-        reference = np.array([m.reference_pos_m for m in truth], dtype=np.float64)
-        inputs = np.array([m.inputs_mps2 for m in truth[1:]], dtype=np.float64).reshape(
-            -1, scenario.n_agents, 3
-        )
-        metrics = compute_metrics(
-            positions_m=positions,
-            reference_m=reference,
-            inputs_mps2=inputs,
-            offsets_m=np.asarray(scenario.formation.offsets_m, dtype=np.float64),
-            ts_s=scenario.time.ts_s,
-            solve_ms=solve,
-        )
-    else:
-        metrics = {}
-    published, lost, duplicated = count_sequences(rec.messages)
-    lost_agents = sorted(
-        {int(e.source.split("/")[-2]) for e in recorded_events if e.kind == "agent_lost"}
+        logs = None
+    ended = ExitReport(
+        code=exit_code,
+        outcome=report.outcome.value,
+        reason=report.reason,
+        final_state=report.final_clock,
+        logs=logs,
+        processes={child.role: child.process.returncode for child in control.children},
+        missing=report.missing,
+        rejected_fault_requests=report.rejected_requests,
+        transitions=[(round(t.t_s, 3), t.state.value, t.why) for t in report.transitions],
+        startup=startup if report.outcome is Outcome.STARTUP_FAILED else None,
     )
-    return {
-        "scenario": scenario.name,
-        "controller": scenario.controller.kind,
-        "agents": scenario.n_agents,
-        "steps": steps_done,
-        "seed": scenario.seed,
-        "dt": scenario.time.ts_s,
-        "mcap": str(out),
-        "wall_time_s": wall_time_s,
-        "steps_per_s": steps_done / stepping_s if stepping_s else None,
-        "startup_s": startup_s,
-        "metrics": metrics,
-        "messages": {
-            "published": published,
-            "recorded": len(rec.messages),
-            "lost": lost,
-            "duplicated": duplicated,
-        },
-        "degraded": bool(lost_agents),
-        "complete": bool(ended),
-        "lost_agents": lost_agents,
-        "events": {
-            kind: sum(1 for e in recorded_events if e.kind == kind)
-            for kind in sorted({e.kind for e in recorded_events})
-        },
-        "status": rec.metadata.get("run_end", {}).get("status", "unfinished"),
-    }
+    return RunResult(summary=msgspec.structs.replace(summary, exit=ended), exit_code=exit_code)

@@ -15,15 +15,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from agents.node import AgentNode
 from swarm.core import config as cfg
-from swarm.core.metrics import compute_metrics
+from swarm.core.frames import FloatArray
+from swarm.core.truth_series import truth_metrics
 from swarm.faults.process import ProcessAction, process_schedule
 from swarm.recording.writer import Recorder
+from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.collector import RunCollector
 from swarm.transport.bus import InMemoryBus
 from world.node import WorldNode
@@ -34,8 +35,9 @@ Progress = Callable[[int, int], None]
 
 @dataclass(frozen=True)
 class SimResult:
-    summary: dict[str, Any]
-    states: np.ndarray  # (K+1, N, 6) true states, for tests and analysis
+    summary: RunSummary
+    states: FloatArray
+    """(K+1, N, 6) true states, for tests and analysis."""
 
 
 def _package_version() -> str:
@@ -133,25 +135,31 @@ def run_sim(
             finally:
                 published = bus.published
                 bus.close()
-    positions, reference, inputs = collector.arrays()
-    metrics = compute_metrics(
-        positions_m=positions,
-        reference_m=reference,
-        inputs_mps2=inputs,
-        offsets_m=np.asarray(scenario.formation.offsets_m, dtype=np.float64),
-        ts_s=scenario.time.ts_s,
-        solve_ms=collector.solve_ms,
+    offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
+    series = collector.series(offsets)
+    summary = RunSummary(
+        scenario=scenario.name,
+        controller=scenario.controller.kind,
+        agents=scenario.n_agents,
+        steps=steps,
+        seed=scenario.seed,
+        dt=scenario.time.ts_s,
+        mcap=str(out),
+        wall_time_s=time.perf_counter() - started,
+        steps_per_s=None,
+        startup_s=None,
+        metrics=truth_metrics(
+            series, offsets_m=offsets, ts_s=scenario.time.ts_s, solve_ms=collector.solve_ms
+        ),
+        messages=MessageCounts(
+            published=published, recorded=recorder.recorded, lost=None, duplicated=None
+        ),
+        degraded=None,
+        complete=None,
+        lost_agents=[],
+        events=None,
+        status=None,
+        warnings=[],
+        exit=None,
     )
-    summary: dict[str, Any] = {
-        "scenario": scenario.name,
-        "controller": scenario.controller.kind,
-        "agents": scenario.n_agents,
-        "steps": steps,
-        "seed": scenario.seed,
-        "dt": scenario.time.ts_s,
-        "mcap": str(out),
-        "wall_time_s": time.perf_counter() - started,
-        "metrics": metrics,
-        "messages": {"published": published, "recorded": recorder.recorded},
-    }
-    return SimResult(summary=summary, states=collector.states())
+    return SimResult(summary=summary, states=series.states)

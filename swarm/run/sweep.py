@@ -37,10 +37,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from swarm.core import config as cfg
 from swarm.faults.options import FaultOptions, fault_fields
+from swarm.results import strict_json
+from swarm.results.summary import RunSummary
 
 FAULT_SHORTHANDS: tuple[str, ...] = ("dropout", "burst", "latency", "jitter")
 """Grid names meaning the CLI options of the same name (:class:`FaultOptions` fields)."""
@@ -369,8 +372,19 @@ def load_record(spec: RunSpec) -> Record | None:
         return None
     same = record.get("config_sha256") == spec.config_sha256
     if same and record.get("status") == "ok" and spec.mcap.is_file():
+        try:
+            stored_summary(record)
+        except msgspec.ValidationError:  # an older record's summary: run it again
+            return None
         return record
     return None
+
+
+def stored_summary(record: Record) -> RunSummary | None:
+    """The typed summary of a stored record (None for a run that did not finish ok); raises
+    msgspec.ValidationError for one that is not a :class:`~swarm.results.summary.RunSummary`."""
+    data = record.get("summary")
+    return None if data is None else msgspec.convert(data, RunSummary)
 
 
 # --------------------------------------------------------------------------------------------
@@ -419,8 +433,12 @@ def execute_run(spec: RunSpec) -> Record:
     record = _base_record(spec)
     try:
         result = run_sim(spec.scenario, out=spec.mcap, progress=_check_stop)
-        last = result.summary["metrics"]["formation_rms_last5_m"]
-        record |= {"status": "ok", "summary": result.summary, "formation_rms_last5_m": last}
+        metrics = result.summary.metrics
+        record |= {
+            "status": "ok",
+            "summary": strict_json.to_builtins(result.summary),
+            "formation_rms_last5_m": None if metrics is None else metrics.formation_rms_last5_m,
+        }
     except _StopRequestedError:
         spec.mcap.unlink(missing_ok=True)
         return record | {"status": "interrupted"}
@@ -535,10 +553,11 @@ def summary_row(record: Record, axes: Sequence[Axis]) -> dict[str, Any]:
     row.setdefault(CONTROLLER, record["controller"])
     row["run"] = record["name"]
     row["status"] = record["status"]
-    summary = record.get("summary") or {}
-    row |= flatten(summary.get("metrics", {}))
+    summary = stored_summary(record)
+    if summary is not None and summary.metrics is not None:
+        row |= flatten(strict_json.to_builtins(summary.metrics))
     row["formation_rms_last5_m"] = record.get("formation_rms_last5_m")
-    row["wall_time_s"] = summary.get("wall_time_s")
+    row["wall_time_s"] = None if summary is None else summary.wall_time_s
     row["mcap"] = record["mcap"]
     row["error"] = record.get("error")
     return row

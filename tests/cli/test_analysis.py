@@ -9,7 +9,6 @@ some of them on purpose); every expected number is recomputed independently from
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -18,6 +17,7 @@ from typing import Any
 import msgspec
 import numpy as np
 import pytest
+from conftest import count_sequences, report_json, strict_json_loads
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
@@ -40,13 +40,9 @@ from swarm.core.messages import (
 )
 from swarm.core.metrics import compute_metrics, formation_errors, settling_time
 from swarm.recording.writer import Recorder, read_recording
-from swarm.results.analysis import (
-    SEPARATION_THRESHOLD_M,
-    analyze_recording,
-    compare_recordings,
-    recording_labels,
-)
-from swarm.run.launcher import count_sequences
+from swarm.results.analysis import analyze_recording
+from swarm.results.compare import compare_recordings, recording_labels
+from swarm.results.constraints import SEPARATION_THRESHOLD_M
 
 runner = CliRunner()
 
@@ -55,14 +51,14 @@ def _sim(tmp_path: Path, *args: str, name: str = "run.mcap") -> tuple[Path, dict
     out = tmp_path / name
     result = runner.invoke(app, ["sim", *args, "--out", str(out), "--force", "--json"])
     assert result.exit_code == 0, result.output
-    summary: dict[str, Any] = json.loads(result.stdout)
+    summary: dict[str, Any] = strict_json_loads(result.stdout)
     return out, summary
 
 
 def _analyze_json(path: Path) -> dict[str, Any]:
     result = runner.invoke(app, ["analyze", str(path), "--json"])
     assert result.exit_code == 0, result.output
-    report: dict[str, Any] = json.loads(result.stdout)
+    report: dict[str, Any] = strict_json_loads(result.stdout)
     return report
 
 
@@ -150,19 +146,23 @@ def test_analyze_equals_the_summary_of_a_distributed_run(tmp_path: Path) -> None
     result = run_distributed(
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
-    assert result.exit_code == 0, result.summary.get("exit")
+    assert result.exit_code == 0, result.summary.exit
     summary = result.summary
     report = analyze_recording(tmp_path / "run.mcap").report
-    assert report["metrics"] == summary["metrics"]
-    assert report["messages"]["published"] == summary["messages"]["published"]
-    assert report["messages"]["recorded"] == summary["messages"]["recorded"]
-    assert report["messages"]["lost"] == summary["messages"]["lost"] == 0
-    assert report["messages"]["duplicated"] == summary["messages"]["duplicated"] == 0
-    for key in ("steps", "complete", "status", "degraded", "lost_agents"):
-        assert report[key] == summary[key], key
-    assert report["events"]["counts"] == summary["events"]
-    assert report["timing"]["steps_per_s"] == summary["steps_per_s"]
-    assert report["mode"] == "distributed" and report["warnings"] == []
+    assert report.metrics is not None and report.metrics == summary.metrics
+    assert report.messages.published == summary.messages.published
+    assert report.messages.recorded == summary.messages.recorded
+    assert report.messages.lost == summary.messages.lost == 0
+    assert report.messages.duplicated == summary.messages.duplicated == 0
+    assert (report.steps, report.complete, report.status) == (
+        summary.steps,
+        summary.complete,
+        summary.status,
+    )
+    assert (report.degraded, report.lost_agents) == (summary.degraded, summary.lost_agents)
+    assert report.events.counts == summary.events
+    assert report.timing.steps_per_s == summary.steps_per_s
+    assert report.mode == "distributed" and report.warnings == summary.warnings == []
 
 
 # -- per agent, links, constraints, events ---------------------------------------------------
@@ -170,7 +170,7 @@ def test_analyze_equals_the_summary_of_a_distributed_run(tmp_path: Path) -> None
 
 def test_per_agent_metrics_and_solve_times(tmp_path: Path) -> None:
     path, _ = _sim(tmp_path, "paper-8", "-c", "backstepping", "--steps", "40")
-    report = analyze_recording(path).report
+    report = report_json(path)
     s = _scenario(path)
     truth = _truth(path)
     positions = np.array([m.states for m in truth])[:, :, :3]
@@ -226,7 +226,7 @@ def test_link_accounting_equals_the_fault_records(tmp_path: Path) -> None:
         elif isinstance(m, Faults):
             for imp in m.impairments:
                 actions.setdefault((imp.link, imp.source, imp.target), []).append(imp)
-    links = analyze_recording(path).report["links"]
+    links = report_json(path)["links"]
     by_link = {(r["kind"], r["source"], r["target"]): r for r in links["by_link"]}
     assert set(by_link) == set(sent)
     for link, row in by_link.items():
@@ -265,7 +265,7 @@ def test_plan_links_count_every_subscriber(tmp_path: Path) -> None:
         source="test",
     )
     run_sim(s, out=tmp_path / "comm.mcap")
-    report = analyze_recording(tmp_path / "comm.mcap").report
+    report = report_json(tmp_path / "comm.mcap")
     plans: dict[int, int] = {}
     for _k, _t, m in read_recording(tmp_path / "comm.mcap").messages:
         if isinstance(m, Plan):
@@ -300,7 +300,7 @@ def test_constraint_violations_against_the_scenario_limits(tmp_path: Path) -> No
     )
     tight_path = tmp_path / "tight.mcap"
     _rerecord(path, tight_path, config_json=cfg.to_json(tight))
-    c = analyze_recording(tight_path).report["constraints"]
+    c = report_json(tight_path)["constraints"]
     truth = _truth(path)
     states = np.array([m.states for m in truth])
     inputs = np.array([m.inputs_mps2 for m in truth])
@@ -336,14 +336,14 @@ def test_constraint_violations_against_the_scenario_limits(tmp_path: Path) -> No
     assert c["separation"]["steps"] == int(close.any(axis=(1, 2)).sum())
     assert c["separation"]["worst"] == pytest.approx(float(d[:, upper].min()), abs=1e-12)
     # Under the run's own limits nothing applied is beyond them (the world saturates).
-    own = analyze_recording(path).report["constraints"]
+    own = report_json(path)["constraints"]
     for name in ("input_applied", "rate_applied", "speed_low", "speed_high", "gamma"):
         assert own[name]["count"] == 0, name
 
 
 def test_events_timeline_in_file_order(tmp_path: Path) -> None:
     path, _ = _sim(tmp_path, "paper-straight", "--steps", "30", "--kill", "3@1", "--restart", "3@2")
-    report = analyze_recording(path).report
+    report = report_json(path)
     events = [m for _k, _t, m in read_recording(path).messages if isinstance(m, Event)]
     timeline = report["events"]["timeline"]
     assert [(e["step"], e["kind"], e["detail"], e["source"], e["publisher"]) for e in timeline] == [
@@ -369,7 +369,7 @@ def test_an_agent_lost_marks_the_run_degraded(tmp_path: Path) -> None:
     )
     degraded = tmp_path / "degraded.mcap"
     _rerecord(path, degraded, extra={100: [("swarm/sim/events", lost)]})
-    report = analyze_recording(degraded).report
+    report = report_json(degraded)
     assert report["degraded"] is True and report["lost_agents"] == [2]
     assert report["events"]["counts"] == {"agent_lost": 1}
     (event,) = report["events"]["timeline"]
@@ -391,7 +391,7 @@ def test_lost_and_duplicated_messages_per_publisher_and_kind(tmp_path: Path) -> 
 
     damaged = tmp_path / "damaged.mcap"
     _rerecord(path, damaged, copies=copies)
-    report = analyze_recording(damaged).report
+    report = report_json(damaged)
     kept = [(k, t, m) for i, (k, t, m) in enumerate(rec.messages) for _ in range(copies(i, k, m))]
     published, lost, duplicated = count_sequences(kept)
     msgs = report["messages"]
@@ -405,10 +405,7 @@ def test_lost_and_duplicated_messages_per_publisher_and_kind(tmp_path: Path) -> 
     assert kinds["truth"]["duplicated"] == 2
     assert msgs["lost_unattributed"] == 1
     # A duplicated truth does not count twice in the metrics.
-    assert (
-        report["metrics"]["formation_rms_m"]
-        == analyze_recording(path).report["metrics"]["formation_rms_m"]
-    )
+    assert report["metrics"]["formation_rms_m"] == report_json(path)["metrics"]["formation_rms_m"]
 
 
 # -- damaged recordings ----------------------------------------------------------------------
@@ -441,7 +438,7 @@ def test_truncated_inside_a_chunk_is_analysed_as_far_as_it_goes(tmp_path: Path) 
 
     result = runner.invoke(app, ["analyze", str(short), "--json"])
     assert result.exit_code == 0, result.output
-    report = json.loads(result.stdout)
+    report = strict_json_loads(result.stdout)
     steps = report["last_step"]
     assert 0 < steps < 60 and report["steps"] == steps
     (warning,) = report["warnings"]
@@ -464,14 +461,11 @@ def test_truncated_inside_a_chunk_is_analysed_as_far_as_it_goes(tmp_path: Path) 
         solve_ms=[],
     )
     for key in ("formation_rms_m", "iae_m_s", "control_tv", "min_separation_m"):
-        assert report["metrics"][key] == expected[key], key
+        assert report["metrics"][key] == getattr(expected, key), key
     # More bytes, more messages: the recovered part of the chunk is used.
     whole_chunks = tmp_path / "whole.mcap"
     whole_chunks.write_bytes(data[: middle.chunk_start_offset])
-    assert (
-        analyze_recording(whole_chunks).report["messages"]["recorded"]
-        < report["messages"]["recorded"]
-    )
+    assert report_json(whole_chunks)["messages"]["recorded"] < report["messages"]["recorded"]
     # The table output carries the warning too.
     text = runner.invoke(app, ["analyze", str(short)])
     assert text.exit_code == 0 and "recording ends at step" in text.stdout
@@ -481,7 +475,7 @@ def test_recorder_killed_between_chunks(tmp_path: Path) -> None:
     path, _ = _sim(tmp_path, "paper-straight", "-c", "backstepping", "--steps", "60")
     killed = tmp_path / "killed.mcap"
     _rerecord(path, killed, chunk_size=16 * 1024, finish=False)
-    report = analyze_recording(killed).report
+    report = report_json(killed)
     assert report["warnings"], report
     (warning,) = report["warnings"]
     assert "no final clock, no run_end metadata" in warning
@@ -493,7 +487,7 @@ def test_recorder_killed_between_chunks(tmp_path: Path) -> None:
     end = second.chunk_start_offset + second.chunk_length + second.message_index_length
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(chunked.read_bytes()[:end])
-    report = analyze_recording(cut).report
+    report = report_json(cut)
     assert f"file ends at byte {end}, between two records" in report["warnings"][0]
     assert report["damage"]["partial_chunk"] is None
 
@@ -512,8 +506,8 @@ def test_a_corrupt_chunk_is_reported_and_skipped(tmp_path: Path) -> None:
     data[at + 1] ^= 0x55
     corrupt = tmp_path / "corrupt.mcap"
     corrupt.write_bytes(bytes(data))
-    report = analyze_recording(corrupt).report
-    full = analyze_recording(chunked).report
+    report = report_json(corrupt)
+    full = report_json(chunked)
     (warning,) = report["warnings"]
     assert warning.startswith(f"chunk at byte {bad.chunk_start_offset} skipped")
     (skipped,) = report["damage"]["corrupt_chunks"]
@@ -550,7 +544,7 @@ def test_compare_side_by_side_with_an_overlay_plot(tmp_path: Path) -> None:
     b, sb = _sim(tmp_path, "paper-straight", "-c", "dmpc", "--steps", "40", name="b.mcap")
     result = runner.invoke(app, ["compare", str(a), str(b), "--json", "-o", str(tmp_path / "c")])
     assert result.exit_code == 0, result.output
-    report = json.loads(result.stdout)
+    report = strict_json_loads(result.stdout)
     labels = [r["label"] for r in report["recordings"]]
     assert labels == ["paper-straight/backstepping/seed0", "paper-straight/dmpc/seed0"]
     assert report["recordings"][0]["metrics"] == sa["metrics"]

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import sim_json
+from conftest import sim_json, strict_json_loads
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
@@ -26,9 +26,20 @@ SUMMARY_KEYS = {
     "dt",
     "mcap",
     "wall_time_s",
+    "steps_per_s",
+    "startup_s",
     "metrics",
     "messages",
+    "degraded",
+    "complete",
+    "lost_agents",
+    "events",
+    "status",
+    "warnings",
+    "exit",
 }
+"""Every key of the run summary (swarm/results/summary.py); the sim leaves these null:"""
+SIM_NULLS = {"steps_per_s", "startup_s", "degraded", "complete", "events", "status", "exit"}
 METRIC_KEYS = {
     "formation_rms_m",
     "formation_rms_last5_m",
@@ -49,12 +60,26 @@ def test_sim_json_summary_has_the_documented_shape(tmp_path: Path) -> None:
     assert set(summary) == SUMMARY_KEYS
     assert set(summary["metrics"]) == METRIC_KEYS
     assert set(summary["metrics"]["solve_ms"]) == {"p50", "p99", "max"}
-    assert set(summary["messages"]) == {"published", "recorded"}
+    assert set(summary["messages"]) == {"published", "recorded", "lost", "duplicated"}
+    assert {k for k, v in summary.items() if v is None} == SIM_NULLS
+    assert summary["messages"]["lost"] is None and summary["messages"]["duplicated"] is None
+    assert summary["lost_agents"] == [] and summary["warnings"] == []
     assert summary["scenario"] == "paper-straight"
     assert summary["controller"] == "dmpc"
     assert (summary["agents"], summary["steps"], summary["dt"]) == (4, 30, 0.1)
     assert summary["mcap"] == str(out)
     assert summary["messages"]["published"] == summary["messages"]["recorded"] > 0
+
+
+def test_one_uav_min_separation_is_null_in_strict_json(tmp_path: Path) -> None:
+    # One UAV has no pair: its min separation is not finite, which strict JSON cannot hold
+    # (sim_json parses with a json.loads that rejects Infinity and NaN).
+    summary = sim_json("--agents", "1", "--steps", "5", "-o", str(tmp_path / "one.mcap"))
+    assert summary["agents"] == 1
+    assert summary["metrics"]["min_separation_m"] is None
+    assert summary["metrics"]["formation_rms_m"] == 0.0
+    with pytest.raises(AssertionError, match="Infinity is not JSON"):
+        strict_json_loads('{"min_separation_m": Infinity}')
 
 
 def test_the_recording_holds_every_channel_message_and_the_configuration(tmp_path: Path) -> None:

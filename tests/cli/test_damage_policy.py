@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import strict_json_loads
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from typer.testing import CliRunner
@@ -113,14 +114,14 @@ def read(path: Path) -> tuple[RecordingReader, list[tuple[str, int, Any, int]]]:
 def analyze(path: Path) -> dict[str, Any]:
     result = runner.invoke(app, ["analyze", str(path), "--json"])
     assert result.exit_code == 0, result.output
-    report: dict[str, Any] = json.loads(result.stdout)
+    report: dict[str, Any] = strict_json_loads(result.stdout)
     return report
 
 
 def info(path: Path) -> dict[str, Any]:
     result = runner.invoke(app, ["log", "info", str(path), "--json"])
     assert result.exit_code == 0, result.output
-    out: dict[str, Any] = json.loads(result.stdout)
+    out: dict[str, Any] = strict_json_loads(result.stdout)
     return out
 
 

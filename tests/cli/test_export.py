@@ -7,12 +7,12 @@ and recompute from them the metrics that ``swarm analyze`` computes from the rec
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from conftest import report_json, strict_json_loads
 from typer.testing import CliRunner
 
 from cli import app
@@ -20,8 +20,8 @@ from swarm.core import config as cfg
 from swarm.core.messages import Event, Faults
 from swarm.core.metrics import compute_metrics
 from swarm.recording.writer import read_recording
-from swarm.results.analysis import analyze_recording
 from swarm.results.export import TABLES, export_recording
+from swarm.results.strict_json import to_builtins
 
 runner = CliRunner()
 
@@ -94,7 +94,7 @@ def test_export_round_trips_to_the_same_numbers(faulted: Path, tmp_path: Path, f
     out = tmp_path / "tables"
     result = runner.invoke(app, ["export", str(faulted), "--format", fmt, "-o", str(out), "--json"])
     assert result.exit_code == 0, result.output
-    summary = json.loads(result.stdout)
+    summary = strict_json_loads(result.stdout)
     assert summary["warnings"] == []
     assert set(summary["tables"]) == {*TABLES, "config"}
     read = _read_csv if fmt == "csv" else _read_parquet
@@ -103,14 +103,14 @@ def test_export_round_trips_to_the_same_numbers(faulted: Path, tmp_path: Path, f
         assert list(tables[name]) == [c for c, _ in columns], name
         assert summary["tables"][name]["rows"] == len(tables[name][columns[0][0]])
 
-    report = analyze_recording(faulted).report
+    report = report_json(faulted)
     metrics, rms = _metrics_from_tables(
         tables["states"],
         tables["reference"],
         tables["telemetry"],
         (out / "config.json").read_bytes(),
     )
-    assert metrics == report["metrics"]
+    assert to_builtins(metrics) == report["metrics"]
     assert rms == report["metrics"]["formation_rms_m"]
 
     rec = read_recording(faulted)

@@ -49,11 +49,11 @@ def test_report_numbers_come_from_the_runs(tmp_path: Path) -> None:
     assert len(outcomes) == len(GAIN_CASES) + 3 * len(CONTROLLERS)
     for o in outcomes:
         assert o.mcap.is_file()
-        assert f"| {o.experiment} | {o.label} | {o.metrics['formation_rms_m']:.3f} |" in report
+        assert f"| {o.experiment} | {o.label} | {o.metrics.formation_rms_m:.3f} |" in report
     # The same scenario run again gives the same metrics: the report is reproducible.
     b2 = next(o for o in outcomes if o.experiment == "B" and o.label == "Algorithm II")
-    again = run_sim(b2.scenario, out=tmp_path / "again.mcap").summary["metrics"]
-    assert again["iae_m_s"] == b2.metrics["iae_m_s"]
+    again = run_sim(b2.scenario, out=tmp_path / "again.mcap").summary.metrics
+    assert again is not None and again.iae_m_s == b2.metrics.iae_m_s
     claims = check_claims(outcomes)
     assert len(claims) == 3 + 3 * 4
     for claim in claims:  # each claim's row: its text, its own verdict, its numbers

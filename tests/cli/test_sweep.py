@@ -213,7 +213,7 @@ def test_formation_rms_last5_of_the_summary_matches_the_true_states(tmp_path: Pa
     assert len(squares) == 51 * 3
     expected = float(np.sqrt(np.mean(squares)))
     # The run's summary has it (what the sweep's column is, and `swarm sim` prints).
-    assert result.summary["metrics"]["formation_rms_last5_m"] == pytest.approx(expected, rel=1e-12)
+    assert result.summary.metrics.formation_rms_last5_m == pytest.approx(expected, rel=1e-12)
 
 
 def test_a_run_that_raises_is_recorded_as_failed(tmp_path: Path) -> None:

@@ -118,14 +118,14 @@ def test_link_faults_over_zenoh_record_the_trajectory_and_impairments_of_sim(
     result = run_distributed(
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
-    assert result.exit_code == 0, result.summary["exit"]
+    assert result.exit_code == 0, result.summary.exit
     assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
     key = lambda i: (i.link, i.made_step, i.target, i.source)  # noqa: E731
     run_impairments = sorted(_impairments(tmp_path / "run.mcap"), key=key)
     assert run_impairments == sorted(_impairments(tmp_path / "sim.mcap"), key=key)
     assert run_impairments
-    assert result.summary["messages"]["lost"] == 0
-    assert result.summary["metrics"]["formation_rms_m"] == sim.summary["metrics"]["formation_rms_m"]
+    assert result.summary.messages.lost == 0
+    assert result.summary.metrics.formation_rms_m == sim.summary.metrics.formation_rms_m
 
 
 def _agent_error_m(states: list[Any], scenario: cfg.Scenario, agent: int) -> np.ndarray:
@@ -144,14 +144,14 @@ def test_killed_agent_restarts_rejoins_and_recovers_over_zenoh(tmp_path: Path) -
     result = run_distributed(
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
-    assert result.exit_code == 0, result.summary["exit"]
-    processes = result.summary["exit"]["processes"]
+    assert result.exit_code == 0, result.summary.exit
+    processes = result.summary.exit.processes
     assert processes["agent-3"] == -9  # really SIGKILLed
     assert processes["agent-3-restarted"] == 0
-    events = result.summary["events"]
+    events = result.summary.events
     assert events["fault_kill"] == 1 and events["fault_restart"] == 1
     assert events["agent_killed"] == 1 and events["agent_joined"] == 1
-    assert result.summary["lost_agents"] == []  # an injected crash is not an unexpected loss
+    assert result.summary.lost_agents == []  # an injected crash is not an unexpected loss
     states = _truth_states(tmp_path / "run.mcap")
     assert states == _truth_states(tmp_path / "sim.mcap")
     error = _agent_error_m(states, s, 3)
@@ -163,7 +163,7 @@ def test_killed_agent_restarts_rejoins_and_recovers_over_zenoh(tmp_path: Path) -
     steps = sorted(m.step for m in commands)
     assert not any(round(5.0 / ts) <= k < rejoin for k in steps)  # silent while dead
     assert {m.publisher for m in commands} == {"agent/3", "agent/3~1"}
-    assert sim.summary["metrics"]["formation_rms_m"] == result.summary["metrics"]["formation_rms_m"]
+    assert sim.summary.metrics.formation_rms_m == result.summary.metrics.formation_rms_m
 
 
 @pytest.mark.integration
@@ -209,11 +209,11 @@ def test_forged_fault_requests_over_zenoh_are_rejected_and_change_nothing(tmp_pa
         on_spawned=spawned,
     )
     assert injected.is_set()
-    assert result.exit_code == 0, result.summary["exit"]
-    assert result.summary["exit"]["rejected_fault_requests"] == 7
-    assert result.summary["events"]["fault_rejected"] == 7
-    assert result.summary["events"]["fault_done"] == 2  # the scheduled kill and restart only
-    processes = result.summary["exit"]["processes"]
+    assert result.exit_code == 0, result.summary.exit
+    assert result.summary.exit.rejected_fault_requests == 7
+    assert result.summary.events["fault_rejected"] == 7
+    assert result.summary.events["fault_done"] == 2  # the scheduled kill and restart only
+    processes = result.summary.exit.processes
     assert [r for r in processes if r.startswith("agent-3")] == ["agent-3", "agent-3-restarted"]
     assert processes["agent-3"] == -9
     assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
@@ -230,9 +230,9 @@ def test_frozen_agent_over_zenoh_equals_the_emulation(tmp_path: Path) -> None:
     result = run_distributed(
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
-    assert result.exit_code == 0, result.summary["exit"]
+    assert result.exit_code == 0, result.summary.exit
     assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
-    events = result.summary["events"]
+    events = result.summary.events
     assert events["fault_freeze"] == 1 and events["fault_thaw"] == 1
     # The thawed agent answered the 10 bundles it missed: too late, each rejected.
     assert events["rejected_message"] == 10
@@ -329,9 +329,9 @@ def test_world_faults_over_zenoh_equal_the_sim(tmp_path: Path) -> None:
     result = run_distributed(
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
-    assert result.exit_code == 0, result.summary["exit"]
+    assert result.exit_code == 0, result.summary.exit
     assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
-    assert result.summary["events"]["topology_changed"] == 1
+    assert result.summary.events["topology_changed"] == 1
 
 
 def test_an_agent_that_hears_nobody_for_a_while_flies_on_straight_then_rejoins(
@@ -367,11 +367,11 @@ def test_faults_in_realtime_mode_are_applied_and_recorded(tmp_path: Path) -> Non
         out=tmp_path / "run.mcap",
         options=RunOptions(time_mode="realtime", speed=4.0, startup_timeout_s=120),
     )
-    assert result.exit_code == 0, result.summary["exit"]
+    assert result.exit_code == 0, result.summary.exit
     impairments = _impairments(tmp_path / "run.mcap")
     assert {i.link for i in impairments} == {"vision", "command"}
     assert {i.action for i in impairments} == {"lost", "delayed"}
-    assert result.summary["messages"]["lost"] == 0
+    assert result.summary.messages.lost == 0
 
 
 def _last5_rms_m(states: np.ndarray, scenario: cfg.Scenario) -> float:

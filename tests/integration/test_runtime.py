@@ -65,17 +65,20 @@ def test_lockstep_run_records_exactly_the_trajectory_of_sim(
         out=tmp_path / "run.mcap",
         options=RunOptions(agents_per_process=per_process, startup_timeout_s=120),
     )
-    assert result.exit_code == 0, result.summary["exit"]
+    assert result.exit_code == 0, result.summary.exit
     summary = result.summary
-    assert summary["steps"] == 25
-    assert summary["messages"]["lost"] == 0
-    assert summary["messages"]["duplicated"] == 0
-    assert summary["messages"]["published"] == summary["messages"]["recorded"]
+    assert summary.steps == 25
+    assert summary.messages.lost == 0
+    assert summary.messages.duplicated == 0
+    assert summary.messages.published == summary.messages.recorded
     assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    ran, simulated = summary.metrics, sim.summary.metrics
+    assert ran is not None and simulated is not None
     for key in ("formation_rms_m", "iae_m_s", "control_tv", "settling_time_s"):
-        assert summary["metrics"][key] == sim.summary["metrics"][key]
-    assert summary["startup_s"] > 0 and summary["steps_per_s"] > 0
-    assert set(summary["exit"]["processes"].values()) == {0}
+        assert getattr(ran, key) == getattr(simulated, key), key
+    assert summary.startup_s is not None and summary.startup_s > 0
+    assert summary.steps_per_s is not None and summary.steps_per_s > 0
+    assert summary.exit is not None and set(summary.exit.processes.values()) == {0}
 
 
 def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path: Path) -> None:
@@ -98,10 +101,10 @@ def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path
     )
     assert killed.is_set()
     assert result.exit_code == 3  # degraded
-    assert result.summary["degraded"] is True
-    assert result.summary["lost_agents"] == [3]
-    assert result.summary["events"].get("agent_lost") == 1
-    assert result.summary["steps"] == 400  # the world went on without it
+    assert result.summary.degraded is True
+    assert result.summary.lost_agents == [3]
+    assert result.summary.events.get("agent_lost") == 1
+    assert result.summary.steps == 400  # the world went on without it
     rec = read_recording(tmp_path / "kill.mcap")
     assert rec.metadata["run_end"]["status"] == "ok"
     lost = next(m for _k, _t, m in rec.messages if getattr(m, "kind", "") == "agent_lost")
@@ -163,11 +166,11 @@ def test_bad_input_from_the_network_is_rejected_and_changes_nothing(tmp_path: Pa
         on_spawned=spawned,
     )
     assert injected.is_set()
-    assert result.exit_code == 0, result.summary["exit"]
-    rejected = result.summary["events"].get("rejected_message", 0)
+    assert result.exit_code == 0, result.summary.exit
+    rejected = result.summary.events.get("rejected_message", 0)
     assert rejected >= 7
     assert _truth_states(tmp_path / "bad.mcap") == _truth_states(tmp_path / "sim.mcap")
-    assert result.summary["metrics"]["iae_m_s"] == sim.summary["metrics"]["iae_m_s"]
+    assert result.summary.metrics.iae_m_s == sim.summary.metrics.iae_m_s
 
 
 def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
@@ -186,10 +189,10 @@ def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
         t.join(timeout=120)
     for name in ("runa", "runb"):
         result = results[name]
-        assert result.exit_code == 0, result.summary["exit"]
+        assert result.exit_code == 0, result.summary.exit
         rec = read_recording(tmp_path / f"{name}.mcap")
         assert all(k.startswith(f"swarm/{name}/") for k in rec.channels)
-        assert result.summary["messages"]["lost"] == 0
+        assert result.summary.messages.lost == 0
     assert _truth_states(tmp_path / "runa.mcap") == _truth_states(tmp_path / "runb.mcap")
 
 
@@ -198,7 +201,7 @@ def test_realtime_run_is_paced_by_the_clock(tmp_path: Path) -> None:
     result = run_distributed(
         s, out=tmp_path / "rt.mcap", options=RunOptions(time_mode="realtime", speed=2.0)
     )
-    assert result.exit_code == 0, result.summary["exit"]
+    assert result.exit_code == 0, result.summary.exit
     clocks = [
         m
         for k, _t, m in read_recording(tmp_path / "rt.mcap").messages
@@ -207,7 +210,7 @@ def test_realtime_run_is_paced_by_the_clock(tmp_path: Path) -> None:
     walls = np.array([c.wall_s for c in sorted(clocks, key=lambda c: c.step)])
     # Paced: step k is published no earlier than k * Ts / speed (the world sleeps to deadlines).
     assert np.all(walls[1:] >= np.arange(1, len(walls)) * 0.05 - 1e-3)
-    assert result.summary["steps"] == 20
+    assert result.summary.steps == 20
     assert all(math.isfinite(v) for v in np.ravel(_truth_states(tmp_path / "rt.mcap")))
 
 

@@ -56,7 +56,7 @@ def test_four_uav_formation_converges_below_half_a_metre(
     assert late.max() < 0.5, (
         f"max error after 10 s: {late.max():.3f} m (per UAV {late.max(axis=0)})"
     )
-    assert result.summary["metrics"]["settling_time_s"] is not None
+    assert result.summary.metrics.settling_time_s is not None
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
@@ -74,7 +74,7 @@ def test_eight_uavs_converge_below_one_metre(controller: str, tmp: str) -> None:
 def test_algorithm_two_has_smaller_iae_than_algorithm_one(scenario: str, tmp: str) -> None:
     dmpc, _ = _run(scenario, "dmpc", tmp)
     backstepping, _ = _run(scenario, "backstepping", tmp)
-    assert dmpc.summary["metrics"]["iae_m_s"] < backstepping.summary["metrics"]["iae_m_s"]
+    assert dmpc.summary.metrics.iae_m_s < backstepping.summary.metrics.iae_m_s
 
 
 def test_plant_limits_hold_along_every_run(tmp: str) -> None:
@@ -88,7 +88,7 @@ def test_plant_limits_hold_along_every_run(tmp: str) -> None:
         assert np.abs(gamma).max() <= s.vehicle.gamma_max_rad + 1e-12
         truth = [
             m
-            for key, _t, m in read_recording(result.summary["mcap"]).messages
+            for key, _t, m in read_recording(result.summary.mcap).messages
             if key.endswith("world/truth")
         ]
         u = np.array([m.inputs_mps2 for m in truth])  # type: ignore[attr-defined]
@@ -101,8 +101,8 @@ def test_generated_sixteen_uav_formation_runs_and_converges(tmp_path: Path) -> N
     s = cfg.apply_overrides(base, source="generated", agents=16, steps=200)
     result = run_sim(s, out=tmp_path / "g16.mcap")
     assert np.all(np.isfinite(result.states))
-    assert result.summary["agents"] == 16
-    assert result.summary["metrics"]["formation_final_m"] < 1.0
+    assert result.summary.agents == 16
+    assert result.summary.metrics.formation_final_m < 1.0
 
 
 def _gain_steps(scenario: cfg.Scenario, out: Path) -> float:

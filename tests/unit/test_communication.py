@@ -58,9 +58,9 @@ def test_communication_run_publishes_plans_and_converges(tmp_path: Path) -> None
     plans = [m for key, _t, m in rec.messages if key.endswith("/plan")]
     assert len(plans) == 4 * s.time.steps
     assert all(len(p.inputs_mps2) == s.controller.dmpc.horizon for p in plans)  # type: ignore[attr-defined]
-    assert result.summary["messages"]["published"] == result.summary["messages"]["recorded"]
-    assert result.summary["metrics"]["settling_time_s"] is not None
-    assert result.summary["metrics"]["formation_final_m"] < 0.5
+    assert result.summary.messages.published == result.summary.messages.recorded
+    assert result.summary.metrics.settling_time_s is not None
+    assert result.summary.metrics.formation_final_m < 0.5
 
 
 def _node_and_bundle(scenario: cfg.Scenario, step: int) -> tuple[Any, Any, list[int]]:

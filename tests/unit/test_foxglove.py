@@ -20,6 +20,7 @@ from typing import Any
 import jsonschema
 import numpy as np
 import pytest
+from conftest import count_sequences
 from mcap.reader import make_reader
 
 from swarm.core import config as cfg
@@ -29,7 +30,6 @@ from swarm.core.metrics import formation_errors
 from swarm.faults.topology import sensing_at
 from swarm.recording import foxglove
 from swarm.recording.writer import read_recording
-from swarm.run.launcher import count_sequences
 from swarm.run.sim import run_sim
 
 FOXGLOVE_SCHEMAS_VERSION = "2.1.0"
@@ -463,8 +463,8 @@ def test_the_accounting_still_counts_only_the_swarm_messages(run: Run) -> None:
     assert rec.other_counts == dict.fromkeys(foxglove.SCHEMAS, len(run.truths))
     published, lost, duplicated = count_sequences(rec.messages)
     assert (lost, duplicated) == (0, 0)
-    assert published == len(rec.messages) == run.summary["messages"]["published"]
-    assert run.summary["messages"]["recorded"] == len(rec.messages)
+    assert published == len(rec.messages) == run.summary.messages.published
+    assert run.summary.messages.recorded == len(rec.messages)
     assert rec.metadata["run_end"]["recorded"] == str(len(rec.messages))
     assert rec.metadata["run_end"]["derived"] == str(len(run.derived))
 

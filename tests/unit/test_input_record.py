@@ -84,8 +84,9 @@ def _paper8(**fields: object) -> cfg.Scenario:
 
 
 def _last5(tmp_path: Path, name: str, scenario: cfg.Scenario) -> float:
-    value = run_sim(scenario, out=tmp_path / f"{name}.mcap").summary["metrics"]
-    return float(value["formation_rms_last5_m"])
+    metrics = run_sim(scenario, out=tmp_path / f"{name}.mcap").summary.metrics
+    assert metrics is not None
+    return metrics.formation_rms_last5_m
 
 
 def test_paper8_dmpc_with_a_record_of_plans_meets_the_fault_ratio(tmp_path: Path) -> None:
@@ -139,8 +140,8 @@ def test_a_record_of_plans_over_zenoh_gives_the_trajectory_of_sim(tmp_path: Path
         s, out=tmp_path / "run.mcap", options=RunOptions(agents_per_process=2,
                                                           startup_timeout_s=120)
     )  # fmt: skip
-    assert result.exit_code == 0, result.summary["exit"]
-    assert result.summary["messages"]["lost"] == 0
+    assert result.exit_code == 0, result.summary.exit
+    assert result.summary.messages.lost == 0
     assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")
 
 

@@ -17,7 +17,7 @@ def test_every_published_message_is_recorded_in_step_order(tmp_path: Path) -> No
     out = tmp_path / "r.mcap"
     result = run_sim(s, out=out)
     rec = read_recording(out)
-    assert len(rec.messages) == result.summary["messages"]["published"]
+    assert len(rec.messages) == result.summary.messages.published
     truth_steps = [m.step for key, _t, m in rec.messages if key.endswith("world/truth")]
     assert truth_steps == list(range(13))  # steps 0..K
     clock = [m for key, _t, m in rec.messages if key.endswith("world/clock")]
