@@ -58,7 +58,7 @@ from numpy.typing import NDArray
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
 from swarm.core.messages import Event, Faults, Telemetry, Truth
-from swarm.core.metrics import formation_errors
+from swarm.core.truth_series import TruthSeries, truth_series
 from swarm.recording.damage import damage_warnings
 from swarm.recording.layout import CONFIG_ATTACHMENT, RUN_END_METADATA
 from swarm.recording.reader import RecordingReader
@@ -202,18 +202,9 @@ class RunSeries:
     """Steps the scenario asked for (a complete run records steps + 1 truth messages)."""
     status: str
     """The recorder's ``run_end`` status (``ok``, ``interrupted``, ...), ``unfinished`` if none."""
-    t_s: FloatArray
-    """(K,) time of each truth message, s."""
-    states: FloatArray
-    """(K, N, 6) true [x m, y m, z m, v m/s, chi rad, gamma rad]."""
-    reference_m: FloatArray
-    """(K, 3) reference position (virtual navigator), m."""
-    formation_error_m: FloatArray
-    """(K, N) |p_1 - p_ref| for the leader, |p_i - p_1 - d_i| for follower i, m."""
-    input_t_s: FloatArray
-    """(K-1,) start of each control period whose applied input is in ``inputs_mps2``, s."""
-    inputs_mps2: FloatArray
-    """(K-1, N, 3) input applied over each period, velocity frame, m/s^2."""
+    truth: TruthSeries
+    """The recorded trajectory (:func:`swarm.core.truth_series.truth_series`, the conversion
+    every reader of truth shares)."""
     a_max_mps2: FloatArray
     """(3,) input amplitude bounds |a_x|, |a_y|, |a_z|, m/s^2."""
     telemetry_t_s: FloatArray
@@ -229,9 +220,40 @@ class RunSeries:
     """What the reader could not read (:func:`swarm.recording.damage.damage_warnings`)."""
 
     @property
+    def t_s(self) -> FloatArray:
+        """(K,) time of each truth message, s."""
+        return self.truth.t_s
+
+    @property
+    def states(self) -> FloatArray:
+        """(K, N, 6) true [x m, y m, z m, v m/s, chi rad, gamma rad]."""
+        return self.truth.states
+
+    @property
+    def reference_m(self) -> FloatArray:
+        """(K, 3) reference position (virtual navigator), m."""
+        return self.truth.reference_m
+
+    @property
+    def formation_error_m(self) -> FloatArray:
+        """(K, N) |p_1 - p_ref| for the leader, |p_i - p_1 - d_i| for follower i, m."""
+        return self.truth.errors_m
+
+    @property
+    def inputs_mps2(self) -> FloatArray:
+        """(K-1, N, 3) input applied over each period, velocity frame, m/s^2."""
+        return self.truth.applied_inputs_mps2
+
+    @property
+    def input_t_s(self) -> FloatArray:
+        """(K-1,) start of each control period whose applied input is in ``inputs_mps2``, s."""
+        t_s = self.truth.t_s
+        return t_s[1:] - self.ts_s if t_s.size > 1 else np.zeros(0)
+
+    @property
     def positions_m(self) -> FloatArray:
         """(K, N, 3) true positions, m."""
-        return self.states[:, :, :3]
+        return self.truth.positions_m
 
     @property
     def has_telemetry(self) -> bool:
@@ -312,12 +334,8 @@ def load_series(path: Path) -> RunSeries:
     # The last one of the scenario's size wins, should a step be duplicated.
     valid = {k: [m for m in ms if len(m.states) == n] for k, ms in truth.items()}
     frames = [valid[k][-1] for k in sorted(valid) if valid[k]]
-    t_s = np.array([f.t_s for f in frames], dtype=np.float64)
-    states = np.array([f.states for f in frames], dtype=np.float64).reshape(len(frames), n, 6)
-    reference = np.array([f.reference_pos_m for f in frames], dtype=np.float64).reshape(-1, 3)
-    inputs = np.array([f.inputs_mps2 for f in frames[1:]], dtype=np.float64).reshape(-1, n, 3)
-    offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
-    errors = formation_errors(states[:, :, :3], reference, offsets)
+    series = truth_series(frames, n_agents=n, offsets_m=scenario.formation.offsets_m)
+    t_s = series.t_s
 
     steps_seen = [m.step for m in telemetry if 1 <= m.agent <= n]
     m_rows = max(steps_seen) + 1 if steps_seen else 0
@@ -341,12 +359,7 @@ def load_series(path: Path) -> RunSeries:
         ts_s=ts,
         steps=scenario.time.steps,
         status=rec.metadata.get(RUN_END_METADATA, {}).get("status", "unfinished"),
-        t_s=t_s,
-        states=states,
-        reference_m=reference,
-        formation_error_m=errors,
-        input_t_s=t_s[1:] - ts if t_s.size > 1 else np.zeros(0),
-        inputs_mps2=inputs,
+        truth=series,
         a_max_mps2=np.asarray(scenario.vehicle.a_max_mps2, dtype=np.float64),
         telemetry_t_s=tel_t,
         error=error,
