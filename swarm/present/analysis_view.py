@@ -2,7 +2,8 @@
 
 ``swarm analyze`` prints :func:`report_tables`; ``swarm compare`` prints
 :func:`comparison_table` and draws :func:`plot_comparison`. The numbers come from
-swarm/results/analysis.py; this module only presents them.
+swarm/results/analysis.py and swarm/results/compare.py (typed, swarm/results/report.py); this
+module only presents them.
 """
 
 from __future__ import annotations
