@@ -16,19 +16,20 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from agents.node import AgentNode
 from swarm.core import config as cfg
 from swarm.core import keys
+from swarm.core.frames import FloatArray
 from swarm.core.messages import Event, MessageError, decode
-from swarm.core.metrics import compute_metrics
+from swarm.core.truth_series import truth_metrics
 from swarm.faults.process import ProcessAction, process_schedule
 from swarm.recording.writer import Recorder
+from swarm.results.failures import controller_failures
+from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.collector import RunCollector
-from swarm.run.failures import controller_failures
 from swarm.transport.bus import InMemoryBus
 from world.node import WorldNode
 
@@ -38,8 +39,9 @@ Progress = Callable[[int, int], None]
 
 @dataclass(frozen=True)
 class SimResult:
-    summary: dict[str, Any]
-    states: np.ndarray  # (K+1, N, 6) true states, for tests and analysis
+    summary: RunSummary
+    states: FloatArray
+    """(K+1, N, 6) true states, for tests and analysis."""
 
 
 def _package_version() -> str:
@@ -144,28 +146,33 @@ def run_sim(
             finally:
                 published = bus.published
                 bus.close()
+    offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
+    series = collector.series(offsets)
     failures = controller_failures(events)
-    positions, reference, inputs = collector.arrays()
-    metrics = compute_metrics(
-        positions_m=positions,
-        reference_m=reference,
-        inputs_mps2=inputs,
-        offsets_m=np.asarray(scenario.formation.offsets_m, dtype=np.float64),
-        ts_s=scenario.time.ts_s,
-        solve_ms=collector.solve_ms,
+    summary = RunSummary(
+        scenario=scenario.name,
+        controller=scenario.controller.kind,
+        agents=scenario.n_agents,
+        steps=steps,
+        seed=scenario.seed,
+        dt=scenario.time.ts_s,
+        mcap=str(out),
+        wall_time_s=time.perf_counter() - started,
+        steps_per_s=None,
+        startup_s=None,
+        metrics=truth_metrics(
+            series, offsets_m=offsets, ts_s=scenario.time.ts_s, solve_ms=collector.solve_ms
+        ),
+        messages=MessageCounts(
+            published=published, recorded=recorder.recorded, lost=None, duplicated=None
+        ),
+        degraded=bool(failures),
+        complete=None,
+        lost_agents=[],
+        events=None,
+        status=None,
+        warnings=[],
+        exit=None,
+        controller_errors=failures,
     )
-    summary: dict[str, Any] = {
-        "scenario": scenario.name,
-        "controller": scenario.controller.kind,
-        "agents": scenario.n_agents,
-        "steps": steps,
-        "seed": scenario.seed,
-        "dt": scenario.time.ts_s,
-        "mcap": str(out),
-        "wall_time_s": time.perf_counter() - started,
-        "metrics": metrics,
-        "messages": {"published": published, "recorded": recorder.recorded},
-        "degraded": bool(failures),
-        "controller_errors": failures,
-    }
-    return SimResult(summary=summary, states=collector.states())
+    return SimResult(summary=summary, states=series.states)
