@@ -26,11 +26,9 @@ from swarm.results.report import AnalysisReport, Separation
 def plot_comparison(analyses: Sequence[RunAnalysis], labels: Sequence[str], path: Path) -> Path:
     """One PNG: the followers' formation error RMS and the leader's tracking error against
     time, one line per recording (log scale when the errors span more than two decades)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from swarm.present.figure_canvas import new_figure, save_figure
 
-    fig = Figure(figsize=(9.0, 7.0), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(9.0, 7.0)
     top, bottom = fig.subplots(2, 1, sharex=True)
     for a, label in zip(analyses, labels, strict=True):
         s = a.series
@@ -56,8 +54,7 @@ def plot_comparison(analyses: Sequence[RunAnalysis], labels: Sequence[str], path
     bottom.set_xlabel("time (s)")
     top.legend(fontsize=8, loc="upper right")
     fig.suptitle("swarm compare: " + ", ".join(labels) if len(labels) <= 3 else "swarm compare")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     return path
 
 

@@ -131,8 +131,7 @@ def plot_metric(
     """One figure: ``metric`` against ``x_axis``, mean over seeds with a min-max band, one line
     per controller, one panel per combination of the other swept parameters. False (and no
     file) if no run has a value of the metric."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from swarm.present.figure_canvas import new_figure, save_figure
 
     ok = [r for r in rows if r["status"] == "ok"]
     if not any(r.get(metric) is not None for r in ok):
@@ -148,8 +147,7 @@ def plot_metric(
     )
     ncols = math.ceil(math.sqrt(len(panels)))
     nrows = math.ceil(len(panels) / ncols)
-    fig = Figure(figsize=(max(4.8 * ncols, 7.0), 3.6 * nrows + 0.6), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(max(4.8 * ncols, 7.0), 3.6 * nrows + 0.6)
     grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
     seeds = len({r["seed"] for r in ok})
     for k, panel in enumerate(panels):
@@ -187,7 +185,7 @@ def plot_metric(
         title_fontsize=8,
     )
     fig.suptitle(title)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     return True
 
 
