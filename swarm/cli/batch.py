@@ -1,0 +1,217 @@
+"""Many runs from one command: sweep (a grid of settings x seeds, resumable;
+swarm/run/sweep.py) and reproduce (the paper's section IV and its report;
+swarm/present/reproduce.py, docs/reproduce/)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.table import Table
+
+from swarm.cli.console import err_console, fail, out_console, progress_bar
+from swarm.cli.options import (
+    AgentsOpt,
+    BurstOpt,
+    ControllerOpt,
+    DropoutOpt,
+    FaultOpt,
+    JitterOpt,
+    JsonOpt,
+    KillOpt,
+    LatencyOpt,
+    RestartOpt,
+    ScenarioArg,
+    SetOpt,
+    StepsOpt,
+    fault_options,
+)
+from swarm.cli.scenario_input import resolve_scenario
+from swarm.core import config as cfg
+
+_SWEEP_COLUMNS = (
+    ("formation_rms_m", "RMS m", "{:.3f}"),
+    ("formation_rms_last5_m", "last5 m", "{:.3f}"),
+    ("iae_m_s", "IAE m s", "{:.1f}"),
+    ("control_tv", "TV", "{:.0f}"),
+    ("settling_time_s", "settle s", "{:.1f}"),
+)
+
+
+def _print_sweep_table(rows: list[dict[str, Any]], axes: Any, title: str) -> None:
+    """The mean of every grid point over its seeds, one row each."""
+    from swarm.run.sweep import point_means
+
+    means = point_means(rows, axes, [metric for metric, _, _ in _SWEEP_COLUMNS])
+    table = Table(
+        title=title,
+        box=None,
+        header_style="bold underline",
+        caption="RMS: formation error RMS (m), over the whole run and the last 5 s; IAE (m s); "
+        "TV: control total variation (m/s^2); settle: mean of the seeds that settled (s)",
+    )
+    keys = [k for k in means[0] if k not in {m for m, _, _ in _SWEEP_COLUMNS}] if means else []
+    for key in keys:
+        table.add_column(key, style="bold", no_wrap=True)
+    for _, header, _ in _SWEEP_COLUMNS:
+        table.add_column(header, justify="right", no_wrap=True)
+    for entry in means:
+        cells = [str(entry[k]) for k in keys]
+        cells += ["-" if entry[m] is None else fmt.format(entry[m]) for m, _, fmt in _SWEEP_COLUMNS]
+        table.add_row(*cells)
+    out_console.print(table)
+
+
+def sweep(
+    scenario: ScenarioArg = None,
+    grid: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--grid",
+            metavar="NAME=V1,V2,...",
+            help="A swept parameter (repeatable; the runs are every combination): a dotted "
+            "scenario path (faults.vision.loss_p, controller.dmpc.ants) or controller, dropout, "
+            "burst, latency, jitter (as the options of the same names). Values in TOML.",
+        ),
+    ] = None,
+    seeds: Annotated[
+        int, typer.Option("--seeds", help="Seeds per grid point: scenario seed + 0..K-1.")
+    ] = 1,
+    jobs: Annotated[
+        int | None,
+        typer.Option("--jobs", "-j", help="Runs in parallel. Default: the number of CPUs."),
+    ] = None,
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out", "-o", help="Sweep directory (runs/, summary.csv, plots/); reused to resume."
+        ),
+    ] = Path("runs/sweep"),
+    controller: ControllerOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+    as_json: JsonOpt = False,
+    dropout: DropoutOpt = None,
+    burst: BurstOpt = None,
+    latency: LatencyOpt = None,
+    jitter: JitterOpt = None,
+    kill: KillOpt = None,
+    restart: RestartOpt = None,
+    fault: FaultOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Run a grid of settings x seeds (in-process lockstep runs in parallel), resumably;
+    write summary.csv/json and plots."""
+    import os
+
+    from rich.markup import escape
+
+    from swarm.present.sweep_plots import make_plots
+    from swarm.run import sweep as sw
+
+    try:
+        axes = sw.parse_grid(grid or [])
+    except sw.SweepError as exc:
+        raise fail(escape(str(exc))) from None
+    if controller is not None and any(a.name == "controller" for a in axes):
+        raise fail("--controller: the controller is also swept (--grid controller=...)")
+    base = resolve_scenario(
+        scenario, controller=controller, seed=None, steps=steps, agents=agents, sets=set_
+    )
+    source = scenario or cfg.DEFAULT_SCENARIO
+    faults = fault_options(dropout, burst, latency, jitter, kill, restart, fault)
+    try:
+        plan = sw.plan_sweep(base, axes, seeds=seeds, out_dir=out, source=source, faults=faults)
+    except (sw.SweepError, cfg.ScenarioError) as exc:
+        raise fail(escape(str(exc))) from None
+    workers = jobs if jobs is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise fail(f"--jobs: must be >= 1, got {workers}")
+    try:
+        sw.write_json_atomic(out / "sweep.json", sw.describe(plan))
+    except OSError as exc:
+        raise fail(f"cannot write {out}: {exc}", code=1) from None
+
+    with progress_bar() as bar:
+        task = bar.add_task(f"sweep {base.name}", total=len(plan.runs))
+
+        def on_record(record: dict[str, Any]) -> None:
+            bar.advance(task)
+            if record["status"] == "failed":
+                err_console.print(
+                    f"[red]failed[/] {record['name']}: {record['error']}", highlight=False
+                )
+
+        try:
+            outcome = sw.run_sweep(
+                plan,
+                jobs=workers,
+                on_start=lambda skipped, _total: bar.update(task, completed=skipped),
+                on_record=on_record,
+            )
+        except KeyboardInterrupt:
+            err_console.print(
+                f"interrupted: finished runs are kept in {out / 'runs'}; run the same command "
+                "again to continue"
+            )
+            raise typer.Exit(130) from None
+    rows = [sw.summary_row(r, axes) for r in outcome.records]
+    csv_path, json_path = sw.write_summary(out, rows)
+    plots = make_plots(rows, axes, out, scenario=base.name)
+    if as_json:
+        report = {
+            "runs": len(plan.runs),
+            "skipped": outcome.skipped,
+            "failed": outcome.failed,
+            "out": str(out),
+            "summary_csv": str(csv_path),
+            "summary_json": str(json_path),
+            "plots": [str(p) for p in plots],
+        }
+        sys.stdout.write(json.dumps(report) + "\n")
+    else:
+        title = f"{base.name}: mean over {len(plan.seeds)} seed(s) per grid point"
+        _print_sweep_table(rows, axes, title)
+        out_console.print(
+            f"{len(plan.runs)} runs ({outcome.skipped} skipped, {outcome.failed} failed); "
+            f"{csv_path}, {json_path}, {len(plots)} plots in {out / 'plots'}",
+            highlight=False,
+        )
+    if outcome.failed:
+        raise typer.Exit(1)
+
+
+def reproduce(
+    what: Annotated[str, typer.Argument(help="What to reproduce: paper (section IV).")] = "paper",
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Directory for runs/, figures/ and report.md.")
+    ] = Path("runs/reproduce"),
+    steps: StepsOpt = None,
+    figures: Annotated[
+        bool, typer.Option("--figures/--no-figures", help="Plot every run (the paper's figures).")
+    ] = True,
+) -> None:
+    """Run the paper's section IV (gain cases, straight, turn, 8 UAVs; Algorithms I and II and
+    the QP), plot every run, and write report.md with each claim checked."""
+    import time
+
+    from swarm.present.reproduce import plan, run_all, write_report
+
+    if what != "paper":
+        raise fail(f"reproduce: only 'paper' is known, got {what!r}")
+    if steps is not None and steps < 1:
+        raise fail(f"--steps: must be >= 1, got {steps}")
+    started = time.perf_counter()
+    with progress_bar() as bar:
+        task = bar.add_task("reproduce", total=len(plan(steps)))
+
+        def progress(label: str, done: int, _total: int) -> None:
+            bar.update(task, completed=done, description=label)
+
+        outcomes = run_all(out, steps=steps, figures=figures, progress=progress)
+    report = write_report(outcomes, out, wall_time_s=time.perf_counter() - started)
+    err_console.print(f"{len(outcomes)} runs; report: {report}", highlight=False)
+    sys.stdout.write(f"{report}\n")

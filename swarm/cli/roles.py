@@ -1,0 +1,217 @@
+"""The process roles the launcher starts (docs/architecture.md, "The distributed runtime"):
+world, agent, record, and a zenoh router for runs across machines; each one zenoh
+participant, stopped by SIGINT/SIGTERM ("Supervision")."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from swarm.cli.console import err_console, fail
+from swarm.cli.options import AgentsOpt, ControllerOpt, ScenarioArg, SeedOpt, StepsOpt
+from swarm.cli.scenario_input import resolve_scenario
+
+if TYPE_CHECKING:
+    from swarm.transport.zenoh_bus import ZenohOptions
+
+RunIdOpt = Annotated[str, typer.Option("--run-id", help="Run id shared by every process of a run.")]
+ConnectOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--connect", help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447 (repeatable)."
+    ),
+]
+ListenOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--listen", help="zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)."
+    ),
+]
+
+
+def _setup_logging() -> None:
+    """Log lines on stderr with the time and the process id."""
+    import logging
+
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s %(process)d %(name)s %(levelname)s: %(message)s"
+    )
+
+
+def _zenoh_options(mode: str, connect: list[str] | None, listen: list[str] | None) -> ZenohOptions:
+    """The zenoh session of this role; exit 2 on a mode zenoh does not have."""
+    from swarm.transport.zenoh_bus import ZenohOptions
+
+    if mode not in ("peer", "client", "router"):
+        raise fail(f"--mode: one of peer, client, router, got {mode!r}")
+    # A bounded first connection, so a process whose world never appears exits on its own.
+    return ZenohOptions(
+        mode=mode,  # type: ignore[arg-type]
+        connect=tuple(connect or ()),
+        listen=tuple(listen or ()),
+        connect_timeout_s=120.0,
+    )
+
+
+def world(
+    scenario: ScenarioArg = None,
+    run_id: RunIdOpt = "run",
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "router",
+    time_mode: Annotated[str, typer.Option("--time", help="lockstep or realtime.")] = "lockstep",
+    speed: Annotated[float, typer.Option("--speed", help="Realtime speed factor.")] = 1.0,
+    startup_timeout: Annotated[
+        float, typer.Option("--startup-timeout", help="s to wait for every agent and the recorder.")
+    ] = 30.0,
+    step_timeout: Annotated[
+        float,
+        typer.Option("--step-timeout", help="Lockstep: s to wait for a live agent's command."),
+    ] = 10.0,
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+) -> None:
+    """The world process: truth, wind, sensors and the clock; waits for every agent and the
+    recorder before step 0."""
+    from swarm.run.runtime import StopFlag, WorldSettings, run_world
+
+    resolved = resolve_scenario(
+        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+    )
+    if time_mode not in ("lockstep", "realtime"):
+        raise fail(f"--time: lockstep or realtime, got {time_mode!r}")
+    if speed <= 0:
+        raise fail(f"--speed: must be > 0, got {speed}")
+    _setup_logging()
+    stop = StopFlag()
+    stop.install()
+    settings = WorldSettings(
+        time_mode=time_mode,
+        speed=speed,
+        startup_timeout_s=startup_timeout,
+        step_timeout_s=step_timeout,
+    )
+    raise typer.Exit(
+        run_world(
+            resolved,
+            run_id=run_id,
+            options=_zenoh_options(mode, connect, listen),
+            settings=settings,
+            stop=stop,
+        )
+    )
+
+
+def agent(
+    scenario: ScenarioArg = None,
+    ids: Annotated[
+        list[int], typer.Option("--id", help="UAV id(s) this process runs (repeatable).")
+    ] = [1],  # noqa: B006
+    run_id: RunIdOpt = "run",
+    connect: ConnectOpt = None,
+    listen: ListenOpt = None,
+    mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+    incarnation: Annotated[
+        int, typer.Option("--incarnation", help="0; 1, 2, ... for a restart after a crash.")
+    ] = 0,
+    time_mode: Annotated[
+        str,
+        typer.Option(
+            "--time",
+            help="lockstep or realtime, as the world (lockstep: a bundle waits for the plans "
+            "it overtook, communication mode).",
+        ),
+    ] = "lockstep",
+) -> None:
+    """An agent process: estimator and controller of one UAV (or several, each its own zenoh
+    participant)."""
+    from swarm.run.runtime import StopFlag, run_agents
+
+    resolved = resolve_scenario(
+        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+    )
+    bad = [i for i in ids if not 1 <= i <= resolved.n_agents]
+    if bad:
+        raise fail(f"--id: {bad} not in 1..{resolved.n_agents}")
+    if time_mode not in ("lockstep", "realtime"):
+        raise fail(f"--time: lockstep or realtime, got {time_mode!r}")
+    _setup_logging()
+    stop = StopFlag()
+    stop.install()
+    raise typer.Exit(
+        run_agents(
+            resolved,
+            run_id=run_id,
+            agents=ids,
+            options=_zenoh_options(mode, connect, listen),
+            stop=stop,
+            incarnation=incarnation,
+            lockstep=time_mode == "lockstep",
+        )
+    )
+
+
+def record(
+    scenario: ScenarioArg = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="MCAP file to write.")] = Path(
+        "runs/run.mcap"
+    ),
+    run_id: RunIdOpt = "run",
+    connect: ConnectOpt = None,
+    listen: ListenOpt = None,
+    mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+) -> None:
+    """The recorder process: every key of the run into one MCAP file, finalised on exit."""
+    from swarm.run.runtime import StopFlag, run_recorder
+    from swarm.run.sim import run_metadata
+
+    resolved = resolve_scenario(
+        scenario, controller=controller, seed=seed, steps=steps, agents=agents
+    )
+    _setup_logging()
+    stop = StopFlag(grace_s=4.0)  # time to finalise the file
+    stop.install()
+    code = run_recorder(
+        resolved,
+        run_id=run_id,
+        out=out,
+        options=_zenoh_options(mode, connect, listen),
+        stop=stop,
+        metadata=run_metadata(resolved, mode="distributed"),
+    )
+    raise typer.Exit(code)
+
+
+def router(
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+) -> None:
+    """A zenoh router for runs that span machines (others connect to it)."""
+    from swarm.run.runtime import StopFlag
+    from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
+
+    stop = StopFlag()
+    stop.install()
+    with ZenohBus(
+        ZenohOptions(
+            mode="router",
+            listen=tuple(listen or ("tcp/0.0.0.0:7447",)),
+            connect=tuple(connect or ()),
+        )
+    ):
+        err_console.print(
+            f"router listening on {', '.join(listen or ['tcp/0.0.0.0:7447'])}; Ctrl-C to stop"
+        )
+        stop.event.wait()

@@ -1,0 +1,304 @@
+"""The commands that run a scenario or describe what can run: sim (one process, lockstep),
+run (the distributed runtime, docs/architecture.md "The distributed runtime"), validate,
+scenarios and controllers (docs/controllers.md)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from typing import Annotated, Any
+
+import typer
+from rich.table import Table
+
+from swarm.cli.console import err_console, fail, out_console, progress_bar
+from swarm.cli.options import (
+    AgentsOpt,
+    BurstOpt,
+    ControllerOpt,
+    DropoutOpt,
+    FaultOpt,
+    ForceOpt,
+    JitterOpt,
+    JsonOpt,
+    KillOpt,
+    LatencyOpt,
+    OutOpt,
+    RestartOpt,
+    ScenarioArg,
+    SeedOpt,
+    SetOpt,
+    StepsOpt,
+    fault_options,
+)
+from swarm.cli.printers import print_degraded, print_no_results, print_summary
+from swarm.cli.scenario_input import recording_path, resolve_scenario
+from swarm.core import config as cfg
+from swarm.results import strict_json
+
+
+def sim(
+    scenario: ScenarioArg = None,
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+    out: OutOpt = None,
+    force: ForceOpt = False,
+    as_json: JsonOpt = False,
+    dropout: DropoutOpt = None,
+    burst: BurstOpt = None,
+    latency: LatencyOpt = None,
+    jitter: JitterOpt = None,
+    kill: KillOpt = None,
+    restart: RestartOpt = None,
+    fault: FaultOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Run world, agents and recorder in one process (in-memory bus, lockstep)."""
+    from swarm.run.sim import run_sim
+
+    resolved = resolve_scenario(
+        scenario,
+        controller=controller,
+        seed=seed,
+        steps=steps,
+        agents=agents,
+        faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+        sets=set_,
+    )
+    path = recording_path(scenario, resolved, out=out, force=force, mode="sim")
+    with progress_bar() as bar:
+        task = bar.add_task(
+            f"{resolved.name} ({resolved.controller.kind})", total=resolved.time.steps
+        )
+        try:
+            result = run_sim(
+                resolved, out=path, progress=lambda done, _total: bar.update(task, completed=done)
+            )
+        except OSError as exc:
+            raise fail(f"cannot write {path}: {exc}", code=1) from None
+    if as_json:
+        sys.stdout.write(strict_json.dumps(result.summary) + "\n")
+    else:
+        print_summary(result.summary)
+        print_degraded(result.summary)
+    if result.summary.degraded:
+        raise typer.Exit(3)
+
+
+def scenarios() -> None:
+    """List the built-in scenarios."""
+    table = Table(show_header=True)
+    table.add_column("name", style="bold")
+    table.add_column("UAVs", justify="right")
+    table.add_column("steps", justify="right")
+    table.add_column("description")
+    for name in cfg.builtin_scenarios():
+        s = cfg.load_scenario(name)
+        table.add_row(name, str(s.n_agents), str(s.time.steps), s.description)
+    out_console.print(table)
+    out_console.print(
+        "Any scenario with --agents N: a generated formation of N UAVs (tree sensing)."
+    )
+
+
+def controllers(as_json: JsonOpt = False) -> None:
+    """List the controllers and neighbour estimators: built-ins and installed plugins, with
+    their parameters (docs/controllers.md)."""
+    from rich.markup import escape
+
+    from agents.api import ControllerPlugin, EstimatorPlugin
+    from agents.loading import available_controllers, available_estimators, parameter_defaults
+
+    rows: list[dict[str, Any]] = []
+    listed: list[tuple[str, str, str, ControllerPlugin | EstimatorPlugin | str]] = [
+        ("controller", *r) for r in available_controllers()
+    ]
+    listed += [("estimator", *r) for r in available_estimators()]
+    for role, name, origin, plugin in listed:
+        if isinstance(plugin, ControllerPlugin | EstimatorPlugin):
+            params = [
+                {"name": p, "type": t, "default": d} for p, t, d in parameter_defaults(plugin)
+            ]
+            error = None
+        else:
+            params, error = [], plugin
+        rows.append(
+            {"role": role, "name": name, "origin": origin, "parameters": params, "error": error}
+        )
+    if as_json:
+        sys.stdout.write(json.dumps(rows) + "\n")
+        return
+    table = Table(show_header=True)
+    table.add_column("role")
+    table.add_column("name", style="bold")
+    table.add_column("origin")
+    table.add_column("parameters (default)")
+    for row in rows:
+        text = row["error"] or ", ".join(
+            f"{p['name']}: {p['type']} = {p['default']}" for p in row["parameters"]
+        )
+        table.add_row(row["role"], escape(row["name"]), escape(row["origin"]), escape(text or "-"))
+    out_console.print(table)
+    out_console.print(
+        "Also: --controller module:attr or path/to/file.py:attr (docs/controllers.md)."
+    )
+
+
+def validate(
+    scenario: ScenarioArg = None,
+    controller: ControllerOpt = None,
+    seed: SeedOpt = None,
+    steps: StepsOpt = None,
+    agents: AgentsOpt = None,
+    dropout: DropoutOpt = None,
+    burst: BurstOpt = None,
+    latency: LatencyOpt = None,
+    jitter: JitterOpt = None,
+    kill: KillOpt = None,
+    restart: RestartOpt = None,
+    fault: FaultOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Validate a scenario (with overrides) and print the resolved configuration as JSON."""
+    resolved = resolve_scenario(
+        scenario,
+        controller=controller,
+        seed=seed,
+        steps=steps,
+        agents=agents,
+        faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+        sets=set_,
+    )
+    sys.stdout.write(json.dumps(json.loads(cfg.to_json(resolved)), indent=2) + "\n")
+
+
+def run_command(early_stop: threading.Event) -> Callable[..., None]:
+    """The ``run`` command, seeing ``early_stop``: the event cli.py sets on a SIGINT/SIGTERM
+    that came while it was still importing (docs/architecture.md, "Supervision")."""
+
+    def run(
+        scenario: ScenarioArg = None,
+        controller: ControllerOpt = None,
+        seed: SeedOpt = None,
+        steps: StepsOpt = None,
+        agents: AgentsOpt = None,
+        out: OutOpt = None,
+        force: ForceOpt = False,
+        as_json: JsonOpt = False,
+        time_mode: Annotated[
+            str, typer.Option("--time", help="lockstep (deterministic) or realtime.")
+        ] = "lockstep",
+        speed: Annotated[float, typer.Option("--speed", help="Realtime speed factor.")] = 1.0,
+        agents_per_process: Annotated[
+            int | None,
+            typer.Option(
+                "--agents-per-process",
+                help="Agents per process, each still its own zenoh participant. Default: one per "
+                "process up to 8 agents, then packed into at most 8 processes.",
+                show_default=False,
+            ),
+        ] = None,
+        startup_timeout: Annotated[
+            float, typer.Option("--startup-timeout", help="s for every process to come up.")
+        ] = 30.0,
+        run_id: Annotated[
+            str | None, typer.Option("--run-id", help="Run id (default: a fresh one).")
+        ] = None,
+        dropout: DropoutOpt = None,
+        burst: BurstOpt = None,
+        latency: LatencyOpt = None,
+        jitter: JitterOpt = None,
+        kill: KillOpt = None,
+        restart: RestartOpt = None,
+        fault: FaultOpt = None,
+        set_: SetOpt = None,
+    ) -> None:
+        """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
+        # First: a Ctrl-C from here on stops the run cleanly (exit 130), whatever it is doing; one
+        # that came while the CLI was still importing counts too.
+        stop = threading.Event()
+
+        def on_signal(_signum: int, _frame: object) -> None:
+            stop.set()
+
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+        if early_stop.is_set():
+            stop.set()
+
+        from swarm.run.launcher import RunOptions, run_distributed
+
+        resolved = resolve_scenario(
+            scenario,
+            controller=controller,
+            seed=seed,
+            steps=steps,
+            agents=agents,
+            faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+            sets=set_,
+        )
+        if time_mode not in ("lockstep", "realtime"):
+            raise fail(f"--time: lockstep or realtime, got {time_mode!r}")
+        if speed <= 0:
+            raise fail(f"--speed: must be > 0, got {speed}")
+        if agents_per_process is not None and agents_per_process < 1:
+            raise fail(f"--agents-per-process: must be >= 1, got {agents_per_process}")
+        path = recording_path(scenario, resolved, out=out, force=force, mode="run")
+
+        def on_event(event: Any) -> None:
+            if event.kind in (
+                "agent_lost",
+                "agent_joined",
+                "startup_failed",
+                "command_timeout",
+                "interrupted",
+            ):
+                err_console.print(
+                    f"[yellow]event[/] step {event.step}: {event.kind}: {event.detail}",
+                    highlight=False,
+                )
+
+        def on_state(state: Any) -> None:
+            if state.value == "compiling":
+                err_console.print("compiling kernels (first run only)...", highlight=False)
+
+        with progress_bar() as bar:
+            task = bar.add_task(
+                f"{resolved.name} ({resolved.controller.kind}, {resolved.n_agents} agents)",
+                total=resolved.time.steps,
+            )
+            result = run_distributed(
+                resolved,
+                out=path,
+                options=RunOptions(
+                    time_mode=time_mode,
+                    speed=speed,
+                    agents_per_process=agents_per_process,
+                    startup_timeout_s=startup_timeout,
+                    run_id=run_id,
+                ),
+                progress=lambda done, _total: bar.update(task, completed=done + 1),
+                on_event=on_event,
+                stop=stop,
+                on_state=on_state,
+            )
+        summary = result.summary
+        if as_json:
+            sys.stdout.write(strict_json.dumps(summary) + "\n")
+        elif summary.steps == 0:
+            print_no_results(summary)
+        else:
+            print_summary(summary)
+            print_degraded(summary)
+            if summary.exit is not None and summary.exit.logs:
+                err_console.print(
+                    f"logs kept: {summary.exit.logs}", highlight=False, soft_wrap=True
+                )
+        raise typer.Exit(result.exit_code)
+
+    return run
