@@ -243,3 +243,20 @@ def test_outputs_never_overwrite_and_say_what_differs(
     assert Path(first).read_bytes() == before
     forced = runner.invoke(app, [*sim, "--out", first, "--force"])
     assert forced.exit_code == 0, forced.output
+
+
+def test_help_lists_every_command_in_the_documented_order() -> None:
+    """cli.py composes the app from swarm/cli/ (docs/architecture.md, "Layers"): the listing
+    is the order of registration, and it stays the one users knew."""
+    order = [
+        *("sim", "scenarios", "controllers", "validate", "world", "agent", "record", "router"),
+        *("run", "sweep", "reproduce", "plot", "analyze", "compare", "export", "log"),
+    ]
+    result = CliRunner().invoke(app, ["--help"], terminal_width=120)
+    assert result.exit_code == 0, result.output
+    listed = [
+        line.split()[1]
+        for line in result.output.splitlines()
+        if line.startswith("│ ") and len(line.split()) > 2 and line.split()[1] in order
+    ]
+    assert listed == order
