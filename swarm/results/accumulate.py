@@ -13,7 +13,6 @@ Units: m, m/s, m/s^2, rad, s; solve times in ms; log times in ns.
 
 from __future__ import annotations
 
-import re
 from array import array
 from dataclasses import dataclass, field
 from typing import Any, Final
@@ -34,7 +33,7 @@ from swarm.core.messages import (
     Truth,
 )
 from swarm.core.truth_series import TruthSeries, truth_series
-from swarm.results.failures import CONTROLLER_ERROR
+from swarm.results.failures import AGENT_IN, CONTROLLER_ERROR
 
 __all__ = [
     "DEGRADING_EVENTS",
@@ -55,8 +54,6 @@ END_STATES: Final = ("done", "failed", "interrupted")
 KIND_CODE: Final = {kind: code for code, kind in enumerate(KINDS, start=1)}
 SEQ_CAP: Final = 1 << 26
 """Sequence numbers up to this are tracked in a byte array per publisher; beyond, in a dict."""
-AGENT_IN: Final = re.compile(r"agent/([0-9]+)")
-"""The agent of an ``agent_lost`` event's source (its liveliness key)."""
 DEGRADING_EVENTS: Final = frozenset({"agent_lost", CONTROLLER_ERROR})
 """Event kinds that make a run degraded (``degraded`` of the run summary and of the analysis
 report; ``swarm run`` then exits 3): a new kind of failure is one more name here."""

@@ -8,6 +8,7 @@ swarm/results/summary.py) carry :func:`controller_failures`; any failure makes t
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 from typing import Final, Protocol
 
@@ -48,9 +49,13 @@ def _exception_line(detail: str) -> str:
     return lines[-1] if lines else detail
 
 
+AGENT_IN: Final = re.compile(r"agent/([0-9]+)")
+"""The agent an event's source names (``agent/<i>``, or its liveliness key)."""
+
+
 def _agent_of(source: str) -> int | None:
-    last = source.rsplit("/", 1)[-1]
-    return int(last) if last.isdigit() and len(last) <= 6 else None
+    found = AGENT_IN.search(source)
+    return int(found.group(1)) if found else None
 
 
 def controller_failures(events: Iterable[EventLike]) -> list[ControllerFailure]:

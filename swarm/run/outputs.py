@@ -18,6 +18,7 @@ from typing import Any, Final, Literal
 
 from swarm.core import config as cfg
 from swarm.core.config.validate import to_builtins
+from swarm.run.sweep import flatten
 
 RUNS_DIR: Final = Path("runs")
 MAX_CHANGES_CHARS: Final = 60
@@ -33,22 +34,13 @@ class OutputExistsError(Exception):
     """The output the user named exists and ``--force`` was not given."""
 
 
-def _leaves(data: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(data, dict):
-        out: dict[str, Any] = {}
-        for key, value in data.items():
-            out |= _leaves(value, f"{prefix}{key}.")
-        return out
-    return {prefix[:-1]: data}
-
-
 def changed_fields(base: cfg.Scenario, resolved: cfg.Scenario) -> list[tuple[str, Any]]:
     """(dotted path, new value) of every field of ``resolved`` that differs from ``base``,
     sorted by path; the scenario name, seed and controller kind are left out (every default
     name carries them). A list (offsets, a wind's components) counts as one field. A different
     number of UAVs is one change, ``agents``, standing for the generated formation and initial
     state (``--agents N``)."""
-    before, after = _leaves(to_builtins(base)), _leaves(to_builtins(resolved))
+    before, after = flatten(to_builtins(base)), flatten(to_builtins(resolved))
     changes = [
         (path, value)
         for path, value in after.items()
