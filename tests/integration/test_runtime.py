@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import os
 import signal
 import subprocess
@@ -368,7 +369,10 @@ def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(tmp_path: Path) -
     assert "Traceback" not in output
     assert "no results: the run ended before step 1 (startup_failed" in output
     assert "formation error RMS" not in output  # no metrics of nothing
-    assert "agent-1: " in output
+    # Which processes were still starting at 0.01 s (or had exited, as the world does when its
+    # own startup timeout hits first) depends on the machine's load; each is named with its
+    # likely cause.
+    assert re.search(r"^\s*(world|recorder|agents?-[0-9-]+): \S", output, re.MULTILINE), output
     logs = Path(next(line for line in output.splitlines() if "logs: " in line).split("logs: ")[1])
     assert logs.is_dir() and (logs / "world.log").exists()
     # Finalised by whoever got there first: the recorder (the world's "failed" clock, or the
