@@ -19,8 +19,9 @@ from agents.api import Controller, Decision, Observation
 def _all_finite(values: np.ndarray) -> bool:
     """Every element finite. A sum with a NaN or an infinity in it is NaN or infinite, so a
     finite sum is the common, cheap answer; only a non-finite one needs the element check
-    (it may be the overflow of finite values)."""
-    return math.isfinite(float(values.sum())) or bool(np.isfinite(values).all())
+    (it may be the overflow of finite values). Summed in Python over ``tolist()``: for the few
+    dozen numbers of a plan that is about half the cost of numpy's reduction."""
+    return math.isfinite(sum(values.ravel().tolist())) or bool(np.isfinite(values).all())
 
 
 def _refusal(decision: object) -> str | None:

@@ -3,7 +3,8 @@ analysis, transport, and the DMPC's robustness to faults.
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
-benchmark's own JSON object. Progress goes to stderr.
+benchmark's own JSON object; ``--only NAME ...`` runs some of them (names as
+``bench_runtime`` or ``runtime``). Progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -39,14 +40,15 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         (
             "bench_runtime",
             bench_runtime.main,
-            # Real processes: the smallest sizes that still show each kind of run.
+            # Real processes: the smallest sizes that still show each kind of run (the packed
+            # layout is the full run's: a smoke run needs no third pair of launches).
             [
                 "--quick",
                 "--sizes",
                 "2",
                 "4",
                 "--pack",
-                "2",
+                "1",
                 "--steps",
                 "10",
                 "--realtime-steps",
@@ -67,11 +69,21 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quick", action="store_true", help="the short version of each")
+    names = [name for name, _main, _argv in _plan(quick=False)]
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        metavar="NAME",
+        choices=[*names, *(name.removeprefix("bench_") for name in names)],
+        help="run only these benchmarks (default: all)",
+    )
     args = parser.parse_args(argv)
+    only = None if args.only is None else {f"bench_{n.removeprefix('bench_')}" for n in args.only}
     started = time.perf_counter()
     results: list[dict[str, Any]] = []
     seconds: dict[str, float] = {}
-    for i, (name, bench_main, bench_argv) in enumerate(_plan(args.quick)):
+    plan = [step for step in _plan(args.quick) if only is None or step[0] in only]
+    for i, (name, bench_main, bench_argv) in enumerate(plan):
         print(f"running {name} {' '.join(bench_argv)}".rstrip(), file=sys.stderr)
         t0 = time.perf_counter()
         if args.json:

@@ -106,37 +106,46 @@ def test_bench_aco_gap_quick(capsys: pytest.CaptureFixture[str]) -> None:
         assert ratio["below_qp_feasible"] == 0
 
 
+def test_the_runner_plans_every_benchmark() -> None:
+    """``python -m benchmarks`` runs every ``bench_*`` module of benchmarks/, each once."""
+    planned = [name for name, _main, _argv in run_all._plan(quick=True)]
+    modules = sorted(p.stem for p in Path(run_all.__file__).parent.glob("bench_*.py"))
+    # bench_recorder_kill is a crash-consistency trial (minutes of SIGKILLs), run on its own.
+    assert sorted(planned) == [m for m in modules if m != "bench_recorder_kill"]
+    assert len(set(planned)) == len(planned)
+
+
+def test_the_runner_refuses_an_unknown_benchmark(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        run_all.main(["--only", "bench_nothing"])
+    assert exit_info.value.code == 2
+    assert "bench_nothing" in capsys.readouterr().err
+
+
 @pytest.mark.integration
-def test_all_benchmarks_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
-    """``python -m benchmarks --quick --json``: every benchmark, one object; the runtime's and
-    the faults' short runs are checked here (the others have tests of their own, shorter)."""
-    out = _run_json(run_all.main, ["--quick"], capsys)
+def test_runner_quick_json_of_the_process_benchmarks(capsys: pytest.CaptureFixture[str]) -> None:
+    """``python -m benchmarks --quick --json --only runtime faults``: one object holding the
+    runtime's and the faults' short runs, checked here (each other benchmark has its own quick
+    test above, and ``test_the_runner_plans_every_benchmark`` checks that all are planned)."""
+    out = _run_json(run_all.main, ["--quick", "--only", "runtime", "bench_faults"], capsys)
     names = [b["benchmark"] for b in out["benchmarks"]]
-    assert names == [
-        "world_step",
-        "controller_solve",
-        "aco_gap",
-        "runtime",
-        "analysis",
-        "transport",
-        "faults",
-    ]
+    assert names == ["runtime", "faults"]
     by_name = {b["benchmark"]: b for b in out["benchmarks"]}
     _check_runtime_quick(by_name["runtime"])
     _check_faults_quick(by_name["faults"])
 
 
 def _check_runtime_quick(out: dict[str, Any]) -> None:
-    # Real processes over zenoh; tiny sizes: N = 2 and 4 (4 also packed 2 per process).
+    # Real processes over zenoh; tiny sizes: N = 2 and 4, one agent per process.
     assert {"runs", "breakdown", "realtime", "targets", "checks"} <= out.keys()
     configs = [(r["config"], r["controller"]) for r in out["runs"]]
-    assert configs == [(c, k) for c in ("N=2", "N=4", "N=4 x2/proc") for k in ("dmpc", "none")]
+    assert configs == [(c, k) for c in ("N=2", "N=4") for k in ("dmpc", "none")]
     for r in out["runs"]:
         assert r["exit_code"] == 0
         assert r["steps"] == 10
         assert r["steps_per_s"] > 0 and r["startup_s"] > 0
         assert r["messages"]["recorded"] > 0
-    assert [b["config"] for b in out["breakdown"]] == ["N=2", "N=4", "N=4 x2/proc"]
+    assert [b["config"] for b in out["breakdown"]] == ["N=2", "N=4"]
     assert all(b["step_ms"] > 0 and b["floor_step_ms"] > 0 for b in out["breakdown"])
     assert out["realtime"]["periods"] == 4
     assert all(isinstance(v, bool) for v in out["checks"].values())
