@@ -48,10 +48,18 @@ def test_sim_records_the_golden_trajectory(tmp_path: Path, args: tuple[str, ...]
     assert truth_hash(out) == GOLDEN[args]
 
 
-@pytest.mark.parametrize("args", list(GOLDEN)[:2], ids=" ".join)
-def test_run_records_the_golden_trajectory(tmp_path: Path, args: tuple[str, ...]) -> None:
+@pytest.mark.parametrize(
+    ("args", "packing"),
+    # one process per agent (the default at N = 8), and two agents per process: how agents are
+    # packed into processes changes nothing of the flight
+    list(zip(list(GOLDEN)[:2], [(), ("--agents-per-process", "2")], strict=True)),
+    ids=lambda value: " ".join(value),
+)
+def test_run_records_the_golden_trajectory(
+    tmp_path: Path, args: tuple[str, ...], packing: tuple[str, ...]
+) -> None:
     out = tmp_path / "run.mcap"
-    argv = [sys.executable, "-m", "cli", "run", *args, "--steps", "60", "--out", str(out)]
+    argv = [sys.executable, "-m", "cli", "run", *args, *packing, "--steps", "60", "--out", str(out)]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     assert truth_hash(out) == GOLDEN[args]

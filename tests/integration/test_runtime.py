@@ -50,10 +50,10 @@ def _scenario(
     ("name", "controller", "agents", "per_process"),
     [
         ("paper-straight", "dmpc", None, 1),
-        ("paper-straight", "backstepping", None, 1),
-        ("paper-straight", "qp", None, 1),
-        ("paper-8", "dmpc", None, 2),
+        ("paper-straight", "backstepping", None, 2),
+        ("paper-straight", "qp", None, 4),
         ("paper-straight", "dmpc", 16, 4),
+        # paper-8 (8 agents, and packed 2 per process): tests/integration/test_golden.py
     ],
 )
 def test_lockstep_run_records_exactly_the_trajectory_of_sim(
@@ -180,7 +180,7 @@ def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
 
     def one(name: str) -> None:
         results[name] = run_distributed(
-            s, out=tmp_path / f"{name}.mcap", options=RunOptions(run_id=name)
+            s, out=tmp_path / f"{name}.mcap", options=RunOptions(run_id=name, agents_per_process=2)
         )
 
     threads = [threading.Thread(target=one, args=(n,)) for n in ("runa", "runb")]
@@ -243,29 +243,6 @@ def _wait_until_recording(out: Path, timeout_s: float = 60.0) -> None:
         time.sleep(0.1)
 
 
-def test_ctrl_c_stops_every_process_and_finalises_the_recording(tmp_path: Path) -> None:
-    out = tmp_path / "int.mcap"
-    run_id = f"ctrlc{os.getpid()}"
-    launcher = _long_run(out, run_id, stdout=subprocess.PIPE)
-    try:
-        _wait_until_recording(out)
-        assert out.exists(), "the run never started"
-        children = [p for p in _pids_of_run(run_id) if p != launcher.pid]
-        assert len(children) >= 6
-        launcher.send_signal(signal.SIGINT)
-        stdout, _stderr = launcher.communicate(timeout=20)
-    finally:
-        if launcher.poll() is None:
-            launcher.kill()
-    assert launcher.returncode == 130
-    assert _pids_of_run(run_id) == []
-    summary = json.loads(stdout)
-    assert summary["status"] == "interrupted"
-    rec = read_recording(out)
-    assert rec.metadata["run_end"]["status"] == "interrupted"
-    assert rec.config_json is not None
-
-
 def test_a_killed_launcher_leaves_no_orphans(tmp_path: Path) -> None:
     out = tmp_path / "orphans.mcap"
     run_id = f"orphan{os.getpid()}"
@@ -324,9 +301,8 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     out = tmp_path / "sigint.mcap"
     run_id = f"sigint{os.getpid()}{moment[0]}"
     argv = [sys.executable, "-m", "cli", "run", "paper-8", "--steps", "100000", "-o", str(out)]
-    launcher = subprocess.Popen(
-        [*argv, "--run-id", run_id], stdout=subprocess.PIPE, stderr=subprocess.PIPE
-    )
+    argv += ["--run-id", run_id, "--json"]
+    launcher = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         if moment == "first child":
             _wait_for(lambda: any(p != launcher.pid for p in _pids_of_run(run_id)))
@@ -350,6 +326,9 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     assert launcher.returncode == 130, output
     assert "Traceback" not in output
     assert left == [] and _pids_of_run(run_id) == []
+    if moment == "running":  # every process was up: the world, the recorder, 8 agents
+        assert len(children) >= 10, children
+    assert json.loads(stdout)["status"] == "interrupted"  # --json: the summary, strict JSON
     rec = read_recording(out)
     assert rec.metadata["run_end"]["status"] == "interrupted"
     assert rec.config_json is not None

@@ -10,6 +10,7 @@ import msgspec
 import numpy as np
 import pytest
 from conftest import truth_states
+from helpers.parallel_sims import last5_rms_of
 from typer.testing import CliRunner
 
 from agents.agent import AgentLogic
@@ -83,24 +84,23 @@ def _paper8(**fields: object) -> cfg.Scenario:
     return cfg.set_fields(cfg.load_scenario("paper-8"), dict(fields), source="test")
 
 
-def _last5(tmp_path: Path, name: str, scenario: cfg.Scenario) -> float:
-    metrics = run_sim(scenario, out=tmp_path / f"{name}.mcap").summary.metrics
-    assert metrics is not None
-    return metrics.formation_rms_last5_m
-
-
 def test_paper8_dmpc_with_a_record_of_plans_meets_the_fault_ratio(tmp_path: Path) -> None:
     """Issue 4: under 30 % vision loss and 0.2 s latency the last-5-s formation RMS of paper-8
     stays within twice the fault-free value (seed 0; 12 seeds in benchmarks/bench_faults.py);
     the paper's use of plans (over the horizon) does not."""
     record = {"controller.communication": True, "controller.plan_use": "record"}
-    free = _last5(tmp_path, "free", _paper8(**record))
-    faulted = _last5(tmp_path, "faulted", _paper8(**record, **VISION_FAULTS))
-    assert faulted <= 2.0 * free, (free, faulted)
     horizon = {"controller.communication": True, "controller.plan_use": "horizon"}
-    h_free = _last5(tmp_path, "h-free", _paper8(**horizon))
-    h_faulted = _last5(tmp_path, "h-faulted", _paper8(**horizon, **VISION_FAULTS))
-    assert h_faulted > 2.0 * h_free and h_faulted > faulted, (h_free, h_faulted)
+    rms = last5_rms_of(
+        {
+            "free": _paper8(**record),
+            "faulted": _paper8(**record, **VISION_FAULTS),
+            "h-free": _paper8(**horizon),
+            "h-faulted": _paper8(**horizon, **VISION_FAULTS),
+        },
+        tmp_path,
+    )
+    assert rms["faulted"] <= 2.0 * rms["free"], rms
+    assert rms["h-faulted"] > 2.0 * rms["h-free"] and rms["h-faulted"] > rms["faulted"], rms
 
 
 def test_late_or_lost_plans_fall_back_to_the_estimator(tmp_path: Path) -> None:
