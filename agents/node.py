@@ -2,8 +2,9 @@
 
 The subscription callback only validates and queues (it may run on a transport thread); the
 work happens in :meth:`AgentNode.spin_once`, called by the in-process runner after each world
-step or by the agent process's own loop. A malformed or out-of-order sensor bundle is rejected,
-counted and reported as an event.
+step or by the agent process's own loop. Sensor bundles and plans are admitted by the rules of
+docs/admission.md (swarm/core/admission.py); what fails them is rejected, counted per key and
+reason and reported as events.
 """
 
 from __future__ import annotations
@@ -18,9 +19,21 @@ import numpy as np
 
 from agents.agent import AgentLogic
 from swarm.core import keys
+from swarm.core.admission import (
+    CONFLICT_KIND,
+    PLAN_AHEAD_LOCKSTEP,
+    PLAN_AHEAD_REALTIME,
+    REANCHOR_BUNDLES,
+    REJECTED_KIND,
+    WORLD_PUBLISHER,
+    RejectionBook,
+    command_bound_mps2,
+    publisher_may_send,
+)
 from swarm.core.config import Scenario
 from swarm.core.frames import FloatArray
 from swarm.core.messages import (
+    MAX_COUNT,
     Command,
     Event,
     Faults,
@@ -36,6 +49,9 @@ from swarm.faults.topology import sensing_at, targets_of
 from swarm.transport.bus import Bus, Publisher
 
 _log = logging.getLogger(__name__)
+
+_HISTORY = 16
+"""Steps of bundles acted on kept, to tell a late duplicate from a conflict."""
 
 PLAN_WAIT_S = 0.2
 """How long a bundle waits for a neighbour's plan of the previous step (communication mode,
@@ -86,6 +102,19 @@ class AgentNode:
         self._handling = False  # a bundle is being handled (it may be waiting for plans)
         self._closing = False
         self._last_step = -1
+        self._any_first_step = incarnation > 0
+        """A restarted agent joins mid-run: its first bundle may be of any step of the run."""
+        self._acted: dict[int, tuple[object, ...]] = {}
+        """What the bundles of the last few steps acted on said (a second one: duplicate or
+        conflict)."""
+        self._chain = 0
+        self._chain_next = -1
+        """Bundles in a row outside the window with consecutive steps, and the next one's."""
+        self._book = RejectionBook()
+        self._bound_mps2 = command_bound_mps2(scenario.vehicle.a_max_mps2)
+        self._plan_ahead = PLAN_AHEAD_LOCKSTEP if wait_for_plans else PLAN_AHEAD_REALTIME
+        self._last_plans: dict[int, Plan] = {}
+        """The newest plan admitted from each neighbour (before its link's faults)."""
         self.rejected = 0
         self.processed = 0
         self.controller_errors = 0
@@ -146,15 +175,10 @@ class AgentNode:
         try:
             sensors = decode(payload, Sensors)
         except MessageError as exc:
-            self._reject(key, str(exc), step=self._last_step)
+            self._reject(key, "undecodable", str(exc), step=self._last_step)
             return
-        if sensors.agent != self.agent:
-            self._reject(key, f"bundle for agent {sensors.agent}", step=sensors.step)
+        if not self._admit_bundle(key, sensors):
             return
-        if sensors.step <= self._last_step:
-            self._reject(key, f"stale bundle for step {sensors.step}", step=sensors.step)
-            return
-        self._last_step = sensors.step
         if self._topology:  # the sensing graph of this step (swarm/faults/topology.py)
             self.logic.targets = targets_of(sensing_at(self._scenario, sensors.step), self.agent)
         if self._wait_for_plans:
@@ -227,6 +251,8 @@ class AgentNode:
                 ),
             ),
         )
+        if self.rejected:
+            self._publish_rejections()
         impairments = self._links.take_impairments()
         if impairments:
             self._pub.send(
@@ -259,18 +285,56 @@ class AgentNode:
         if not arrived() and not self._inline_lock.wait_for(arrived, PLAN_WAIT_S):
             _log.info("%s: step %d without a plan of step %d", self.name, step, step - 1)
 
+    def _admit_bundle(self, key: str, sensors: Sensors) -> bool:
+        """Whether to act on a sensor bundle (docs/admission.md, "An agent"): from the world,
+        for this agent, the step after the last one acted on (the first: step 0, or any step of
+        the run for a restarted agent). A step outside that window is rejected; after
+        :data:`~swarm.core.admission.REANCHOR_BUNDLES` bundles in a row with consecutive steps
+        there, it is adopted (one message never moves the agent's clock). A second, different
+        bundle for a step acted on is a conflict."""
+        step = sensors.step
+        if sensors.publisher != WORLD_PUBLISHER:
+            self._reject(key, "impostor", f"bundle from {sensors.publisher!r}", step=step)
+            return False
+        if sensors.agent != self.agent:
+            self._reject(key, "mismatch", f"bundle for agent {sensors.agent}", step=step)
+            return False
+        last = self._last_step
+        if last < 0 and self._any_first_step:
+            within = step <= self._scenario.time.steps
+        else:
+            within = step == last + 1
+        if not within:
+            earlier = self._acted.get(step)
+            if earlier is not None:
+                same = earlier == (sensors.t_s, sensors.nav, sensors.vision, sensors.reference)
+                reason = "duplicate" if same else "conflict"
+                self._reject(key, reason, f"a second bundle for step {step}", step=step)
+                return False
+            if step == self._chain_next:
+                self._chain += 1
+            else:
+                self._chain = 1
+            self._chain_next = step + 1
+            if self._chain < REANCHOR_BUNDLES:
+                reason = "far_future" if step > last else "stale"
+                self._reject(key, reason, f"bundle for step {step} after {last}", step=step)
+                return False
+            _log.warning("%s: steps continue at %d (last acted on: %d)", self.name, step, last)
+        self._chain = 0
+        self._chain_next = -1
+        self._last_step = step
+        self._acted[step] = (sensors.t_s, sensors.nav, sensors.vision, sensors.reference)
+        self._acted.pop(step - _HISTORY, None)
+        return True
+
     def _handle_plan(self, key: str, payload: bytes) -> None:
         try:
             plan = decode(payload, Plan)
         except MessageError as exc:
-            self._reject(key, str(exc), step=self._last_step)
+            self._reject(key, "undecodable", str(exc), step=self._last_step)
             return
-        if plan.agent != keys.agent_of(key):
-            self._reject(key, f"plan of agent {plan.agent} on another agent's key", step=plan.step)
-            return
-        history = self._plans.get(plan.agent)
-        if history and plan.step <= history[-1].step:
-            self._reject(key, f"stale plan for step {plan.step}", step=plan.step)
+        if not self._admit_plan(key, plan):
             return
         self._plan_arrived[plan.agent] = max(plan.step, self._plan_arrived.get(plan.agent, -1))
         if self._links.active:
@@ -279,6 +343,38 @@ class AgentNode:
             self._store_plan(plan)
         if self._inline:
             self._inline_lock.notify_all()  # a bundle may be waiting for it (_await_plans)
+
+    def _admit_plan(self, key: str, plan: Plan) -> bool:
+        """Whether to take a neighbour's plan (docs/admission.md, "An agent"): from that
+        neighbour, about itself, inputs within bounds, a step at most ``_plan_ahead`` beyond
+        this agent's last bundle and newer than the neighbour's last plan; the same step again
+        is a duplicate, or a conflict if it differs."""
+        step = plan.step
+        if not publisher_may_send(key, plan.publisher):
+            self._reject(key, "impostor", f"plan from {plan.publisher!r}", step=step)
+            return False
+        if plan.agent != keys.agent_of(key):
+            self._reject(key, "mismatch", f"plan of agent {plan.agent}", step=step)
+            return False
+        bx, by, bz = self._bound_mps2
+        if any(abs(x) > bx or abs(y) > by or abs(z) > bz for x, y, z in plan.inputs_mps2):
+            self._reject(key, "out_of_bounds", f"plan inputs beyond {self._bound_mps2}", step=step)
+            return False
+        if step > max(self._last_step, 0) + self._plan_ahead:
+            self._reject(key, "far_future", f"plan for step {step}", step=step)
+            return False
+        last = self._last_plans.get(plan.agent)
+        if last is not None and step <= last.step:
+            if step < last.step:
+                reason = "stale"
+            elif (last.publisher, last.inputs_mps2) == (plan.publisher, plan.inputs_mps2):
+                reason = "duplicate"
+            else:
+                reason = "conflict"
+            self._reject(key, reason, f"plan for step {step} after {last.step}", step=step)
+            return False
+        self._last_plans[plan.agent] = plan
+        return True
 
     def _store_plan(self, plan: Plan) -> None:
         self.logic.record_plan(plan)  # every plan that got through, older ones included
@@ -305,21 +401,58 @@ class AgentNode:
             ),
         )
 
-    def _reject(self, key: str, reason: str, *, step: int) -> None:
+    def _reject(self, key: str, reason: str, detail: str, *, step: int) -> None:
+        """Count a rejection per key and reason; the first of each is an event at once (a
+        conflict also a ``message_conflict`` event), later ones go out after the next bundle
+        handled, one event with the running count (:meth:`_publish_rejections`)."""
         self.rejected += 1
-        _log.warning("%s rejected message on %s: %s", self.name, key, reason)
+        counted, count = self._book.note(key, reason)
+        if count != 1:
+            return
+        self._book.published(counted, reason)
+        _log.warning("%s rejected message on %s (%s): %s", self.name, key, reason, detail)
+        self._rejection_event(counted, reason, 1, detail, step=step)
+        if reason == "conflict":
+            self._event(CONFLICT_KIND, f"agent {self.agent}: {detail}", source=counted, step=step)
+
+    def _rejection_event(
+        self, key: str, reason: str, count: int, detail: str, *, step: int
+    ) -> None:
         self._pub.send(
             keys.events(self.run_id),
             Event(
                 publisher=self.name,
-                step=max(step, 0),
+                step=min(max(step, 0), MAX_COUNT),
                 seq=self._pub.next_seq(),
                 t_s=0.0,
-                kind="rejected_message",
-                detail=reason,
+                kind=REJECTED_KIND,
+                detail=detail,
                 source=key,
+                reason=reason,
+                count=count,
             ),
         )
+
+    def _event(self, kind: str, detail: str, *, source: str, step: int) -> None:
+        self._pub.send(
+            keys.events(self.run_id),
+            Event(
+                publisher=self.name,
+                step=min(max(step, 0), MAX_COUNT),
+                seq=self._pub.next_seq(),
+                t_s=0.0,
+                kind=kind,
+                detail=detail,
+                source=source,
+            ),
+        )
+
+    def _publish_rejections(self) -> None:
+        """The running counts of the rejections since they were last published."""
+        for key, reason, count in list(self._book.take_unpublished()):
+            self._rejection_event(
+                key, reason, count, f"{count} rejected ({reason})", step=self._last_step
+            )
 
     def close(self) -> None:
         """Stop receiving, after the message being handled (if any) is fully answered: its

@@ -5,10 +5,11 @@ commands; integrate to k+1. The node is written against
 :class:`swarm.transport.bus.Bus` only, so the
 in-process runner (``swarm sim``) and the zenoh world process drive the same code.
 
-Commands arrive on any thread (zenoh callbacks). Each one is validated: a payload that does not
-decode, a command whose agent does not match its key, an unknown agent, a step other than the
-current one, or a repeat for a step already answered, is rejected, counted and reported as an
-event; the run goes on. Missing commands are handled by the policy: hold the last applied input.
+Commands arrive on any thread (zenoh callbacks). Each one is admitted by the rules of
+docs/admission.md (swarm/core/admission.py): what fails them is rejected, counted per key and
+reason and reported as events; a second, different command for a step already answered is a
+conflict (the first is kept, the run ends degraded); the run goes on. Missing commands are
+handled by the policy: hold the last applied input.
 """
 
 from __future__ import annotations
@@ -21,6 +22,14 @@ import msgspec
 import numpy as np
 
 from swarm.core import keys
+from swarm.core.admission import (
+    CONFLICT_KIND,
+    REALTIME_LATE_STEPS,
+    REJECTED_KIND,
+    RejectionBook,
+    command_bound_mps2,
+    publisher_may_send,
+)
 from swarm.core.config import Scenario
 from swarm.core.messages import (
     Clock,
@@ -39,6 +48,9 @@ from swarm.transport.bus import Bus, Publisher
 from world.simulation import WORLD, WorldModel
 
 _log = logging.getLogger(__name__)
+
+_HISTORY = 16
+"""Steps of applied commands kept per agent, to tell a late duplicate from a conflict."""
 
 
 class WorldNode:
@@ -67,8 +79,16 @@ class WorldNode:
         self._impairments: list[Impairment] = []
         self._sensor_faults = SensorFaultLayer(scenario.faults.sensor, seed=scenario.seed)
         self._topology_steps = change_steps(scenario)
-        self._command_steps: dict[int, int] = {}
-        self._command_seqs: dict[int, int] = {}
+        self._bound_mps2 = command_bound_mps2(scenario.vehicle.a_max_mps2)
+        self._late_steps = REALTIME_LATE_STEPS if late_commands else 0
+        self._accepted: dict[int, dict[int, tuple[str, tuple[float, float, float]]]] = {
+            i: {} for i in range(1, self.n_agents + 1)
+        }
+        """Per agent, (publisher, input) of the command applied for each of the last
+        :data:`_HISTORY` steps: a second, different one is a conflict."""
+        self._last_steps = dict.fromkeys(range(1, self.n_agents + 1), -1)
+        """Per agent, the step of the newest command applied."""
+        self._book = RejectionBook()
         self.live: set[int] = set(range(1, self.n_agents + 1))
         """Agents whose commands the world waits for (the runtime removes crashed ones)."""
         self.rejected = 0
@@ -78,33 +98,51 @@ class WorldNode:
 
     # -- inbound --------------------------------------------------------------------------
     def _on_command(self, key: str, payload: bytes) -> None:
+        """Admit one command (docs/admission.md, "The world"): its key, publisher and agent
+        agree, its input is within bounds, its step is the one the world is at (realtime: at
+        most :data:`~swarm.core.admission.REALTIME_LATE_STEPS` before it, and not older than
+        one already applied); a second, different command for a step already answered is a
+        conflict. Sequence numbers play no part."""
         try:
             cmd = decode(payload, Command)
         except MessageError as exc:
-            self._reject(key, str(exc))
+            self._reject(key, "undecodable", str(exc))
             return
         agent = keys.agent_of(key)
+        u = cmd.u_mps2
+        bound = self._bound_mps2
         with self._cond:
             step = self.model.step
-            if agent != cmd.agent or not 1 <= cmd.agent <= self.n_agents:
-                reason = f"command for agent {cmd.agent} on key of agent {agent}"
-            elif cmd.step > step or (cmd.step < step and not self.late_commands):
-                reason = f"command for step {cmd.step} while the world is at step {step}"
-            elif cmd.step <= self._command_steps.get(cmd.agent, -1):
-                reason = f"second command from agent {cmd.agent} for step {cmd.step}"
-            elif cmd.seq <= self._command_seqs.get(cmd.agent, -1):
-                # Sequence numbers of a publisher only grow: a repeat or a lower one is a
-                # replay or a second process claiming the same agent id.
-                reason = f"command from agent {cmd.agent} with seq {cmd.seq} out of order"
+            if agent is None or not 1 <= agent <= self.n_agents:
+                reason, detail = "foreign_key", f"no agent {agent} in this run"
+            elif agent != cmd.agent:
+                reason, detail = "mismatch", f"command for agent {cmd.agent} on agent {agent}'s key"
+            elif not publisher_may_send(key, cmd.publisher):
+                reason, detail = "impostor", f"publisher {cmd.publisher!r} on agent {agent}'s key"
+            elif abs(u[0]) > bound[0] or abs(u[1]) > bound[1] or abs(u[2]) > bound[2]:
+                reason, detail = "out_of_bounds", f"input {list(u)} beyond {list(bound)} m/s^2"
+            elif (earlier := self._accepted[agent].get(cmd.step)) is not None:
+                if earlier == (cmd.publisher, u):
+                    reason, detail = "duplicate", f"step {cmd.step} again from {cmd.publisher!r}"
+                else:
+                    reason = "conflict"
+                    detail = (
+                        f"step {cmd.step}: {cmd.publisher!r} sent {list(u)}, but {earlier[0]!r}'s "
+                        f"{list(earlier[1])} was applied"
+                    )
+            elif cmd.step > step:
+                reason, detail = "far_future", f"step {cmd.step} while the world is at {step}"
+            elif cmd.step < step - self._late_steps or cmd.step < self._last_steps[agent]:
+                reason, detail = "stale", f"step {cmd.step} while the world is at {step}"
             else:
-                self._command_steps[cmd.agent] = cmd.step
-                self._command_seqs[cmd.agent] = cmd.seq
+                self._accepted[agent][cmd.step] = (cmd.publisher, u)
+                self._last_steps[agent] = cmd.step
                 self._through_link(cmd)
                 self._answered.add(cmd.agent)
                 if self.live.issubset(self._answered):  # wake the barrier once, when complete
                     self._cond.notify_all()
                 return
-        self._reject(key, reason)
+        self._reject(key, reason, detail)
 
     def _through_link(self, cmd: Command) -> None:
         """The command link agent -> UAV (under the lock): now, later (the delay line), or never
@@ -135,10 +173,44 @@ class WorldNode:
             line = self._in_flight[cmd.agent] = DelayLine(reorder=link.reorder)
         line.push(u, made_s + verdict.delay_s)
 
-    def _reject(self, key: str, reason: str) -> None:
-        self.rejected += 1
-        _log.warning("rejected message on %s: %s", key, reason)
-        self.event("rejected_message", reason, source=key)
+    def _reject(self, key: str, reason: str, detail: str) -> None:
+        """Count a rejection per key and reason; the first of each is an event at once (a
+        conflict also a ``message_conflict`` event), later ones go out with the next step as
+        one event carrying the running count (:meth:`_publish_rejections`)."""
+        with self._cond:
+            self.rejected += 1
+            counted, count = self._book.note(key, reason)
+            if count == 1:
+                self._book.published(counted, reason)
+        if count != 1:
+            return
+        _log.warning("rejected message on %s (%s): %s", key, reason, detail)
+        self._rejection_event(counted, reason, 1, detail)
+        if reason == "conflict":
+            self.event(CONFLICT_KIND, detail, source=counted)
+
+    def _rejection_event(self, key: str, reason: str, count: int, detail: str) -> None:
+        self._pub.send(
+            keys.events(self.run_id),
+            Event(
+                publisher=WORLD,
+                step=self.model.step,
+                seq=self._pub.next_seq(),
+                t_s=self.model.t_s,
+                kind=REJECTED_KIND,
+                detail=detail,
+                source=key,
+                reason=reason,
+                count=count,
+            ),
+        )
+
+    def _publish_rejections(self) -> None:
+        """The running counts of the rejections since they were last published."""
+        with self._cond:
+            pending = list(self._book.take_unpublished())
+        for key, reason, count in pending:
+            self._rejection_event(key, reason, count, f"{count} rejected ({reason})")
 
     # -- outbound -------------------------------------------------------------------------
     def event(self, kind: str, detail: str, *, source: str = "") -> None:
@@ -196,6 +268,7 @@ class WorldNode:
         """Announce the current step: each agent's sensors first (they are on the critical
         path of the step), then the clock and the truth."""
         began = time.monotonic()
+        self._publish_rejections()
         if not self.late_commands:
             with self._cond:
                 self._commands.clear()
@@ -227,9 +300,6 @@ class WorldNode:
         """Mark an agent alive or lost (from liveliness) and wake a waiting step."""
         with self._cond:
             if alive:
-                if agent not in self.live:
-                    # A new incarnation (a restarted process) numbers its messages from 0.
-                    self._command_seqs.pop(agent, None)
                 self.live.add(agent)
             else:
                 self.live.discard(agent)
@@ -256,6 +326,8 @@ class WorldNode:
             self.missing_commands += len(missing)
             step, t_s = self.model.step, self.model.t_s
             self.model.advance(u)
+            for accepted in self._accepted.values():
+                accepted.pop(step - _HISTORY, None)  # the window moves one step per advance
             self._commands.clear()
             self._answered.clear()
             impairments, self._impairments = self._impairments, []
@@ -273,7 +345,8 @@ class WorldNode:
         return missing
 
     def finish(self, state: str = "done") -> None:
-        """Publish the final truth (step K) and the end of the run."""
+        """Publish the final truth (step K), the last rejection counts and the end of the run."""
+        self._publish_rejections()
         self._publish_truth()
         self._publish_clock(state)
 

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import msgspec
 import numpy as np
 
+from swarm.core.admission import WORLD_PUBLISHER
 from swarm.core.config import GustWind, Scenario
 from swarm.core.dynamics import PlantLimits, saturate_input, step_rk4
 from swarm.core.dynamics import warm_up as warm_up_dynamics
@@ -22,7 +23,7 @@ from world.reference import ReferenceTrajectory
 from world.sensors import navigation, vision
 from world.wind import build_wind
 
-WORLD = "world"
+WORLD = WORLD_PUBLISHER
 
 
 def world_rng(seed: int, stream: int) -> np.random.Generator:

@@ -18,8 +18,11 @@ import msgspec
 Finite = Annotated[float, msgspec.Meta(ge=-sys.float_info.max, le=sys.float_info.max)]
 """A finite float: the decoder rejects an out-of-range literal such as 1e999 (JSON has no NaN
 or Infinity tokens, and msgspec writes a non-finite float as null, which is not a float)."""
-Count = Annotated[int, msgspec.Meta(ge=0)]
-"""A non-negative integer (steps and sequence numbers)."""
+MAX_COUNT = 1 << 53
+"""The largest step or sequence number a message may carry (exact in a double, far inside a
+64-bit integer): a larger one is not a message (docs/admission.md)."""
+Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_COUNT)]
+"""A non-negative integer up to :data:`MAX_COUNT` (steps and sequence numbers)."""
 Vec3 = tuple[Finite, Finite, Finite]
 
 
@@ -140,6 +143,11 @@ class Event(Message, frozen=True, kw_only=True):
     detail: str
     source: str = ""
     """What the event is about (a key, an agent id, ...)."""
+    reason: str = ""
+    """``rejected_message``: why (one of swarm/core/admission.py's ``REASONS``)."""
+    count: Count = 0
+    """``rejected_message``: how many messages its publisher has rejected on ``source`` for
+    ``reason`` so far (0: one, in a recording made before this field)."""
 
 
 class Impairment(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -198,7 +206,8 @@ def decode(payload: bytes, message_type: type[M]) -> M:
     """Decode and validate ``payload`` as ``message_type``.
 
     Raises :class:`MessageError` for anything that is not a well-formed message of that type:
-    bad JSON, wrong schema, a negative step or seq, or a non-finite number anywhere.
+    bad JSON, wrong schema, a step or seq below 0 or above :data:`MAX_COUNT`, or a non-finite
+    number anywhere.
     """
     try:
         message: M = _decoders[message_type].decode(payload)

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 from typing import Final
 
+from swarm.core import admission
 from swarm.core.messages import MESSAGE_TYPES, Message
 
 __all__ = [
     "CONFIG_ATTACHMENT",
+    "IMPOSTOR_METADATA",
     "MAGIC",
     "PROFILE",
     "RECORDER_PUBLISHER",
@@ -27,8 +29,10 @@ SCHEMA_PREFIX: Final = "swarm."
 CONFIG_ATTACHMENT: Final = "config.json"
 RUN_METADATA: Final = "run"
 RUN_END_METADATA: Final = "run_end"
-RECORDER_PUBLISHER: Final = "recorder"
-REJECTED_KIND: Final = "rejected_message"
+RECORDER_PUBLISHER: Final = admission.RECORDER_PUBLISHER
+REJECTED_KIND: Final = admission.REJECTED_KIND
+IMPOSTOR_METADATA: Final = "impostor"
+"""Channel metadata key of a channel of messages whose publisher cannot have sent them."""
 
 _TYPES_BY_NAME: Final[dict[str, type[Message]]] = {t.__name__: t for t in MESSAGE_TYPES}
 

@@ -25,9 +25,12 @@ Bus seam carries no sender timestamp. ``sequence`` is the message's ``seq`` modu
 MCAP field is a uint32; the full value stays in the payload).
 
 A payload that is not a valid message for its key is never written on a data channel: it is
-counted in ``rejected``, logged, and an :class:`~swarm.core.messages.Event` of kind
-``rejected_message`` (publisher ``recorder``) is written on the run's events channel instead.
-So the swarm channels hold ``recorded + rejected`` messages.
+counted in ``rejected`` (per key and reason, docs/admission.md), logged, and
+:class:`~swarm.core.messages.Event` of kind ``rejected_message`` (publisher ``recorder``) with
+the running count are written on the run's events channel instead: for the first of each key
+and reason, every 1000th, and the last at close. A valid message whose publisher cannot have
+sent it on its key (swarm/core/admission.py) is recorded, counted in ``impostors``, on a
+channel of its own with the same topic and channel metadata ``impostor: true``.
 
 Derived channels (swarm/recording/foxglove.py): after each recorded
 :class:`~swarm.core.messages.Truth`, the recorder writes its Foxglove views, with the Truth's log
@@ -66,6 +69,7 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from swarm.core import keys
+from swarm.core.admission import RejectionBook, publisher_may_send
 from swarm.core.messages import (
     Clock,
     Event,
@@ -81,6 +85,7 @@ from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
 from swarm.recording.foxglove import FoxgloveDeriver
 from swarm.recording.layout import (
     CONFIG_ATTACHMENT,
+    IMPOSTOR_METADATA,
     PROFILE,
     RECORDER_PUBLISHER,
     REJECTED_KIND,
@@ -170,6 +175,9 @@ class Recorder:
         self._subscriptions: list[Subscription] = []
         self._schemas: dict[type[Message], int] = {}
         self._channels: dict[str, int] = {}
+        self._impostor_channels: dict[str, int] = {}
+        """Channels of the messages whose publisher cannot have sent them (same topic, channel
+        metadata ``impostor``: ``true``); the analysis sets them aside."""
         self._event_seq = 0
         self._last_step = 0
         self._last_t_s = 0.0
@@ -178,6 +186,10 @@ class Recorder:
         """Valid messages received and written on their channels."""
         self.rejected = 0
         """Payloads that were not valid messages for their key (each noted by an Event)."""
+        self.impostors = 0
+        """Valid messages whose publisher cannot have sent them on their key
+        (swarm/core/admission.py): written on a channel of their own marked ``impostor``."""
+        self._book = RejectionBook()
         self.ignored_after_close = 0
         """Payloads received after close (not written)."""
         self.counts: dict[str, int] = {}
@@ -257,14 +269,19 @@ class Recorder:
         log_time = self._log_time_ns()
         message_type = keys.message_type_for(key) if key.startswith(self._prefix) else None
         if message_type is None:
-            self._reject(key, "not a message key of this run", len(payload), log_time)
+            self._reject(
+                key, "foreign_key", "not a message key of this run", len(payload), log_time
+            )
             return None
         try:
             message = decode(payload, message_type)
         except MessageError as exc:
-            self._reject(key, str(exc), len(payload), log_time)
+            self._reject(key, "undecodable", str(exc), len(payload), log_time)
             return None
-        self._write(key, message_type, message.seq, bytes(payload), log_time)
+        impostor = not publisher_may_send(key, message.publisher)
+        if impostor:
+            self.impostors += 1
+        self._write(key, message_type, message.seq, bytes(payload), log_time, impostor=impostor)
         self.recorded += 1
         self.counts[key] = self.counts.get(key, 0) + 1
         if isinstance(message, Clock):
@@ -345,39 +362,69 @@ class Recorder:
         self._derived_channels[topic] = channel_id
         return channel_id
 
-    def _reject(self, key: str, reason: str, size: int, log_time: int) -> None:
+    def _reject(self, key: str, reason: str, detail: str, size: int, log_time: int) -> None:
+        """Count a rejected payload per key and reason (docs/admission.md); the first of each,
+        every 1000th and the last (at close) are written as ``rejected_message`` events with
+        the running count, so a flood costs a few events."""
         self.rejected += 1
+        counted, count = self._book.note(key, reason)
         if self.rejected <= _LOG_FIRST or self.rejected % 100 == 0:
             _log.warning(
                 "recorder rejected a payload on %r (%d rejected so far): %s",
                 key,
                 self.rejected,
-                reason,
+                detail,
             )
+        if count == 1 or count % 1000 == 0:
+            self._book.published(counted, reason)
+            self._rejection_event(
+                counted,
+                reason,
+                count,
+                f"rejected {size}-byte payload on {key!r}: {detail}",
+                log_time,
+            )
+
+    def _rejection_event(
+        self, key: str, reason: str, count: int, detail: str, log_time: int
+    ) -> None:
         event = Event(
             publisher=RECORDER_PUBLISHER,
             step=self._last_step,
             seq=self._event_seq,
             t_s=self._last_t_s,
             kind=REJECTED_KIND,
-            detail=f"rejected {size}-byte payload on {key!r}: {reason}",
+            detail=detail,
             source=key,
+            reason=reason,
+            count=count,
         )
         self._event_seq += 1
         self._write(self._events_key, Event, event.seq, encode(event), log_time)
 
     def _write(
-        self, key: str, message_type: type[Message], seq: int, data: bytes, log_time: int
+        self,
+        key: str,
+        message_type: type[Message],
+        seq: int,
+        data: bytes,
+        log_time: int,
+        *,
+        impostor: bool = False,
     ) -> None:
-        channel_id = self._channels.get(key)
+        channels = self._impostor_channels if impostor else self._channels
+        channel_id = channels.get(key)
         if channel_id is None:
+            metadata = {"message_type": message_type.__name__}
+            if impostor:
+                metadata[IMPOSTOR_METADATA] = "true"
             channel_id = self._writer.register_channel(
                 topic=key,
                 message_encoding=MessageEncoding.JSON,
                 schema_id=self._schema_id(message_type),
-                metadata={"message_type": message_type.__name__},
+                metadata=metadata,
             )
-            self._channels[key] = channel_id
+            channels[key] = channel_id
         self._writer.add_message(
             channel_id=channel_id,
             log_time=log_time,
@@ -421,10 +468,14 @@ class Recorder:
             except Exception:
                 _log.exception("recorder: closing a subscription failed")
         with self._lock:
+            now = self._log_time_ns()
+            for key, reason, count in list(self._book.take_unpublished()):
+                self._rejection_event(key, reason, count, f"{count} rejected ({reason})", now)
             end = {
                 "status": status,
                 "recorded": str(self.recorded),
                 "rejected": str(self.rejected),
+                "impostors": str(self.impostors),
                 "channels": str(len(self._channels)),
                 "derived": str(self.derived),
             }

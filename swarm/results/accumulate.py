@@ -20,6 +20,12 @@ from typing import Any, Final
 import msgspec
 import numpy as np
 
+from swarm.core.admission import (
+    CONFLICT_KIND,
+    REJECTED_KIND,
+    SEQ_JUMP_MAX,
+    publisher_may_send,
+)
 from swarm.core.frames import FloatArray
 from swarm.core.messages import (
     Clock,
@@ -54,9 +60,13 @@ END_STATES: Final = ("done", "failed", "interrupted")
 KIND_CODE: Final = {kind: code for code, kind in enumerate(KINDS, start=1)}
 SEQ_CAP: Final = 1 << 26
 """Sequence numbers up to this are tracked in a byte array per publisher; beyond, in a dict."""
-DEGRADING_EVENTS: Final = frozenset({"agent_lost", CONTROLLER_ERROR})
+DEGRADING_EVENTS: Final = frozenset({"agent_lost", CONTROLLER_ERROR, CONFLICT_KIND})
 """Event kinds that make a run degraded (``degraded`` of the run summary and of the analysis
-report; ``swarm run`` then exits 3): a new kind of failure is one more name here."""
+report; ``swarm run`` then exits 3): a new kind of failure is one more name here. A conflict
+(docs/admission.md) degrades the run also when only a rejection count or this analysis saw
+it (:meth:`Accumulator.conflict_keys`)."""
+ANALYSIS_RECEIVER: Final = "analysis"
+"""The receiver named for what the analysis itself set aside (impostors, conflicts)."""
 
 
 class EventRecord(msgspec.Struct, frozen=True, kw_only=True):
@@ -75,7 +85,7 @@ class Sequences:
     """The sequence numbers one publisher's recorded messages carry, one byte each (the kind
     code of the message, 0 = not recorded)."""
 
-    __slots__ = ("duplicated", "far", "kinds", "max_seq", "recorded")
+    __slots__ = ("duplicated", "far", "jumps", "kinds", "max_seq", "recorded")
 
     def __init__(self) -> None:
         self.kinds = bytearray(1024)
@@ -83,10 +93,16 @@ class Sequences:
         self.max_seq = -1
         self.recorded = 0
         self.duplicated = 0
+        self.jumps = 0
+        """Messages whose seq was more than SEQ_JUMP_MAX beyond the highest so far: counted
+        here, never taken as that many lost (docs/admission.md, "Sequence numbers")."""
 
     def add(self, seq: int, code: int) -> bool:
         """Note one message; False if its sequence number was seen before (a duplicate)."""
         self.recorded += 1
+        if seq > self.max_seq + SEQ_JUMP_MAX:
+            self.jumps += 1
+            return True
         if seq > self.max_seq:
             self.max_seq = seq
         if seq >= SEQ_CAP:
@@ -191,6 +207,13 @@ class Accumulator:
         self.last_wall_s: float | None = None
         self.first_log_ns: int | None = None
         self.last_log_ns: int | None = None
+        self.rejections: dict[tuple[str, str, str], int] = {}
+        """(receiver, key, reason) -> count: the receivers' rejection events (their newest
+        running count), and what this analysis set aside (receiver ``analysis``)."""
+        self.conflicts: set[str] = set()
+        """Keys with a conflict: a ``message_conflict`` event, a conflict count, or two
+        different world messages for one step found here."""
+        self._key = ""
         self._handlers: dict[type[Message], Any] = {
             Clock: self._clock,
             Truth: self._truth,
@@ -225,6 +248,10 @@ class Accumulator:
         if self.first_log_ns is None:
             self.first_log_ns = log_ns
         self.last_log_ns = log_ns
+        if not publisher_may_send(key, message.publisher):
+            self._set_aside(key, "impostor")  # recorded, marked; not part of the results
+            return
+        self._key = key
         seqs = self.sequences.get(message.publisher)
         if seqs is None:
             seqs = self.sequences[message.publisher] = Sequences()
@@ -232,7 +259,17 @@ class Accumulator:
             self.kind_duplicated[code] += 1
         self._handlers[type(message)](log_ns, message)
 
+    def _set_aside(self, key: str, reason: str) -> None:
+        pair = (ANALYSIS_RECEIVER, key, reason)
+        self.rejections[pair] = self.rejections.get(pair, 0) + 1
+        if reason == "conflict":
+            self.conflicts.add(key)
+
     def _clock(self, log_ns: int, m: Clock) -> None:
+        if m.state == "running" and self.final_state is not None:
+            # The world ran on after an end: that end was not the world's (a forgery).
+            self._set_aside(self._key, "conflict")
+            self.final_state = self.last_end_ns = None
         self.clocks += 1
         self.last_clock_step = m.step
         self.last_wall_s = m.wall_s
@@ -243,6 +280,11 @@ class Accumulator:
             self.final_state = m.state
 
     def _truth(self, _log_ns: int, m: Truth) -> None:
+        first = self.frames.get(m.step)
+        if first is not None:  # the first truth of a step is kept; a different one conflicts
+            same = np.array_equal(first.states, np.array(m.states, dtype=np.float64))
+            self._set_aside(self._key, "duplicate" if same else "conflict")
+            return
         self.frames[m.step] = Frame(
             step=m.step,
             t_s=m.t_s,
@@ -272,6 +314,15 @@ class Accumulator:
         a.neighbours_seen.append(m.neighbours_seen)
 
     def _event(self, log_ns: int, m: Event) -> None:
+        if m.kind == REJECTED_KIND:
+            pair = (m.publisher, m.source, m.reason or "unspecified")
+            # A running count (its newest is the total); 0: an older recording, one each.
+            seen = self.rejections.get(pair, 0)
+            self.rejections[pair] = max(seen, m.count) if m.count else seen + 1
+            if m.reason == "conflict":
+                self.conflicts.add(m.source)
+        elif m.kind == CONFLICT_KIND:
+            self.conflicts.add(m.source)
         self.events.append(
             EventRecord(
                 step=m.step,
@@ -328,14 +379,26 @@ class Accumulator:
         )
 
     def degraded(self) -> bool:
-        """Whether an event of :data:`DEGRADING_EVENTS` was recorded."""
-        return any(e.kind in DEGRADING_EVENTS for e in self.events)
+        """Whether an event of :data:`DEGRADING_EVENTS` was recorded or a conflict found."""
+        return bool(self.conflicts) or any(e.kind in DEGRADING_EVENTS for e in self.events)
+
+    def conflict_keys(self) -> list[str]:
+        """The keys with a conflict, sorted (the summary and the report name them)."""
+        return sorted(self.conflicts)
+
+    def rejection_rows(self) -> list[tuple[str, str, str, int]]:
+        """(receiver, key, reason, count) of every rejection, sorted."""
+        return [(r, k, why, n) for (r, k, why), n in sorted(self.rejections.items())]
 
     def stepping_s(self) -> float | None:
         """From the first ``running`` clock to the last end clock, log time, s."""
         if self.first_running_ns is None or self.last_end_ns is None:
             return None
         return (self.last_end_ns - self.first_running_ns) / 1e9
+
+    def seq_jumps(self) -> int:
+        """Messages whose sequence number jumped too far to be trusted, every publisher."""
+        return sum(s.jumps for s in self.sequences.values())
 
     def totals(self, exclude: str) -> tuple[int, int, int]:
         """(published, lost, duplicated) over every publisher but ``exclude``."""

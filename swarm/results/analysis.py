@@ -42,6 +42,7 @@ from swarm.results.sections import (
     message_report,
     report_warnings,
 )
+from swarm.results.summary import rejection_rows
 
 __all__ = ["AnalysisError", "RunAnalysis", "analyze_recording"]
 
@@ -127,5 +128,8 @@ def analyze_recording(path: str | Path) -> RunAnalysis:
         degraded=acc.degraded(),
         lost_agents=acc.lost_agents(),
         events=Events(counts=acc.event_counts(), timeline=acc.events),
+        rejections=rejection_rows(acc.rejection_rows()),
+        conflicts=acc.conflict_keys(),
+        seq_jumps=acc.seq_jumps(),
     )
     return RunAnalysis(report=report, series=series, scenario=scenario)

@@ -30,6 +30,7 @@ __all__ = [
     "MessageReport",
     "PartialChunkReport",
     "PublisherRow",
+    "RejectionRow",
     "SensorFaultRow",
     "Separation",
     "SolveTimes",
@@ -233,6 +234,16 @@ class Constraints(msgspec.Struct, frozen=True, kw_only=True):
 # -- the report ------------------------------------------------------------------------------
 
 
+class RejectionRow(msgspec.Struct, frozen=True, kw_only=True):
+    """Messages one receiver rejected on one key for one reason (docs/admission.md); the
+    receiver ``analysis`` is what the analysis itself set aside."""
+
+    receiver: str
+    key: str
+    reason: str
+    count: int
+
+
 class Timing(msgspec.Struct, frozen=True, kw_only=True):
     steps_per_s: float | None
     """Steps over the log time from the first ``running`` clock to the last end clock."""
@@ -277,3 +288,9 @@ class AnalysisReport(msgspec.Struct, frozen=True, kw_only=True):
     degraded: bool
     lost_agents: list[int]
     events: Events
+    rejections: list[RejectionRow]
+    """Every message rejected, per receiver, key and reason (docs/admission.md)."""
+    conflicts: list[str]
+    """The keys on which two different messages claimed one step (the run is degraded)."""
+    seq_jumps: int
+    """Messages whose sequence number jumped too far to be trusted (not counted as lost)."""

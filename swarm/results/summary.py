@@ -24,10 +24,12 @@ from swarm.recording.layout import RECORDER_PUBLISHER, RUN_END_METADATA
 from swarm.recording.reader import RecordingReader
 from swarm.results.failures import ControllerFailure, controller_failures
 from swarm.results.reading import accumulate
+from swarm.results.report import RejectionRow
 
 __all__ = [
     "ExitReport",
     "MessageCounts",
+    "RejectionRow",
     "RunSummary",
     "StartupDetail",
     "Transition",
@@ -43,6 +45,11 @@ class MessageCounts(msgspec.Struct, frozen=True, kw_only=True):
     recorded: int
     lost: int | None
     duplicated: int | None
+
+
+def rejection_rows(rows: list[tuple[str, str, str, int]]) -> list[RejectionRow]:
+    """:meth:`~swarm.results.accumulate.Accumulator.rejection_rows` as typed rows."""
+    return [RejectionRow(receiver=r, key=k, reason=why, count=n) for r, k, why, n in rows]
 
 
 class StartupDetail(msgspec.Struct, frozen=True, kw_only=True):
@@ -110,6 +117,12 @@ class RunSummary(msgspec.Struct, frozen=True, kw_only=True):
     """How ``swarm run`` ended; None for ``swarm sim``."""
     controller_errors: list[ControllerFailure] = msgspec.field(default_factory=list)
     """The agents whose controller failed (swarm/results/failures.py), in agent order."""
+    rejections: list[RejectionRow] = msgspec.field(default_factory=list)
+    """Every message rejected, per receiver, key and reason (``swarm run``)."""
+    conflicts: list[str] = msgspec.field(default_factory=list)
+    """The keys on which two different messages claimed one step: the run is degraded."""
+    seq_jumps: int = 0
+    """Messages whose sequence number jumped too far to be trusted (not counted as lost)."""
 
 
 def summarise(
@@ -174,4 +187,7 @@ def summarise(
         status=reader.metadata.get(RUN_END_METADATA, {}).get("status", "unfinished"),
         warnings=damage_warnings(reader.damage),
         controller_errors=controller_failures(acc.events),
+        rejections=rejection_rows(acc.rejection_rows()),
+        conflicts=acc.conflict_keys(),
+        seq_jumps=acc.seq_jumps(),
     )

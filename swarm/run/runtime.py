@@ -26,6 +26,7 @@ from types import FrameType
 from agents.node import AgentNode
 from swarm.core import config as cfg
 from swarm.core import keys
+from swarm.core.admission import WORLD_PUBLISHER
 from swarm.core.messages import Clock, Event, MessageError, decode
 from swarm.faults.process import ProcessAction, process_schedule
 from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS
@@ -387,8 +388,10 @@ def run_recorder(
 ) -> int:
     """Record ``swarm/<run>/**`` until the world's final clock, then drain and finalise.
 
-    "Final clock" means the one this recorder has *written*: the world publishes in order, so
-    once its final clock is in the file every earlier world message is too, however far the
+    "Final clock" means the one this recorder has *written*, from the world's publisher; a
+    running clock after it shows that it was not the world's, and recording goes on
+    (docs/admission.md, "The recorder"). The world publishes in order, so once its final
+    clock is in the file every earlier world message is too, however far the
     recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
     ``quiet_s`` without messages, at most ``drain_limit_s``).
 
@@ -427,28 +430,38 @@ def run_recorder(
                         clock = decode(payload, Clock)
                     except MessageError:
                         return
+                    if clock.publisher != WORLD_PUBLISHER:
+                        return  # recorded as an impostor; it ends nothing
                     if clock.state in FINAL_STATES:
                         final.append(clock.state)
                         done.set()
+                    elif final:
+                        # The world runs on: that final clock was not its own (a forgery).
+                        final.clear()
+                        done.clear()
 
             bus.subscribe(keys.all_keys(run_id), on_any)
             bus.declare_alive(keys.recorder_alive(run_id))
-            while not (done.is_set() or stop.is_set):
-                done.wait(0.1)
-                recorder.flush_if_due()  # messages stopped coming: their chunk still goes out
+            while True:
+                while not (done.is_set() or stop.is_set):
+                    done.wait(0.1)
+                    recorder.flush_if_due()  # messages stopped coming: the chunk still goes out
+                # Drain: agents' last telemetry can trail the world's final clock.
+                drain_end = time.monotonic() + drain_limit_s
+                while (
+                    time.monotonic() < drain_end
+                    and time.monotonic() - last_message[0] < quiet_s
+                    and not stop.is_set  # a signal during the drain: finalise now
+                    and done.is_set()
+                ):
+                    time.sleep(0.05)
+                    recorder.flush_if_due()
+                if done.is_set() or stop.is_set:
+                    break
             if stop.is_set and not done.is_set():
                 status = "interrupted"
-            elif final and final[0] != "done":
-                status = final[0]
-            # Drain: agents' last telemetry can trail the world's final clock.
-            drain_end = time.monotonic() + drain_limit_s
-            while (
-                time.monotonic() < drain_end
-                and time.monotonic() - last_message[0] < quiet_s
-                and not stop.is_set  # a signal during the drain: finalise now
-            ):
-                time.sleep(0.05)
-                recorder.flush_if_due()
+            elif final and final[-1] != "done":
+                status = final[-1]
         except BaseException as exc:
             recorder.close(status="failed", error=f"{type(exc).__name__}: {exc}")
             raise

@@ -33,6 +33,7 @@ from typing import Protocol
 
 from swarm.core import config as cfg
 from swarm.core import keys
+from swarm.core.admission import WORLD_PUBLISHER
 from swarm.core.messages import Clock, Event, MessageError, decode, encode
 from swarm.faults.process import process_schedule
 from swarm.run.runtime import FAULT_DONE, LAUNCHER
@@ -552,6 +553,8 @@ class Supervisor:
             clock = decode(payload, Clock)
         except MessageError:
             return
+        if clock.publisher != WORLD_PUBLISHER:
+            return  # not the world's clock (docs/admission.md)
         if self._progress is not None and clock.state == "running":
             self._progress(clock.step, self.scenario.time.steps)
         if clock.state in FINAL_CLOCK_STATES:

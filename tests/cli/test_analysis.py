@@ -359,7 +359,7 @@ def test_events_timeline_in_file_order(tmp_path: Path) -> None:
 def test_an_agent_lost_marks_the_run_degraded(tmp_path: Path) -> None:
     path, _ = _sim(tmp_path, "paper-straight", "-c", "backstepping", "--steps", "20")
     lost = Event(
-        publisher="observer",
+        publisher="world",
         step=7,
         seq=0,
         t_s=0.7,
@@ -373,7 +373,7 @@ def test_an_agent_lost_marks_the_run_degraded(tmp_path: Path) -> None:
     assert report["degraded"] is True and report["lost_agents"] == [2]
     assert report["events"]["counts"] == {"agent_lost": 1}
     (event,) = report["events"]["timeline"]
-    assert (event["step"], event["t_s"], event["publisher"]) == (7, 0.7, "observer")
+    assert (event["step"], event["t_s"], event["publisher"]) == (7, 0.7, "world")
 
 
 def test_lost_and_duplicated_messages_per_publisher_and_kind(tmp_path: Path) -> None:

@@ -67,6 +67,7 @@ def _node_and_bundle(scenario: cfg.Scenario, step: int) -> tuple[Any, Any, list[
     """Agent 2's node (inline, as in the zenoh runtime) and its bundle made at ``step``."""
     bus = InMemoryBus()
     node = AgentNode(bus, run_id="t", scenario=scenario, agent=2, inline=True)
+    node._last_step = step - 1  # it acted on the steps before: this bundle is the next one
     used: list[int] = []
     solve = node.logic.step
 

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
+import msgspec
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -295,6 +296,9 @@ GARBAGE = [
 ]
 
 
+RUN_KEYS = keys.run_prefix(RUN) + "/"
+
+
 def test_garbage_is_rejected_and_noted(caplog: pytest.LogCaptureFixture) -> None:
     out = io.BytesIO()
     bus = InMemoryBus()
@@ -321,15 +325,28 @@ def test_garbage_is_rejected_and_noted(caplog: pytest.LogCaptureFixture) -> None
     recording = read_recording(out)
     assert len(recording.messages) == rec.recorded + rec.rejected
     events = [m for k, _, m in recording.messages if k == keys.events(RUN)]
-    assert len(events) == len(GARBAGE)
-    for seq, (event, (key, payload)) in enumerate(zip(events, GARBAGE, strict=True)):
+    # The first rejection of each key and reason is an event at once; the rest are counted
+    # and go out as one event with the running count at close (docs/admission.md).
+    firsts: dict[tuple[str, str], tuple[str, bytes]] = {}
+    for key, payload in GARBAGE:
+        reason = (
+            "undecodable"
+            if keys.message_type_for(key) and key.startswith(RUN_KEYS)
+            else ("foreign_key")
+        )
+        firsts.setdefault((key, reason), (key, payload))
+    assert len(events) == len(firsts) + 1
+    for seq, (event, (key, payload)) in enumerate(zip(events, firsts.values(), strict=False)):
         assert isinstance(event, Event)
         assert event.publisher == "recorder"
         assert event.kind == "rejected_message"
-        assert event.source == key
+        assert event.source == key and event.count == 1
         assert key in event.detail and f"{len(payload)}-byte" in event.detail
         assert event.seq == seq
         assert (event.step, event.t_s) == (7, 0.7)  # the latest clock seen
+    assert [(e.source, e.reason, e.count) for e in events[len(firsts) :]] == [  # type: ignore[attr-defined]
+        (keys.clock(RUN), "undecodable", 2)
+    ]
     assert set(recording.channels) == {keys.clock(RUN), keys.command(RUN, 1), keys.events(RUN)}
     assert recording.metadata["run_end"]["rejected"] == str(len(GARBAGE))
     assert recording.metadata["run_end"]["recorded"] == "2"
@@ -475,10 +492,12 @@ def test_every_valid_message_is_recorded(items: list[tuple[str, bytes, bool]]) -
     ]
     out.seek(0)
     decoded = [m for _, _, m in read_recording(out).messages]
-    assert len(raw) == len(decoded) == len(items)
     is_note = [isinstance(m, Event) and m.publisher == "recorder" for m in decoded]
+    assert len(raw) == len(decoded) == len(valid) + sum(is_note)
     assert [kp for kp, note in zip(raw, is_note, strict=True) if not note] == valid  # verbatim
-    assert sum(is_note) == rec.rejected
+    # Each key and reason's newest note carries its running count (docs/admission.md).
+    newest = {(m.source, m.reason): m.count for m in decoded if isinstance(m, Event)}
+    assert sum(newest.values()) == rec.rejected
 
 
 # -- derived channels and foreign channels ---------------------------------------------------
@@ -547,3 +566,21 @@ def test_unknown_swarm_schema_or_schemaless_swarm_topic_is_an_error() -> None:
         read_recording(_foreign_file("swarm.Bogus", "/elsewhere"))
     with pytest.raises(ValueError, match="has no schema"):
         read_recording(_foreign_file(None, keys.command(RUN, 1)))
+
+
+def test_a_message_from_a_publisher_that_cannot_send_it_is_recorded_marked() -> None:
+    """A truth from an agent's name: recorded on a channel of its own, marked ``impostor``
+    (docs/admission.md); the analysis sets it aside."""
+    out = io.BytesIO()
+    rec = Recorder(out, run_id=RUN, config_json=CONFIG, metadata=META, log_time_ns=counter_clock())
+    rec.on_message(keys.clock(RUN), encode(CLOCK7))
+    forged = msgspec.structs.replace(CLOCK7, publisher="agent/1", state="failed")
+    rec.on_message(keys.clock(RUN), encode(forged))
+    rec.close()
+    assert (rec.recorded, rec.impostors) == (2, 1)
+    out.seek(0)
+    raw = list(make_reader(out).iter_messages())
+    marks = [channel.metadata.get("impostor") for _schema, channel, _message in raw]
+    assert marks == [None, "true"]
+    out.seek(0)
+    assert read_recording(out).metadata["run_end"]["impostors"] == "1"

@@ -1,0 +1,146 @@
+"""Admission (docs/admission.md): one forged message neither takes over nor locks out."""
+
+from __future__ import annotations
+
+import msgspec
+import pytest
+from conftest import scenario
+
+from agents.node import AgentNode
+from swarm.core import config as cfg
+from swarm.core import keys
+from swarm.core.admission import RejectionBook, publisher_may_send
+from swarm.core.messages import Command, Event, MessageError, Sensors, decode, encode
+from swarm.transport.bus import InMemoryBus
+from world.node import WorldNode
+from world.simulation import WorldModel
+
+RUN = "adm"
+
+
+def straight() -> cfg.Scenario:
+    return scenario("paper-straight", steps=60, controller="backstepping")
+
+
+@pytest.mark.parametrize(
+    ("key", "publisher", "ok"),
+    [
+        ("swarm/adm/world/truth", "world", True),
+        ("swarm/adm/world/truth", "agent/1", False),
+        ("swarm/adm/agent/2/sensors", "world", True),
+        ("swarm/adm/agent/2/sensors", "agent/2", False),
+        ("swarm/adm/agent/2/cmd", "agent/2", True),
+        ("swarm/adm/agent/2/cmd", "agent/2~3", True),
+        ("swarm/adm/agent/2/cmd", "agent/3", False),
+        ("swarm/adm/agent/2/cmd", "agent/2x", False),
+        ("swarm/adm/agent/2/faults", "agent/2", True),
+        ("swarm/adm/world/faults", "agent/2", False),
+        ("swarm/adm/events", "launcher", True),
+        ("swarm/adm/events", "agent/4~1", True),
+        ("swarm/adm/events", "observer", False),
+        ("swarm/adm/agent/2/nonsense", "agent/2", False),
+    ],
+)
+def test_who_may_publish_on_a_key(key: str, publisher: str, ok: bool) -> None:
+    assert publisher_may_send(key, publisher) is ok
+
+
+def test_a_step_or_seq_beyond_2_to_the_53_is_not_a_message() -> None:
+    cmd = encode(Command(publisher="agent/1", step=1, seq=0, agent=1, u_mps2=(0.0, 0.0, 0.0)))
+    with pytest.raises(MessageError):
+        decode(cmd.replace(b'"step":1', b'"step":1180591620717411303424'), Command)
+
+
+def test_a_rejection_book_names_a_bounded_number_of_keys() -> None:
+    book = RejectionBook(max_keys=2)
+    for key in ("a", "b", "c", "d", "a"):
+        book.note(key, "stale")
+    assert book.counts == {("a", "stale"): 2, ("b", "stale"): 1, ("(other keys)", "stale"): 2}
+
+
+def _command(step: int, seq: int, u: float = 0.5, publisher: str = "agent/2") -> bytes:
+    return encode(Command(publisher=publisher, step=step, seq=seq, agent=2, u_mps2=(u, 0.0, 0.0)))
+
+
+def _events(bus: InMemoryBus) -> list[Event]:
+    seen: list[Event] = []
+    bus.subscribe(keys.events(RUN), lambda _k, p: seen.append(decode(p, Event)))
+    return seen
+
+
+def test_the_world_is_not_locked_out_or_hijacked_by_one_command() -> None:
+    bus = InMemoryBus()
+    events = _events(bus)
+    world = WorldNode(bus, run_id=RUN, scenario=straight(), late_commands=False)
+    key = keys.command(RUN, 2)
+    world.publish_step()  # step 0
+    bus.publish(key, _command(0, 10**12))  # a huge seq: applied (it is step 0's command) ...
+    world.advance()
+    world.publish_step()
+    bus.publish(key, _command(1, 1, u=0.25))  # ... and the real sender is not locked out
+    assert 2 in world._answered
+    bus.publish(key, _command(10**12, 2))  # far future: rejected, not adopted
+    bus.publish(key, _command(1, 3, u=1.7e308))  # huge: rejected, not clipped
+    bus.publish(key, _command(1, 4, u=0.25))  # the same again: a duplicate
+    bus.publish(key, _command(1, 5, u=0.75))  # a different one for a step answered: conflict
+    bus.publish(key, _command(1, 6, publisher="agent/3"))
+    world.advance()
+    assert world.model.u_applied[1][0] == pytest.approx(0.25)
+    reasons = {(e.source, e.reason) for e in events if e.kind == "rejected_message"}
+    assert reasons == {
+        (key, "far_future"),
+        (key, "out_of_bounds"),
+        (key, "duplicate"),
+        (key, "conflict"),
+        (key, "impostor"),
+    }
+    assert [e.source for e in events if e.kind == "message_conflict"] == [key]
+
+
+def test_a_late_real_command_after_a_forged_one_is_a_conflict() -> None:
+    """Lockstep: a forgery for the step completes the barrier first; the real command then
+    arrives for a step the world has left, and is still told from a merely late one."""
+    bus = InMemoryBus()
+    events = _events(bus)
+    world = WorldNode(bus, run_id=RUN, scenario=straight(), late_commands=False)
+    key = keys.command(RUN, 2)
+    world.publish_step()
+    bus.publish(key, _command(0, 0, u=3.0))  # the forgery
+    world.advance()
+    bus.publish(key, _command(0, 0, u=0.5))  # the real one, late
+    assert [e.reason for e in events if e.kind == "rejected_message"] == ["conflict"]
+
+
+def _bundle(scenario_steps: int, step: int) -> bytes:
+    s = straight()
+    bundle = WorldModel(s).sensor_bundles()[1]
+    return encode(msgspec.structs.replace(bundle, step=step, t_s=step * s.time.ts_s))
+
+
+def test_an_agent_is_not_poisoned_by_one_far_future_bundle() -> None:
+    s = straight()
+    bus = InMemoryBus()
+    events = _events(bus)
+    node = AgentNode(bus, run_id=RUN, scenario=s, agent=2)
+    key = keys.sensors(RUN, 2)
+    bus.publish(key, _bundle(s.time.steps, 10**12))
+    bus.publish(key, _bundle(s.time.steps, 0))
+    forged = decode(_bundle(s.time.steps, 1), Sensors)
+    bus.publish(key, encode(msgspec.structs.replace(forged, publisher="agent/1")))
+    bus.publish(key, _bundle(s.time.steps, 1))
+    node.spin_once()
+    assert node.processed == 2 and node._last_step == 1
+    reasons = [e.reason for e in events if e.kind == "rejected_message"]
+    assert reasons == ["far_future", "impostor"]
+
+
+def test_a_clock_moved_by_a_forged_first_bundle_comes_back_within_three_bundles() -> None:
+    s = straight()
+    bus = InMemoryBus()
+    node = AgentNode(bus, run_id=RUN, scenario=s, agent=2, incarnation=1)  # any first step
+    key = keys.sensors(RUN, 2)
+    bus.publish(key, _bundle(s.time.steps, 40))  # the forgery is first
+    for step in (5, 6, 7, 8):
+        bus.publish(key, _bundle(s.time.steps, step))
+    node.spin_once()
+    assert node.processed == 3 and node._last_step == 8  # 40, then 7 (adopted) and 8
