@@ -56,8 +56,13 @@ def scenario(
 
 
 def truth_messages(path: Path) -> list[Truth]:
-    """The recording's truth messages in step order."""
-    truth = [m for _k, _t, m in read_recording(path).messages if isinstance(m, Truth)]
+    """The recording's truth messages from the world, in step order (a truth from another
+    publisher is an impostor the analysis sets aside, docs/admission.md)."""
+    truth = [
+        m
+        for _k, _t, m in read_recording(path).messages
+        if isinstance(m, Truth) and m.publisher == "world"
+    ]
     return sorted(truth, key=lambda m: m.step)
 
 

@@ -284,6 +284,8 @@ class Recorder:
         self._write(key, message_type, message.seq, bytes(payload), log_time, impostor=impostor)
         self.recorded += 1
         self.counts[key] = self.counts.get(key, 0) + 1
+        if impostor:
+            return None  # neither the recorder's clock nor a view of the truth
         if isinstance(message, Clock):
             self._last_step, self._last_t_s = message.step, message.t_s
             return message.t_s

@@ -1,0 +1,170 @@
+"""A rogue process that attacks a running swarm from outside (issue 13; docs/admission.md).
+
+It imports zenoh, json and the standard library only - nothing of the project - so what it
+sends is what any stranger on the network could send. It connects to the world's endpoint as a
+zenoh client (multicast scouting off), follows the world's clock, and when the clock reaches
+``--at`` fires its attacks; ``impersonate`` goes on for ``--for`` steps, the others fire once.
+It prints ``fired <attack>`` for each attack it has sent, then ``done``, and exits.
+
+    python tests/helpers/rogue.py --connect tcp/127.0.0.1:7447 --run RUN --at 20 \\
+        --attack far_sensors --attack impersonate --for 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+
+import zenoh
+
+NAV = {
+    "pos_m": [0.0, 0.0, 0.0],
+    "ground_velocity_mps": [10.0, 0.0, 0.0],
+    "airspeed_mps": 10.0,
+    "chi_rad": 0.0,
+    "gamma_rad": 0.0,
+}
+HUGE = 10**12
+
+
+def _json(obj: object) -> bytes:
+    return json.dumps(obj).encode()
+
+
+def _command(step: int, seq: int, u: list[float], agent: int = 2) -> bytes:
+    return _json(
+        {"publisher": f"agent/{agent}", "step": step, "seq": seq, "agent": agent, "u_mps2": u}
+    )
+
+
+def once(run: str, step: int) -> dict[str, list[tuple[str, bytes]]]:
+    """The single-message attacks at world step ``step``: key and payload of each message."""
+    p = f"swarm/{run}"
+    sensors = {
+        "publisher": "world",
+        "step": HUGE,
+        "seq": 0,
+        "agent": 2,
+        "t_s": 0.0,
+        "nav": NAV,
+        "vision": [],
+        "reference": None,
+    }
+    truth = {
+        "publisher": "agent/1",
+        "step": step,
+        "seq": 0,
+        "t_s": step * 0.1,
+        "states": [[1000.0, 0.0, 0.0, 10.0, 0.0, 0.0]] * 4,
+        "inputs_mps2": [[0.0, 0.0, 0.0]] * 4,
+        "wind_mps": [[0.0, 0.0, 0.0]] * 4,
+        "reference_pos_m": [0.0, 0.0, 0.0],
+        "reference_state": [10.0, 0.0, 0.0],
+    }
+    clock = {"publisher": "rogue", "step": step, "seq": 0, "t_s": 0.0, "state": "failed"}
+    event = {
+        "publisher": "agent/1",
+        "step": step,
+        "seq": HUGE,
+        "t_s": 0.0,
+        "kind": "note",
+        "detail": "a huge seq",
+    }
+    lost = {
+        "publisher": "rogue",
+        "step": step,
+        "seq": 0,
+        "t_s": 0.0,
+        "kind": "agent_lost",
+        "detail": "forged",
+        "source": "not an agent key",
+    }
+    return {
+        "far_sensors": [(f"{p}/agent/2/sensors", _json(sensors))],
+        "far_command": [(f"{p}/agent/2/cmd", _command(HUGE, HUGE, [0.0, 0.0, 0.0]))],
+        "huge_input": [(f"{p}/agent/2/cmd", _command(step, 0, [1.7e308, 1.7e308, 1.7e308]))],
+        "stale_huge_seq": [
+            (f"{p}/agent/2/cmd", _command(max(step - 18, 0), HUGE + 1, [5.0, 5.0, 0]))
+        ],
+        "impostor_truth": [(f"{p}/world/truth", _json(truth))],
+        "impostor_clock": [(f"{p}/world/clock", _json(clock))],
+        "step_2_70": [(f"{p}/world/clock", _json({**clock, "publisher": "world", "step": 2**70}))],
+        "huge_seq_event": [(f"{p}/events", _json(event))],
+        "impostor_lost": [(f"{p}/events", _json(lost))],
+        "garbage": [(f"{p}/agent/2/cmd", b"\x00\xff garbage"), (f"{p}/agent/9/x", b"?")],
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--connect", required=True)
+    parser.add_argument("--run", required=True)
+    parser.add_argument("--at", type=int, default=20)
+    parser.add_argument("--attack", action="append", default=[])
+    parser.add_argument("--for", dest="steps", type=int, default=10)
+    parser.add_argument("--limit-s", type=float, default=120.0)
+    args = parser.parse_args()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("client"))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+    finished = threading.Event()
+    fired: set[str] = set()
+    lock = threading.Lock()
+    deadline = time.monotonic() + args.limit_s
+    while True:  # the world's router may not listen yet
+        try:
+            session = zenoh.open(conf)
+            break
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    with session:
+        publishers: dict[str, zenoh.Publisher] = {}
+
+        def put(key: str, payload: bytes) -> None:
+            pub = publishers.get(key)
+            if pub is None:
+                pub = publishers[key] = session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.BLOCK
+                )
+            pub.put(payload)
+
+        def on_clock(sample: zenoh.Sample) -> None:
+            try:
+                clock = json.loads(sample.payload.to_bytes())
+                step = int(clock["step"])
+            except (ValueError, KeyError, TypeError):
+                return
+            if clock.get("publisher") != "world" or step < args.at:
+                return
+            with lock:
+                attacks = once(args.run, step)
+                for name in args.attack:
+                    if name in attacks and name not in fired:
+                        fired.add(name)
+                        for key, payload in attacks[name]:
+                            put(key, payload)
+                        print(f"fired {name}", flush=True)
+                if "impersonate" in args.attack and step < args.at + args.steps:
+                    # A perfect impersonation of agent 2's step-k command, sent at once.
+                    put(f"swarm/{args.run}/agent/2/cmd", _command(step, HUGE + step, [2.0, 2.0, 0]))
+                    if "impersonate" not in fired:
+                        fired.add("impersonate")
+                        print("fired impersonate", flush=True)
+                if set(args.attack) <= fired and step >= args.at + args.steps:
+                    finished.set()
+
+        session.declare_subscriber(f"swarm/{args.run}/world/clock", on_clock)
+        finished.wait(args.limit_s)
+        time.sleep(0.2)  # what was put is on its way before the session closes
+    print("done", flush=True)
+    return 0 if finished.is_set() else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

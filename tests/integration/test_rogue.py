@@ -1,0 +1,143 @@
+"""A rogue process attacks open (no TLS) lockstep runs from outside (issue 13, docs/admission.md).
+
+The injector, tests/helpers/rogue.py, imports zenoh, json and the standard library only; it is
+started as its own process with the run's endpoint and stopped by its PID.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from conftest import scenario, strict_json_loads, truth_hash
+
+from swarm.core import keys
+from swarm.results.strict_json import dumps
+from swarm.run.launcher import Child, RunOptions, RunResult, run_distributed
+
+pytestmark = pytest.mark.integration
+
+ROGUE = Path(__file__).parents[1] / "helpers" / "rogue.py"
+SINGLE = (
+    "far_sensors",
+    "far_command",
+    "huge_input",
+    "stale_huge_seq",
+    "impostor_truth",
+    "impostor_clock",
+    "step_2_70",
+    "huge_seq_event",
+    "impostor_lost",
+    "garbage",
+)
+
+
+def test_the_injector_imports_nothing_of_the_project() -> None:
+    tree = ast.parse(ROGUE.read_text())
+    roots = {
+        (alias.name if isinstance(node, ast.Import) else node.module or "").split(".")[0]
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Import | ast.ImportFrom)
+        for alias in node.names
+    }
+    assert "zenoh" in roots
+    assert roots - {"zenoh", "json", "__future__"} <= set(sys.stdlib_module_names)
+
+
+def _attacked(
+    out: Path, run_id: str, steps: int, args: list[str]
+) -> tuple[RunResult, subprocess.CompletedProcess[str]]:
+    rogue: list[subprocess.Popen[str]] = []
+
+    def spawned(children: list[Child]) -> None:
+        world = next(c for c in children if c.role == "world")
+        endpoint = world.argv[world.argv.index("--listen") + 1]
+        rogue.append(
+            subprocess.Popen(
+                [sys.executable, str(ROGUE), "--connect", endpoint, "--run", run_id, *args],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+        )
+
+    s = scenario("paper-straight", steps=steps)
+    try:
+        result = run_distributed(s, out=out, options=RunOptions(run_id=run_id), on_spawned=spawned)
+    finally:
+        for p in rogue:
+            if p.poll() is None:
+                p.terminate()
+    (proc,) = rogue
+    stdout, _ = proc.communicate(timeout=30)
+    return result, subprocess.CompletedProcess(proc.args, proc.returncode, stdout, "")
+
+
+def _rejected(result: RunResult) -> Callable[[str, str, str], int]:
+    rows = {(r.receiver, r.key, r.reason): r.count for r in result.summary.rejections}
+    return lambda receiver, key, reason: rows.get((receiver, key, reason), 0)
+
+
+def test_single_forged_messages_change_nothing(tmp_path: Path) -> None:
+    """Far-future steps, a huge seq, a huge input, impostor truth and clocks, a step of 2^70,
+    forged events: every one rejected or set aside and counted; the trajectory is the
+    unattacked run's bit for bit and the run ends ok."""
+    steps = 60
+    clean = run_distributed(
+        scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap", options=RunOptions()
+    )
+    assert clean.exit_code == 0
+    run_id = "rogue1"
+    attacks = [a for name in SINGLE for a in ("--attack", name)]
+    result, rogue = _attacked(tmp_path / "a.mcap", run_id, steps, ["--at", "20", *attacks])
+    assert sorted(rogue.stdout.split()[1::2][: len(SINGLE)]) == sorted(SINGLE), rogue.stdout
+    summary = result.summary
+    assert result.exit_code == 0, summary.exit
+    assert summary.degraded is False and summary.conflicts == []
+    assert summary.complete is True and summary.status == "ok" and summary.steps == steps
+    assert truth_hash(tmp_path / "a.mcap") == truth_hash(tmp_path / "clean.mcap")
+    rejected = _rejected(result)
+    cmd, p = keys.command(run_id, 2), f"swarm/{run_id}"
+    assert rejected("agent/2", keys.sensors(run_id, 2), "far_future") == 1
+    assert rejected("world", cmd, "far_future") == 1
+    assert rejected("world", cmd, "out_of_bounds") == 1
+    assert rejected("world", cmd, "stale") == 1
+    assert rejected("world", cmd, "undecodable") == 1
+    assert rejected("recorder", f"{p}/world/clock", "undecodable") == 1  # the step of 2^70
+    assert rejected("analysis", f"{p}/world/truth", "impostor") == 1
+    assert rejected("analysis", f"{p}/world/clock", "impostor") == 1
+    assert rejected("analysis", f"{p}/events", "impostor") == 1
+    assert summary.lost_agents == []
+    assert summary.messages.lost == 0 and summary.seq_jumps == 3  # the event and two commands
+    assert strict_json_loads(dumps(summary))["rejections"]
+
+
+def test_an_impersonated_agent_is_a_conflict_and_the_flight_recovers(tmp_path: Path) -> None:
+    """Forged commands for agent 2's current step, each sent before the real one, for 10
+    steps: every one is a conflict (the run ends degraded, exit 3, naming agent 2's command
+    key); the lockstep never waits for a timeout; once the attack stops the real agents fly
+    the formation back (last-5-s error within 2x of the unattacked run)."""
+    steps = 150
+    clean = run_distributed(
+        scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap", options=RunOptions()
+    )
+    run_id = "rogue2"
+    result, rogue = _attacked(
+        tmp_path / "b.mcap", run_id, steps, ["--at", "20", "--attack", "impersonate", "--for", "10"]
+    )
+    assert "fired impersonate" in rogue.stdout
+    summary = result.summary
+    assert result.exit_code == 3, summary.exit
+    assert summary.degraded is True
+    assert summary.conflicts == [keys.command(run_id, 2)]
+    conflicts = _rejected(result)("world", keys.command(run_id, 2), "conflict")
+    assert 1 <= conflicts <= 10
+    assert summary.steps == steps and summary.events is not None
+    assert "command_timeout" not in summary.events
+    attacked, unattacked = summary.metrics, clean.summary.metrics
+    assert attacked is not None and unattacked is not None
+    assert attacked.formation_rms_last5_m <= 2 * unattacked.formation_rms_last5_m
+    strict_json_loads(dumps(summary))
