@@ -235,7 +235,9 @@ def test_frozen_agent_over_zenoh_equals_the_emulation(tmp_path: Path) -> None:
     events = result.summary.events
     assert events["fault_freeze"] == 1 and events["fault_thaw"] == 1
     # The thawed agent answered the 10 bundles it missed: too late, each rejected.
-    assert events["rejected_message"] == 10
+    # Counted per key and reason (docs/admission.md): one event at once, then the running count.
+    stale = [(r.receiver, r.reason, r.count) for r in result.summary.rejections]
+    assert stale == [("world", "stale", 10)]
 
 
 @pytest.mark.parametrize(
