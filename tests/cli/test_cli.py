@@ -38,6 +38,9 @@ SUMMARY_KEYS = {
     "status",
     "warnings",
     "exit",
+    "rejections",
+    "conflicts",
+    "seq_jumps",
 }
 """Every key of the run summary (swarm/results/summary.py); the sim leaves these null:"""
 SIM_NULLS = {"steps_per_s", "startup_s", "complete", "events", "status", "exit"}
@@ -66,6 +69,8 @@ def test_sim_json_summary_has_the_documented_shape(tmp_path: Path) -> None:
     assert summary["degraded"] is False and summary["controller_errors"] == []
     assert summary["messages"]["lost"] is None and summary["messages"]["duplicated"] is None
     assert summary["lost_agents"] == [] and summary["warnings"] == []
+    # nothing on the in-memory bus is refused (docs/admission.md)
+    assert (summary["rejections"], summary["conflicts"], summary["seq_jumps"]) == ([], [], 0)
     assert summary["scenario"] == "paper-straight"
     assert summary["controller"] == "dmpc"
     assert (summary["agents"], summary["steps"], summary["dt"]) == (4, 30, 0.1)

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from swarm.core import keys
 from swarm.core.messages import (
+    MAX_COUNT,
     MESSAGE_TYPES,
     Clock,
     Command,
@@ -41,8 +42,11 @@ def strategy_for(tp: Any) -> st.SearchStrategy[Any]:
     if origin is Annotated:  # Finite (float) and Count (int >= 0)
         base, *metas = args
         lows = [m.ge for m in metas if isinstance(m, msgspec.Meta) and m.ge is not None]
+        highs = [m.le for m in metas if isinstance(m, msgspec.Meta) and m.le is not None]
         if base is int and lows:
-            return st.integers(min_value=int(max(lows)))
+            return st.integers(
+                min_value=int(max(lows)), max_value=int(min(highs)) if highs else None
+            )
         return strategy_for(base)
     if tp is float:
         return FINITE
@@ -71,7 +75,7 @@ def struct_strategy(cls: type[msgspec.Struct]) -> st.SearchStrategy[Any]:
     kwargs: dict[str, st.SearchStrategy[Any]] = {}
     for field in msgspec.structs.fields(cls):
         if field.name in ("step", "seq"):
-            kwargs[field.name] = st.integers(min_value=0)
+            kwargs[field.name] = st.integers(min_value=0, max_value=MAX_COUNT)
         else:
             kwargs[field.name] = strategy_for(hints[field.name])
     return st.builds(cls, **kwargs)
