@@ -24,7 +24,7 @@ if __name__ == "__main__" and sys.argv[1:2] == ["run"]:  # a run's children keep
 
 import typer
 
-from swarm.cli import batch, offline, roles, run_commands
+from swarm.cli import batch, certs, offline, roles, run_commands
 from swarm.cli.scenario_input import resolve_scenario
 
 __all__ = ["EARLY_STOP", "app", "main", "resolve_scenario"]
@@ -55,6 +55,7 @@ app.command()(offline.analyze)
 app.command()(offline.compare)
 app.command()(offline.export)
 app.add_typer(offline.log_app, name="log")
+app.add_typer(certs.certs_app, name="certs")
 
 
 def main() -> None:

@@ -123,6 +123,15 @@ SetOpt = Annotated[
     ),
 ]
 
+SecureOpt = Annotated[
+    bool,
+    typer.Option(
+        "--secure/--no-secure",
+        help="Mutual TLS on every link with certificates made for this run, and zenoh's access "
+        "control by certificate: agent N publishes only its own keys, only the world truth, "
+        "sensors and clock (docs/security.md).",
+    ),
+]
 
 RecordingArg = Annotated[Path, typer.Argument(help="An MCAP recording (of swarm sim, run, sweep).")]
 

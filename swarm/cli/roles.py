@@ -1,11 +1,13 @@
 """The process roles the launcher starts (docs/architecture.md, "The distributed runtime"):
 world, agent, record, and a zenoh router for runs across machines; each one zenoh
-participant, stopped by SIGINT/SIGTERM ("Supervision")."""
+participant, stopped by SIGINT/SIGTERM ("Supervision"). With ``--tls DIR`` a role's every link
+is mutually authenticated TLS with its certificate from DIR, and the session that listens (the
+world, a router) enforces the access control of the certificates' names (docs/security.md)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -26,9 +28,22 @@ ConnectOpt = Annotated[
 ListenOpt = Annotated[
     list[str] | None,
     typer.Option(
-        "--listen", help="zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)."
+        "--listen",
+        help="zenoh endpoint to listen on, e.g. tls/10.0.0.1:7447 (repeatable).",
     ),
 ]
+TlsOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--tls",
+        metavar="DIR",
+        help="Secure: mutual TLS with this role's certificate from DIR (swarm certs), "
+        "endpoints tls/HOST:PORT; a listening role enforces the access control "
+        "(docs/security.md).",
+    ),
+]
+ROUTER_LISTEN = "127.0.0.1:7447"
+"""Where ``swarm router`` listens unless told otherwise: loopback only."""
 
 
 def _setup_logging() -> None:
@@ -40,19 +55,50 @@ def _setup_logging() -> None:
     )
 
 
-def _zenoh_options(mode: str, connect: list[str] | None, listen: list[str] | None) -> ZenohOptions:
-    """The zenoh session of this role; exit 2 on a mode zenoh does not have."""
+def _zenoh_options(
+    mode: str,
+    connect: list[str] | None,
+    listen: list[str] | None,
+    *,
+    tls: Path | None = None,
+    role: str = "",
+    access: dict[str, Any] | None = None,
+    connect_timeout_s: float | None = 120.0,
+) -> ZenohOptions:
+    """The zenoh session of this role (with ``tls``: ``role``'s certificate, and ``access``
+    enforced if it listens); exit 2 on a mode zenoh does not have, a missing certificate or an
+    endpoint of the wrong scheme."""
+    from swarm.security.certs import role_files
     from swarm.transport.zenoh_bus import ZenohOptions
 
     if mode not in ("peer", "client", "router"):
         raise fail(f"--mode: one of peer, client, router, got {mode!r}")
-    # A bounded first connection, so a process whose world never appears exits on its own.
-    return ZenohOptions(
-        mode=mode,  # type: ignore[arg-type]
-        connect=tuple(connect or ()),
-        listen=tuple(listen or ()),
-        connect_timeout_s=120.0,
-    )
+    try:
+        # A bounded first connection, so a process whose world never appears exits on its own.
+        return ZenohOptions(
+            mode=mode,  # type: ignore[arg-type]
+            connect=tuple(connect or ()),
+            listen=tuple(listen or ()),
+            connect_timeout_s=connect_timeout_s,
+            tls=role_files(tls, role) if tls is not None else None,
+            access_control=access if tls is not None and mode != "client" else None,
+        )
+    except ValueError as exc:  # CertError too
+        raise fail(str(exc)) from None
+
+
+def _access(tls: Path | None, *, run: str, n_agents: int | None) -> dict[str, Any] | None:
+    """The access control of a listening role: every role of the run, the agent
+    certificates of DIR's roster (swarm/security/acl.py)."""
+    if tls is None:
+        return None
+    from swarm.security.acl import access_control
+    from swarm.security.certs import read_roster
+
+    try:
+        return access_control(read_roster(tls), run=run, n_agents=n_agents)
+    except ValueError as exc:
+        raise fail(str(exc)) from None
 
 
 def world(
@@ -60,6 +106,7 @@ def world(
     run_id: RunIdOpt = "run",
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
+    tls: TlsOpt = None,
     mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "router",
     time_mode: Annotated[str, typer.Option("--time", help="lockstep or realtime.")] = "lockstep",
     speed: Annotated[float, typer.Option("--speed", help="Realtime speed factor.")] = 1.0,
@@ -99,7 +146,14 @@ def world(
         run_world(
             resolved,
             run_id=run_id,
-            options=_zenoh_options(mode, connect, listen),
+            options=_zenoh_options(
+                mode,
+                connect,
+                listen,
+                tls=tls,
+                role="world",
+                access=_access(tls, run=run_id, n_agents=resolved.n_agents),
+            ),
             settings=settings,
             stop=stop,
         )
@@ -114,6 +168,7 @@ def agent(
     run_id: RunIdOpt = "run",
     connect: ConnectOpt = None,
     listen: ListenOpt = None,
+    tls: TlsOpt = None,
     mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
     controller: ControllerOpt = None,
     seed: SeedOpt = None,
@@ -132,8 +187,10 @@ def agent(
     ] = "lockstep",
 ) -> None:
     """An agent process: estimator and controller of one UAV (or several, each its own zenoh
-    participant)."""
+    participant). With --tls its certificate is agent-N (one --id) or agents-A-B (A the first
+    --id, B the last)."""
     from swarm.run.runtime import StopFlag, run_agents
+    from swarm.security.roles import agent_role
 
     resolved = resolve_scenario(
         scenario, controller=controller, seed=seed, steps=steps, agents=agents
@@ -151,7 +208,14 @@ def agent(
             resolved,
             run_id=run_id,
             agents=ids,
-            options=_zenoh_options(mode, connect, listen),
+            options=_zenoh_options(
+                mode,
+                connect,
+                listen,
+                tls=tls,
+                role=agent_role(ids),
+                access=_access(tls, run=run_id, n_agents=resolved.n_agents),
+            ),
             stop=stop,
             incarnation=incarnation,
             lockstep=time_mode == "lockstep",
@@ -167,6 +231,7 @@ def record(
     run_id: RunIdOpt = "run",
     connect: ConnectOpt = None,
     listen: ListenOpt = None,
+    tls: TlsOpt = None,
     mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
     controller: ControllerOpt = None,
     seed: SeedOpt = None,
@@ -187,31 +252,59 @@ def record(
         resolved,
         run_id=run_id,
         out=out,
-        options=_zenoh_options(mode, connect, listen),
+        options=_zenoh_options(
+            mode,
+            connect,
+            listen,
+            tls=tls,
+            role="recorder",
+            access=_access(tls, run=run_id, n_agents=resolved.n_agents),
+        ),
         stop=stop,
         metadata=run_metadata(resolved, mode="distributed"),
     )
     raise typer.Exit(code)
 
 
+def _is_loopback(endpoint: str) -> bool:
+    host = endpoint.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    return host in ("127.0.0.1", "localhost", "::1") or host.startswith("127.")
+
+
 def router(
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
+    tls: TlsOpt = None,
 ) -> None:
-    """A zenoh router for runs that span machines (others connect to it)."""
+    """A zenoh router for runs that span machines (others connect to it). Listens on
+    127.0.0.1:7447 unless --listen says otherwise; with --tls it admits only certificates of
+    DIR's CA and enforces what each may do (docs/security.md)."""
     from swarm.run.runtime import StopFlag
-    from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
+    from swarm.transport.zenoh_bus import ZenohBus
 
+    scheme = "tls" if tls is not None else "tcp"
+    endpoints = list(listen or [f"{scheme}/{ROUTER_LISTEN}"])
+    options = _zenoh_options(
+        "router",
+        connect,
+        endpoints,
+        tls=tls,
+        role="router",
+        access=_access(tls, run="*", n_agents=None),
+        connect_timeout_s=None,
+    )
+    exposed = [e for e in endpoints if not _is_loopback(e)]
+    if exposed and tls is None:
+        err_console.print(
+            f"[bold yellow]warning:[/] listening on {', '.join(exposed)} without --tls: anyone "
+            "who reaches it can join and publish anything (docs/security.md)",
+            highlight=False,
+            soft_wrap=True,
+        )
     stop = StopFlag()
     stop.install()
-    with ZenohBus(
-        ZenohOptions(
-            mode="router",
-            listen=tuple(listen or ("tcp/0.0.0.0:7447",)),
-            connect=tuple(connect or ()),
-        )
-    ):
+    with ZenohBus(options):
         err_console.print(
-            f"router listening on {', '.join(listen or ['tcp/0.0.0.0:7447'])}; Ctrl-C to stop"
+            f"router listening on {', '.join(endpoints)}; Ctrl-C to stop", highlight=False
         )
         stop.event.wait()

@@ -29,6 +29,7 @@ from swarm.cli.options import (
     OutOpt,
     RestartOpt,
     ScenarioArg,
+    SecureOpt,
     SeedOpt,
     SetOpt,
     StepsOpt,
@@ -38,6 +39,7 @@ from swarm.cli.printers import print_degraded, print_no_results, print_summary
 from swarm.cli.scenario_input import recording_path, resolve_scenario
 from swarm.core import config as cfg
 from swarm.results import strict_json
+from swarm.security import SECURE_BY_DEFAULT
 
 
 def sim(
@@ -217,6 +219,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         restart: RestartOpt = None,
         fault: FaultOpt = None,
         set_: SetOpt = None,
+        secure: SecureOpt = SECURE_BY_DEFAULT,
     ) -> None:
         """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
         # First: a Ctrl-C from here on stops the run cleanly (exit 130), whatever it is doing; one
@@ -281,6 +284,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
                     agents_per_process=agents_per_process,
                     startup_timeout_s=startup_timeout,
                     run_id=run_id,
+                    secure=secure,
                 ),
                 progress=lambda done, _total: bar.update(task, completed=done + 1),
                 on_event=on_event,

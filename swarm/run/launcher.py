@@ -5,6 +5,10 @@ then stops them) and with PR_SET_PDEATHSIG, so a launcher that is itself killed 
 children with it: no orphans. What happens between start and stop - presence, process faults,
 losses, interrupts, and stopping SIGINT, SIGTERM, SIGKILL within :data:`STOP_BUDGET_S` - is the
 :class:`~swarm.run.supervisor.Supervisor`'s (docs/architecture.md, "The distributed runtime").
+
+A secure run (:attr:`RunOptions.secure`, docs/security.md) makes a fresh CA and one certificate
+per process in the run's temporary directory, passes each child ``--tls`` to it, and removes the
+certificates when the run ends, however it ends.
 """
 
 from __future__ import annotations
@@ -45,6 +49,9 @@ from swarm.run.supervisor import (
     Supervisor,
     SupervisorSettings,
 )
+from swarm.security import SECURE_BY_DEFAULT
+from swarm.security.certs import issue_run_set, role_files
+from swarm.security.roles import agent_role
 from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
@@ -153,6 +160,9 @@ class RunOptions:
     host: str = "127.0.0.1"
     keep_logs: bool = False
     """Keep the per-process logs of a clean run (those of any other run are always kept)."""
+    secure: bool = SECURE_BY_DEFAULT
+    """Mutual TLS on every link and access control by certificate (docs/security.md), with
+    certificates made for this run only."""
 
 
 @dataclass
@@ -232,9 +242,24 @@ def _groups(scenario: cfg.Scenario, per_process: int) -> list[list[int]]:
 
 
 def _specs(
-    scenario: cfg.Scenario, options: RunOptions, config_path: Path, run_id: str, out: Path
+    scenario: cfg.Scenario,
+    options: RunOptions,
+    config_path: Path,
+    run_id: str,
+    out: Path,
+    certs: Path | None = None,
 ) -> tuple[ProcessSpec, ProcessSpec, list[ProcessSpec], str]:
-    endpoint = f"tcp/{options.host}:{free_port(options.host)}"
+    """The processes of a run; with ``certs`` each one's certificate is made there first
+    (a certificate per process: its common name is the process's role, the agents it holds
+    are the roster's)."""
+    scheme = "tls" if certs is not None else "tcp"
+    endpoint = f"{scheme}/{options.host}:{free_port(options.host)}"
+    per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
+    groups = _groups(scenario, per)
+    tls: tuple[str, ...] = ()
+    if certs is not None:
+        issue_run_set(certs, groups, world_hosts=(options.host,))
+        tls = ("--tls", str(certs))
     world = ProcessSpec(
         "world",
         tuple(
@@ -251,20 +276,20 @@ def _specs(
                 repr(options.startup_timeout_s),
                 "--step-timeout",
                 repr(options.step_timeout_s),
+                *tls,
             )
         ),
     )
     recorder = ProcessSpec(
         "recorder",
-        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out))),
+        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out), *tls)),
     )
-    per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
     agents = []
-    for group in _groups(scenario, per):
+    for group in groups:
         id_args = [a for i in group for a in ("--id", str(i))]
-        role = f"agent-{group[0]}" if len(group) == 1 else f"agents-{group[0]}-{group[-1]}"
+        role = agent_role(group)
         argv = _child_argv(
-            "agent", config_path, run_id, endpoint, *id_args, "--time", options.time_mode
+            "agent", config_path, run_id, endpoint, *id_args, "--time", options.time_mode, *tls
         )
         agents.append(ProcessSpec(role, tuple(argv), tuple(group)))
     return world, recorder, agents, endpoint
@@ -308,7 +333,15 @@ def run_distributed(
     work = Path(tempfile.mkdtemp(prefix=f"swarm-{run_id}-"))
     config_path = work / "scenario.json"
     config_path.write_bytes(cfg.to_json(scenario))
-    world, recorder, agents, endpoint = _specs(scenario, options, config_path, run_id, out)
+    certs = work / "certs" if options.secure else None
+    try:
+        world, recorder, agents, endpoint = _specs(
+            scenario, options, config_path, run_id, out, certs
+        )
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    tls = role_files(certs, "launcher") if certs is not None else None
     control = PopenControl(work)
     cold = cold_kernels()
     if cold:
@@ -317,7 +350,7 @@ def run_distributed(
     def connect() -> Bus:
         timeout_s = max(options.startup_timeout_s, 30.0)
         return ZenohBus(
-            ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=timeout_s)
+            ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=timeout_s, tls=tls)
         )
 
     startup: dict[str, StartupDetail] = {}
@@ -351,6 +384,8 @@ def run_distributed(
         report = supervisor.run()
     finally:
         control.reap()
+        if certs is not None:  # the keys of this run's CA die with it, logs kept or not
+            shutil.rmtree(certs, ignore_errors=True)
     exit_code = report.exit_code
     if not out.exists() or out.stat().st_size == 0:
         _write_empty_recording(scenario, out, run_id, report.outcome.value)

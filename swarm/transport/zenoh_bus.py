@@ -3,10 +3,12 @@ zenoh).
 
 Sessions are context managers. Multicast scouting is always off: peers find each other only
 through the endpoints they are given (``--connect``/``--listen``) and zenoh's gossip over those
-links. Publishers are declared once per key and reused. Quality of service (docs/decisions.md):
-every message is reliable with congestion control BLOCK, so a slow recorder slows the run rather
-than losing data - the recording must hold everything that was published. Liveliness tokens give
-presence; a crashed process shows as the deletion of its token.
+links. With :attr:`ZenohOptions.tls` every link is TLS with mutual authentication (zenoh's
+``transport/link/tls``) and a session that listens enforces :attr:`ZenohOptions.access_control`
+(docs/security.md). Publishers are declared once per key and reused. Quality of service
+(docs/decisions.md): every message is reliable with congestion control BLOCK, so a slow recorder
+slows the run rather than losing data - the recording must hold everything that was published.
+Liveliness tokens give presence; a crashed process shows as the deletion of its token.
 """
 
 from __future__ import annotations
@@ -14,13 +16,14 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Literal
+from typing import Any, Literal
 
 import zenoh
 
+from swarm.security.certs import RoleFiles
 from swarm.transport.bus import AliveCallback, AliveToken, Callback, Subscription, check_key
 
 _log = logging.getLogger(__name__)
@@ -40,6 +43,24 @@ class ZenohOptions:
     connect_timeout_s: float | None = None
     """How long opening may wait for the first connection; None: keep retrying (the processes
     of a run start in any order, and the launcher bounds the whole startup)."""
+    tls: RoleFiles | None = None
+    """This role's certificate, key and the CA to trust: every link TLS, mutually
+    authenticated (endpoints ``tls/...``); None: plain TCP."""
+    access_control: Mapping[str, Any] | None = None
+    """zenoh's ``access_control`` settings (swarm/security/acl.py), enforced by this session on
+    what it receives; only with ``tls`` (the rules name certificate common names)."""
+
+    def __post_init__(self) -> None:
+        scheme = "tls/" if self.tls is not None else "tcp/"
+        for endpoint in (*self.listen, *self.connect):
+            if not endpoint.startswith(scheme):
+                raise ValueError(
+                    f"endpoint {endpoint!r}: "
+                    + ("a secure session uses tls/HOST:PORT" if self.tls else "use tcp/HOST:PORT")
+                    + (" (or give the certificates: --tls DIR)" if self.tls is None else "")
+                )
+        if self.access_control is not None and self.tls is None:
+            raise ValueError("access control names certificates: it needs tls")
 
     def to_config(self) -> zenoh.Config:
         conf = zenoh.Config()
@@ -48,7 +69,11 @@ class ZenohOptions:
         listen = list(self.listen)
         if not listen and self.mode == "peer":
             # A peer must be reachable by the peers gossip tells about it: loopback, any port.
-            listen = ["tcp/127.0.0.1:0"]
+            listen = ["tls/127.0.0.1:0" if self.tls is not None else "tcp/127.0.0.1:0"]
+        if self.tls is not None:
+            conf.insert_json5("transport/link/tls", json.dumps(_tls_settings(self.tls)))
+        if self.access_control is not None:
+            conf.insert_json5("access_control", json.dumps(dict(self.access_control)))
         conf.insert_json5("listen/endpoints", json.dumps(listen))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.connect:
@@ -64,6 +89,23 @@ class ZenohOptions:
                 '{"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}',
             )
         return conf
+
+
+def _tls_settings(files: RoleFiles) -> dict[str, object]:
+    """zenoh's ``transport/link/tls``: trust the run's CA only, present this role's certificate
+    on both sides of a link, demand one from whoever connects (mTLS), and check that the
+    listener's certificate names the host connected to (its SAN)."""
+    cert, key = str(files.cert), str(files.key)
+    return {
+        "root_ca_certificate": str(files.ca),
+        "enable_mtls": True,
+        "listen_certificate": cert,
+        "listen_private_key": key,
+        "connect_certificate": cert,
+        "connect_private_key": key,
+        "verify_name_on_connect": True,
+        "close_link_on_expiration": True,
+    }
 
 
 class _ZenohSubscription:

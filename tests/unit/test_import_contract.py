@@ -74,7 +74,17 @@ def test_an_import_against_the_contract_is_refused(
 
 
 def test_every_module_of_swarm_is_in_a_layer() -> None:
-    layered = {"core", "faults", "transport", "recording", "results", "run", "present", "cli"}
+    layered = {
+        "core",
+        "faults",
+        "security",
+        "transport",
+        "recording",
+        "results",
+        "run",
+        "present",
+        "cli",
+    }
     found = {p.name for p in (ROOT / "swarm").iterdir() if p.suffix == ".py" or p.is_dir()}
     found -= {"__init__.py", "__pycache__", "scenarios", "py.typed"}
     assert found == layered

@@ -1,0 +1,8 @@
+"""Secure runs (docs/security.md): the certificates of a run's roles (certs), who may publish
+and subscribe to what (acl, from the key layout of swarm/core/keys.py), and the TLS files of one
+role (tls). Below the transport, which turns them into zenoh's configuration
+(docs/architecture.md, "Layers")."""
+
+SECURE_BY_DEFAULT = False
+"""Whether ``swarm run`` is secure unless told ``--no-secure``: decided by its measured cost
+(docs/decisions.md, "Secure runs by default?")."""
