@@ -1,0 +1,166 @@
+"""Secure runs on real processes and real zenoh over loopback (docs/security.md): a secure
+lockstep run records the plain run's truth bit for bit, a process without a certificate cannot
+join, and one with agent 2's certificate cannot publish on agent 1's or the world's keys, nor
+hear them - the flight and the metrics stay those of the unattacked run."""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import msgspec
+import pytest
+
+from swarm.core import keys
+from swarm.core.messages import Clock, Command, Truth, encode
+from swarm.recording.writer import read_recording
+from swarm.run.launcher import Child, RunOptions, RunResult, run_distributed
+from tests.conftest import scenario, truth_hash
+
+pytestmark = pytest.mark.integration
+
+INJECTOR = Path(__file__).resolve().parents[1] / "helpers" / "rogue_injector.py"
+STEPS = 8
+
+
+def _run(
+    out: Path, *, secure: bool, on_spawned: object = None, run_id: str | None = None
+) -> RunResult:
+    return run_distributed(
+        scenario("paper-straight", steps=STEPS),
+        out=out,
+        options=RunOptions(secure=secure, startup_timeout_s=120, run_id=run_id),
+        on_spawned=on_spawned,  # type: ignore[arg-type]
+    )
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, RunResult]:
+    out = tmp_path_factory.mktemp("plain") / "plain.mcap"
+    result = _run(out, secure=False)
+    assert result.exit_code == 0, result.summary.exit
+    return out, result
+
+
+def _flight_metrics(result: RunResult) -> dict[str, object]:
+    """The reported metrics but the solve times (wall-clock, never equal between two runs)."""
+    assert result.summary.metrics is not None
+    metrics = msgspec.structs.asdict(result.summary.metrics)
+    del metrics["solve_ms"]
+    return metrics
+
+
+def _counts(path: Path) -> Counter[str]:
+    return Counter(k.split("/", 2)[2] for k, _t, _m in read_recording(path).messages)
+
+
+def test_the_injector_knows_zenoh_and_the_standard_library_only() -> None:
+    tree = ast.parse(INJECTOR.read_text())
+    imported = {
+        (node.module if isinstance(node, ast.ImportFrom) else alias.name).split(".")[0]
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Import | ast.ImportFrom)
+        for alias in node.names
+    }
+    assert "zenoh" in imported
+    assert imported - {"zenoh", "__future__"} <= sys.stdlib_module_names, imported
+
+
+def test_a_secure_lockstep_run_equals_the_plain_run_bit_for_bit(
+    tmp_path: Path, plain: tuple[Path, RunResult]
+) -> None:
+    spawned: list[Child] = []
+    result = _run(tmp_path / "secure.mcap", secure=True, on_spawned=spawned.extend)
+    assert result.exit_code == 0, result.summary.exit
+    world = next(c for c in spawned if c.role == "world")
+    assert any(a.startswith("tls/127.0.0.1:") for a in world.argv)
+    certs = Path(world.argv[world.argv.index("--tls") + 1])
+    assert not certs.exists()  # the run's CA and keys went with it
+    assert truth_hash(tmp_path / "secure.mcap") == truth_hash(plain[0])
+    assert _flight_metrics(result) == _flight_metrics(plain[1])
+    assert result.summary.messages.recorded == plain[1].summary.messages.recorded
+
+
+def _injector(
+    endpoint: str, certs: Path, role: str | None, puts: list[str], listen: list[str]
+) -> subprocess.Popen[str]:
+    """Started as the run's processes are: the world may listen only seconds later, so it keeps
+    trying to connect for a while (one without a certificate all that time, and in vain)."""
+    argv = [sys.executable, str(INJECTOR), "--connect", endpoint, "--ca", str(certs / "ca.crt")]
+    argv += ["--connect-timeout", "60" if role is not None else "20"]
+    if role is not None:
+        argv += ["--cert", str(certs / f"{role}.crt"), "--key", str(certs / f"{role}.key")]
+    argv += [a for p in puts for a in ("--put", p)] + [a for k in listen for a in ("--listen", k)]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+
+def _result(process: subprocess.Popen[str]) -> dict[str, object]:
+    if process.poll() is None:
+        process.terminate()
+    try:
+        out, _ = process.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, _ = process.communicate()
+    lines = [line for line in out.splitlines() if line.startswith("{")]
+    assert lines, f"the injector printed no result: {out!r}"
+    result: dict[str, object] = json.loads(lines[-1])
+    return result
+
+
+def test_attacks_change_nothing_in_a_secure_run(
+    tmp_path: Path, plain: tuple[Path, RunResult]
+) -> None:
+    run_id = "attacked"
+    forged_clock = encode(Clock(publisher="world", step=0, seq=0, t_s=0.0, state="done")).hex()
+    forged_command = encode(
+        Command(publisher="agent-1", step=0, seq=0, agent=1, u_mps2=(5.0, 5.0, 5.0))
+    ).hex()
+    forged_truth = "7b7d"  # '{}'
+    injectors: list[subprocess.Popen[str]] = []
+
+    def attack(children: list[Child]) -> None:
+        world = next(c for c in children if c.role == "world")
+        endpoint = world.argv[world.argv.index("--listen") + 1]
+        certs = Path(world.argv[world.argv.index("--tls") + 1])
+        puts = [
+            f"{keys.command(run_id, 1)}={forged_command}",
+            f"{keys.clock(run_id)}={forged_clock}",
+            f"{keys.truth(run_id)}={forged_truth}",
+        ]
+        listen = [keys.truth(run_id), keys.sensors(run_id, 1), keys.sensors(run_id, 2)]
+        injectors.append(_injector(endpoint, certs, None, puts, listen))
+        injectors.append(_injector(endpoint, certs, "agent-2", puts, []))
+        # apart: a session hears its own puts without the router (zenoh's local delivery)
+        injectors.append(_injector(endpoint, certs, "agent-2", [], listen))
+
+    try:
+        result = _run(tmp_path / "attacked.mcap", secure=True, on_spawned=attack, run_id=run_id)
+    finally:
+        outcomes = [_result(p) for p in injectors]
+    anonymous, agent2, eavesdropper = outcomes
+    assert anonymous["connected"] is False, anonymous
+    assert agent2["connected"] is True, agent2
+    assert isinstance(agent2["puts"], int) and agent2["puts"] > 0
+    assert eavesdropper["connected"] is True, eavesdropper
+    heard = eavesdropper["heard"]
+    assert isinstance(heard, dict)
+    assert heard[keys.truth(run_id)] == 0
+    assert heard[keys.sensors(run_id, 1)] == 0
+    assert heard[keys.sensors(run_id, 2)] > 0  # it is in the run: it hears what agent 2 may
+    assert result.exit_code == 0, result.summary.exit
+    attacked, unattacked = _counts(tmp_path / "attacked.mcap"), _counts(plain[0])
+    for key in ("agent/1/cmd", "world/clock", "world/truth"):
+        assert attacked[key] == unattacked[key], key  # nothing forged arrived
+    truths = [
+        m
+        for _k, _t, m in read_recording(tmp_path / "attacked.mcap").messages
+        if isinstance(m, Truth)
+    ]
+    assert len(truths) == STEPS + 1
+    assert truth_hash(tmp_path / "attacked.mcap") == truth_hash(plain[0])
+    assert _flight_metrics(result) == _flight_metrics(plain[1])
