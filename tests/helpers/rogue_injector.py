@@ -60,11 +60,25 @@ def main() -> int:
     puts_asked = [spec.partition("=") for spec in args.put]
     heard = {key: 0 for key in args.listen}
     lock = threading.Lock()
-    try:
-        session = zenoh.open(_config(args))
-    except Exception as exc:  # what a rogue without the right certificate meets
-        print(json.dumps({"connected": False, "error": str(exc), "puts": 0, "heard": heard}))
+    opened: list[zenoh.Session] = []
+    failed: list[str] = []
+
+    def connect() -> None:
+        try:
+            opened.append(zenoh.open(_config(args)))
+        except Exception as exc:  # what a rogue without the right certificate meets
+            failed.append(str(exc))
+
+    # Off the main thread: a signal while zenoh is still trying must still get an answer.
+    opener = threading.Thread(target=connect, daemon=True)
+    opener.start()
+    while opener.is_alive() and not stop.is_set():
+        opener.join(0.05)
+    if not opened:
+        error = failed[0] if failed else "stopped before it could connect"
+        print(json.dumps({"connected": False, "error": error, "puts": 0, "heard": heard}))
         return 0
+    session = opened[0]
 
     def listener(key: str) -> object:
         def on_sample(_sample: zenoh.Sample) -> None:

@@ -6,6 +6,7 @@ hear them - the flight and the metrics stay those of the unattacked run."""
 from __future__ import annotations
 
 import ast
+import contextlib
 import json
 import subprocess
 import sys
@@ -98,7 +99,12 @@ def _injector(
     return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
 
 
-def _result(process: subprocess.Popen[str]) -> dict[str, object]:
+def _result(process: subprocess.Popen[str], *, wait_s: float = 0.0) -> dict[str, object]:
+    """The injector's JSON line, once it has ended by itself (within ``wait_s``) or on SIGTERM
+    (SIGKILL if even that fails)."""
+    if wait_s > 0:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            process.wait(timeout=wait_s)
     if process.poll() is None:
         process.terminate()
     try:
@@ -141,9 +147,11 @@ def test_attacks_change_nothing_in_a_secure_run(
     try:
         result = _run(tmp_path / "attacked.mcap", secure=True, on_spawned=attack, run_id=run_id)
     finally:
-        outcomes = [_result(p) for p in injectors]
+        # the one without a certificate ends by itself when zenoh gives up connecting
+        outcomes = [_result(p, wait_s=60.0 if i == 0 else 0.0) for i, p in enumerate(injectors)]
     anonymous, agent2, eavesdropper = outcomes
     assert anonymous["connected"] is False, anonymous
+    assert "Unable to connect" in str(anonymous["error"]), anonymous  # refused, not stopped
     assert agent2["connected"] is True, agent2
     assert isinstance(agent2["puts"], int) and agent2["puts"] > 0
     assert eavesdropper["connected"] is True, eavesdropper
