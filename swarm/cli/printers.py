@@ -4,7 +4,8 @@ how a run ends; the numbers come typed from swarm/results/summary.py)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from rich.table import Table
 
@@ -12,6 +13,26 @@ from swarm.cli.console import err_console, out_console
 
 if TYPE_CHECKING:
     from swarm.results.summary import RunSummary
+
+
+def print_external_agent(details: dict[str, Any], path: Path, timeout_s: float) -> None:
+    """What an external agent needs to connect (swarm/run/external.py), on stderr, before the
+    run waits for it (docs/protocol.md, "Connection details")."""
+    from swarm.run.external import hint
+
+    agent, keys = details["agent"], details["keys"]
+    lines = [
+        f"[bold]external agent {agent}[/]: waiting up to {timeout_s:g} s for it to join",
+        f"  protocol: {details['protocol_version']}",
+        f"  endpoint: {details['endpoint']}",
+        f"  run id:   {details['run_id']}",
+        f"  keys:     receive {keys['sensors']}, send {keys['command']}, "
+        f"liveliness {keys['alive']}",
+        f"  details:  {path}",
+        f"  start it: {hint(path)}",
+    ]
+    for line in lines:
+        err_console.print(line, highlight=False, soft_wrap=True)
 
 
 def print_no_results(summary: RunSummary) -> None:

@@ -34,10 +34,16 @@ from swarm.cli.options import (
     StepsOpt,
     fault_options,
 )
-from swarm.cli.printers import print_degraded, print_no_results, print_summary
+from swarm.cli.printers import (
+    print_degraded,
+    print_external_agent,
+    print_no_results,
+    print_summary,
+)
 from swarm.cli.scenario_input import recording_path, resolve_scenario
 from swarm.core import config as cfg
 from swarm.results import strict_json
+from swarm.run.external import EXTERNAL_STARTUP_TIMEOUT_S, check_external_agents
 
 
 def sim(
@@ -204,8 +210,23 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
             ),
         ] = None,
         startup_timeout: Annotated[
-            float, typer.Option("--startup-timeout", help="s for every process to come up.")
-        ] = 30.0,
+            float | None,
+            typer.Option(
+                "--startup-timeout",
+                help="s for every process to come up. Default: 30, or "
+                f"{EXTERNAL_STARTUP_TIMEOUT_S:g} with --external-agent (started by hand).",
+                show_default=False,
+            ),
+        ] = None,
+        external_agent: Annotated[
+            list[int] | None,
+            typer.Option(
+                "--external-agent",
+                help="Do not start agent I: an agent written elsewhere takes its place "
+                "(docs/protocol.md); prints what it needs to connect. Repeatable.",
+                show_default=False,
+            ),
+        ] = None,
         run_id: Annotated[
             str | None, typer.Option("--run-id", help="Run id (default: a fresh one).")
         ] = None,
@@ -248,6 +269,14 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
             raise fail(f"--speed: must be > 0, got {speed}")
         if agents_per_process is not None and agents_per_process < 1:
             raise fail(f"--agents-per-process: must be >= 1, got {agents_per_process}")
+        external = tuple(sorted(set(external_agent or ())))
+        refused = check_external_agents(resolved, external)
+        if refused is not None:
+            raise fail(refused)
+        if startup_timeout is None:
+            startup_timeout = EXTERNAL_STARTUP_TIMEOUT_S if external else 30.0
+        if startup_timeout <= 0:
+            raise fail(f"--startup-timeout: must be > 0, got {startup_timeout}")
         path = recording_path(scenario, resolved, out=out, force=force, mode="run")
 
         def on_event(event: Any) -> None:
@@ -281,11 +310,15 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
                     agents_per_process=agents_per_process,
                     startup_timeout_s=startup_timeout,
                     run_id=run_id,
+                    external_agents=external,
                 ),
                 progress=lambda done, _total: bar.update(task, completed=done + 1),
                 on_event=on_event,
                 stop=stop,
                 on_state=on_state,
+                on_external=lambda details, path: print_external_agent(
+                    details, path, startup_timeout
+                ),
             )
         summary = result.summary
         if as_json:

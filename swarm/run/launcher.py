@@ -25,6 +25,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import msgspec
 
@@ -33,6 +34,7 @@ from swarm.core.messages import Event
 from swarm.faults.process import faulted_agents
 from swarm.recording.writer import Recorder
 from swarm.results.summary import ExitReport, RunSummary, StartupDetail, summarise
+from swarm.run import external
 from swarm.run.kernels import cold_kernels
 from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from swarm.run.sim import run_metadata
@@ -153,6 +155,9 @@ class RunOptions:
     host: str = "127.0.0.1"
     keep_logs: bool = False
     """Keep the per-process logs of a clean run (those of any other run are always kept)."""
+    external_agents: tuple[int, ...] = ()
+    """Agents whose process the launcher does not start: agents written elsewhere join over
+    the protocol of docs/protocol.md (swarm/run/external.py)."""
 
 
 @dataclass
@@ -212,7 +217,14 @@ def _startup_details(report: Report, control: PopenControl) -> dict[str, Startup
     details = {}
     for role in [*report.missing, *(r for r in report.exited if r not in report.missing)]:
         child = by_role.get(role)
-        if child is not None:
+        if child is None and external.is_external_role(role):
+            details[role] = StartupDetail(
+                log="",
+                tail=[],
+                cause=f"{role} never declared its liveliness token: it was not started, or "
+                "could not reach the endpoint printed (docs/protocol.md)",
+            )
+        elif child is not None:
             tail = log_tail(child.log_path)
             child.process.poll()
             details[role] = StartupDetail(
@@ -221,12 +233,14 @@ def _startup_details(report: Report, control: PopenControl) -> dict[str, Startup
     return details
 
 
-def _groups(scenario: cfg.Scenario, per_process: int) -> list[list[int]]:
+def _groups(
+    scenario: cfg.Scenario, per_process: int, external: tuple[int, ...] = ()
+) -> list[list[int]]:
     """The agents of each agent process: packed ``per_process`` at a time, except that an agent
     with a process fault gets a process of its own (killing or stopping it touches nothing
-    else)."""
+    else); an ``external`` agent gets none (it is started elsewhere)."""
     faulted = faulted_agents(scenario)
-    ids = [i for i in range(1, scenario.n_agents + 1) if i not in faulted]
+    ids = [i for i in range(1, scenario.n_agents + 1) if i not in faulted and i not in external]
     groups = [ids[start : start + per_process] for start in range(0, len(ids), per_process)]
     return groups + [[i] for i in sorted(faulted)]
 
@@ -260,7 +274,7 @@ def _specs(
     )
     per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
     agents = []
-    for group in _groups(scenario, per):
+    for group in _groups(scenario, per, options.external_agents):
         id_args = [a for i in group for a in ("--id", str(i))]
         role = f"agent-{group[0]}" if len(group) == 1 else f"agents-{group[0]}-{group[-1]}"
         argv = _child_argv(
@@ -293,13 +307,15 @@ def run_distributed(
     stop: threading.Event | None = None,
     on_spawned: Callable[[list[Child]], None] | None = None,
     on_state: Callable[[State], None] | None = None,
+    on_external: Callable[[dict[str, Any], Path], None] | None = None,
 ) -> RunResult:
     """Launch a whole run as processes over zenoh on this machine and return its summary.
 
     The :class:`~swarm.run.supervisor.Supervisor` starts, watches and stops the processes; this
     function prepares (resolved scenario and logs in a temporary directory, numba's cache) and
     concludes (an empty recording if none was written, the summary, the logs kept on failure
-    only).
+    only). ``on_external`` is called with each external agent's connection details and the
+    file they were written to, before any process starts (swarm/run/external.py).
     """
     launched = time.perf_counter()
     launched_ns = time.time_ns()
@@ -309,6 +325,13 @@ def run_distributed(
     config_path = work / "scenario.json"
     config_path.write_bytes(cfg.to_json(scenario))
     world, recorder, agents, endpoint = _specs(scenario, options, config_path, run_id, out)
+    for agent in options.external_agents:
+        details = external.connection_details(
+            scenario, run_id=run_id, endpoint=endpoint, agent=agent, time_mode=options.time_mode
+        )
+        details_path = external.write_details(work, details)
+        if on_external is not None:
+            on_external(details, details_path)
     control = PopenControl(work)
     cold = cold_kernels()
     if cold:
@@ -327,6 +350,7 @@ def run_distributed(
         world=world,
         recorder=recorder,
         agents=agents,
+        external_agents=options.external_agents,
         control=control,
         connect=connect,
         stop=stop or threading.Event(),

@@ -35,6 +35,7 @@ from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.messages import Clock, Event, MessageError, decode, encode
 from swarm.faults.process import process_schedule
+from swarm.run.external import external_role
 from swarm.run.runtime import FAULT_DONE, LAUNCHER
 from swarm.transport.bus import Bus
 
@@ -214,6 +215,7 @@ class Supervisor:
         recorder: ProcessSpec,
         agents: Sequence[ProcessSpec],
         control: ProcessControl,
+        external_agents: Sequence[int] = (),
         connect: Callable[[], Bus],
         stop: threading.Event,
         settings: SupervisorSettings,
@@ -232,6 +234,9 @@ class Supervisor:
         self._world_spec = world
         self._recorder_spec = recorder
         self._agent_specs = list(agents)
+        self._external = tuple(external_agents)
+        """Agents started elsewhere (docs/protocol.md): awaited like the others, never spawned,
+        signalled or faulted."""
         self._compile = compile_kernels
         self._control = control
         self._connect = connect
@@ -370,6 +375,7 @@ class Supervisor:
             for spec in self._agent_specs:
                 if not set(spec.agents) <= self._seen.agents:
                     missing.append(spec.role)
+            missing += [external_role(a) for a in self._external if a not in self._seen.agents]
         return missing
 
     def _running(self) -> None:

@@ -113,6 +113,7 @@ class Harness:
         never_up: Sequence[str] = (),
         startup_timeout_s: float = 10.0,
         compile_kernels: bool = False,
+        external: Sequence[int] = (),
     ) -> None:
         self.bus = InMemoryBus()
         self.control = FakeControl(self.bus, never_up=never_up)
@@ -121,6 +122,7 @@ class Harness:
         self.events: list[Event] = []
         self.bus.subscribe(keys.events(RUN), lambda _k, p: self.events.append(decode(p, Event)))
         world, recorder, agents = _specs(scenario.n_agents)
+        agents = [a for a in agents if not set(a.agents) & set(external)]
         self.supervisor = Supervisor(
             scenario=scenario,
             run_id=RUN,
@@ -128,6 +130,7 @@ class Harness:
             recorder=recorder,
             agents=agents,
             control=self.control,
+            external_agents=external,
             connect=lambda: self.bus,
             stop=self.stop,
             settings=SupervisorSettings(
@@ -239,6 +242,29 @@ def test_startup_timeout_names_the_missing_processes() -> None:
     assert "agent-3" in report.reason
     assert State.RUNNING not in h.states
     _assert_all_stopped(h)
+
+
+def test_an_external_agent_is_awaited_by_its_token_and_never_spawned() -> None:
+    h = Harness(load("paper-straight", steps=10), external=[2]).start()
+    while h.supervisor._missing() != ["external-agent-2"]:
+        assert h.thread.is_alive()
+        time.sleep(0.002)
+    assert State.RUNNING not in h.states
+    token = h.bus.declare_alive(keys.alive(RUN, 2))  # the agent started elsewhere joins
+    h.wait_state(State.RUNNING)
+    report = h.finish()
+    token.undeclare()
+    assert report.outcome is Outcome.OK
+    assert sorted(p.role for p in h.control.spawned) == ["agent-1", "agent-3", "agent-4",
+                                                         "recorder", "world"]  # fmt: skip
+
+
+def test_a_missing_external_agent_fails_the_start_naming_it() -> None:
+    h = Harness(load("paper-straight", steps=10), external=[3], startup_timeout_s=0.2)
+    report = h.start().join()
+    assert report.outcome is Outcome.STARTUP_FAILED and report.exit_code == 4
+    assert report.missing == ["external-agent-3"]
+    assert "external-agent-3" in report.reason
 
 
 def test_a_process_that_exits_during_startup_fails_the_start_at_once() -> None:
