@@ -24,7 +24,7 @@ if __name__ == "__main__" and sys.argv[1:2] == ["run"]:  # a run's children keep
 
 import typer
 
-from swarm.cli import batch, offline, roles, run_commands
+from swarm.cli import batch, offline, roles, run_commands, scaffold_commands
 from swarm.cli.scenario_input import resolve_scenario
 
 __all__ = ["EARLY_STOP", "app", "main", "resolve_scenario"]
@@ -42,6 +42,7 @@ app = typer.Typer(
 app.command()(run_commands.sim)
 app.command()(run_commands.scenarios)
 app.command()(run_commands.controllers)
+app.add_typer(scaffold_commands.controller_app, name="controller")
 app.command()(run_commands.validate)
 app.command()(roles.world)
 app.command()(roles.agent)

@@ -250,7 +250,8 @@ def test_help_lists_every_command_in_the_documented_order() -> None:
     is the order of registration, and it stays the one users knew."""
     order = [
         *("sim", "scenarios", "controllers", "validate", "world", "agent", "record", "router"),
-        *("run", "sweep", "reproduce", "plot", "analyze", "compare", "export", "log"),
+        *("run", "sweep", "reproduce", "plot", "analyze", "compare", "export", "controller"),
+        "log",
     ]
     result = CliRunner().invoke(app, ["--help"], terminal_width=120)
     assert result.exit_code == 0, result.output
