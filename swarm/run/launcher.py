@@ -315,8 +315,12 @@ def run_distributed(
     function prepares (resolved scenario and logs in a temporary directory, numba's cache) and
     concludes (an empty recording if none was written, the summary, the logs kept on failure
     only). ``on_external`` is called with each external agent's connection details and the
-    file they were written to, before any process starts (swarm/run/external.py).
+    file they were written to, before any process starts (swarm/run/external.py); external
+    agents the CLI would refuse (swarm.run.external.check_external_agents) raise ValueError.
     """
+    refused = external.check_external_agents(scenario, options.external_agents)
+    if refused is not None:
+        raise ValueError(refused)
     launched = time.perf_counter()
     launched_ns = time.time_ns()
     run_id = options.run_id or f"run-{uuid.uuid4().hex[:10]}"
