@@ -29,6 +29,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import msgspec
 
@@ -37,6 +38,7 @@ from swarm.core.messages import Event
 from swarm.faults.process import faulted_agents
 from swarm.recording.writer import Recorder
 from swarm.results.summary import ExitReport, RunSummary, StartupDetail, summarise
+from swarm.run import external
 from swarm.run.kernels import cold_kernels
 from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from swarm.run.sim import run_metadata
@@ -163,6 +165,9 @@ class RunOptions:
     secure: bool = SECURE_BY_DEFAULT
     """Mutual TLS on every link and access control by certificate (docs/security.md), with
     certificates made for this run only."""
+    external_agents: tuple[int, ...] = ()
+    """Agents whose process the launcher does not start: agents written elsewhere join over
+    the protocol of docs/protocol.md (swarm/run/external.py)."""
 
 
 @dataclass
@@ -222,7 +227,14 @@ def _startup_details(report: Report, control: PopenControl) -> dict[str, Startup
     details = {}
     for role in [*report.missing, *(r for r in report.exited if r not in report.missing)]:
         child = by_role.get(role)
-        if child is not None:
+        if child is None and external.is_external_role(role):
+            details[role] = StartupDetail(
+                log="",
+                tail=[],
+                cause=f"{role} never declared its liveliness token: it was not started, or "
+                "could not reach the endpoint printed (docs/protocol.md)",
+            )
+        elif child is not None:
             tail = log_tail(child.log_path)
             child.process.poll()
             details[role] = StartupDetail(
@@ -231,12 +243,14 @@ def _startup_details(report: Report, control: PopenControl) -> dict[str, Startup
     return details
 
 
-def _groups(scenario: cfg.Scenario, per_process: int) -> list[list[int]]:
+def _groups(
+    scenario: cfg.Scenario, per_process: int, external: tuple[int, ...] = ()
+) -> list[list[int]]:
     """The agents of each agent process: packed ``per_process`` at a time, except that an agent
     with a process fault gets a process of its own (killing or stopping it touches nothing
-    else)."""
+    else); an ``external`` agent gets none (it is started elsewhere)."""
     faulted = faulted_agents(scenario)
-    ids = [i for i in range(1, scenario.n_agents + 1) if i not in faulted]
+    ids = [i for i in range(1, scenario.n_agents + 1) if i not in faulted and i not in external]
     groups = [ids[start : start + per_process] for start in range(0, len(ids), per_process)]
     return groups + [[i] for i in sorted(faulted)]
 
@@ -255,7 +269,7 @@ def _specs(
     scheme = "tls" if certs is not None else "tcp"
     endpoint = f"{scheme}/{options.host}:{free_port(options.host)}"
     per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
-    groups = _groups(scenario, per)
+    groups = _groups(scenario, per, options.external_agents)
     tls: tuple[str, ...] = ()
     if certs is not None:
         issue_run_set(certs, groups, world_hosts=(options.host,))
@@ -318,14 +332,20 @@ def run_distributed(
     stop: threading.Event | None = None,
     on_spawned: Callable[[list[Child]], None] | None = None,
     on_state: Callable[[State], None] | None = None,
+    on_external: Callable[[dict[str, Any], Path], None] | None = None,
 ) -> RunResult:
     """Launch a whole run as processes over zenoh on this machine and return its summary.
 
     The :class:`~swarm.run.supervisor.Supervisor` starts, watches and stops the processes; this
     function prepares (resolved scenario and logs in a temporary directory, numba's cache) and
     concludes (an empty recording if none was written, the summary, the logs kept on failure
-    only).
+    only). ``on_external`` is called with each external agent's connection details and the
+    file they were written to, before any process starts (swarm/run/external.py); external
+    agents the CLI would refuse (swarm.run.external.check_external_agents) raise ValueError.
     """
+    refused = external.check_external_agents(scenario, options.external_agents)
+    if refused is not None:
+        raise ValueError(refused)
     launched = time.perf_counter()
     launched_ns = time.time_ns()
     run_id = options.run_id or f"run-{uuid.uuid4().hex[:10]}"
@@ -342,6 +362,13 @@ def run_distributed(
         shutil.rmtree(work, ignore_errors=True)
         raise
     tls = role_files(certs, "launcher") if certs is not None else None
+    for agent in options.external_agents:
+        details = external.connection_details(
+            scenario, run_id=run_id, endpoint=endpoint, agent=agent, time_mode=options.time_mode
+        )
+        details_path = external.write_details(work, details)
+        if on_external is not None:
+            on_external(details, details_path)
     control = PopenControl(work)
     cold = cold_kernels()
     if cold:
@@ -360,6 +387,7 @@ def run_distributed(
         world=world,
         recorder=recorder,
         agents=agents,
+        external_agents=options.external_agents,
         control=control,
         connect=connect,
         stop=stop or threading.Event(),
