@@ -1,5 +1,5 @@
 """Run every benchmark in turn: world step, controller solve, ACO gap, distributed runtime,
-analysis, transport, and the DMPC's robustness to faults.
+analysis, transport, the DMPC's robustness to faults, a flood on one key, and secure runs.
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
@@ -22,7 +22,9 @@ from benchmarks import (
     bench_aco_gap,
     bench_analysis,
     bench_faults,
+    bench_flood,
     bench_runtime,
+    bench_secure,
     bench_solve,
     bench_transport,
     bench_world,
@@ -60,6 +62,8 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_analysis", bench_analysis.main, ["--quick"] if quick else []),
         ("bench_transport", bench_transport.main, ["--steps", "200"] if quick else []),
         ("bench_faults", bench_faults.main, ["--quick"] if quick else []),
+        ("bench_flood", bench_flood.main, ["--steps", "100", "--rate", "5000"] if quick else []),
+        ("bench_secure", bench_secure.main, ["--quick"] if quick else []),
     ]
 
 

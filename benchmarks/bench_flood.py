@@ -23,7 +23,7 @@ from typing import Any
 
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.core.messages import Command, encode
+from swarm.core.messages import Command, Truth, encode
 from swarm.run.launcher import Child, RunOptions, run_distributed
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
@@ -33,6 +33,14 @@ BATCH_S = 0.01
 def _payloads(kind: str) -> list[bytes]:
     if kind == "garbage":
         return [b"\x00\xff not a command"]
+    if kind == "truth":  # the world's own key, impersonated: capped at the world's session
+        states = [(0.0, 0.0, 0.0, 10.0, 0.0, 0.0)] * 4
+        truth = Truth(
+            publisher="world", step=10**12, seq=0, t_s=0.0, states=states,
+            inputs_mps2=[(0.0, 0.0, 0.0)] * 4, wind_mps=[(0.0, 0.0, 0.0)] * 4,
+            reference_pos_m=(0.0, 0.0, 0.0), reference_state=(10.0, 0.0, 0.0),
+        )  # fmt: skip
+        return [encode(truth)]
     forged = Command(publisher="agent/2", step=10**12, seq=0, agent=2, u_mps2=(5.0, 5.0, 0.0))
     return [encode(forged)]
 
@@ -66,7 +74,7 @@ def _flood(endpoint: str, key: str, kind: str, rate: float, stop: threading.Even
 def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
     s = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="bench", steps=steps)
     run_id = f"flood-{kind or 'none'}"
-    key = keys.command(run_id, 2)
+    key = keys.truth(run_id) if kind == "truth" else keys.command(run_id, 2)
     stop = threading.Event()
     sent: list[int] = []
     threads: list[threading.Thread] = []
@@ -95,10 +103,13 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
     for t in threads:
         t.join(timeout=30)
     summary = result.summary
-    rejected = sum(r.count for r in summary.rejections if r.receiver == "world" and r.key == key)
+    # commands: what the world refused; truth: what the analysis set aside of what got through
+    receiver = "analysis" if kind == "truth" else "world"
+    rejected = sum(r.count for r in summary.rejections if r.receiver == receiver and r.key == key)
     flood_s = ended - started[0] if started else 0.0
     return {
         "flood": kind or "none",
+        "key": key.split("/", 2)[-1],
         "exit_code": result.exit_code,
         "steps": summary.steps,
         "steps_per_s": summary.steps_per_s,
@@ -114,19 +125,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rate", type=float, default=20_000.0)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    rows = [one_run(args.steps, kind, args.rate) for kind in (None, "garbage", "forged")]
+    rows = [one_run(args.steps, k, args.rate) for k in (None, "garbage", "forged", "truth")]
     base = rows[0]["steps_per_s"] or 0.0
     for row in rows:
         row["relative"] = (row["steps_per_s"] or 0.0) / base if base else None
     if args.json:
-        print(json.dumps({"rate": args.rate, "runs": rows}))
+        print(json.dumps({"benchmark": "flood", "rate": args.rate, "runs": rows}))
         return
     print(f"lockstep paper-straight, {args.steps} steps, flood {args.rate:.0f} msg/s on one key")
-    print(f"{'flood':<8} {'steps/s':>8} {'relative':>8} {'sent':>8} {'msg/s':>8} {'rejected':>9}")
+    head = f"{'flood':<8} {'key':<14} {'steps/s':>8} {'relative':>8} {'sent':>8} {'msg/s':>8}"
+    print(f"{head} {'rejected':>9}")
     for r in rows:
         rel = f"{r['relative']:.2f}" if r["relative"] is not None else "-"
         print(
-            f"{r['flood']:<8} {r['steps_per_s'] or 0:8.1f} {rel:>8} {r['sent']:8d}"
+            f"{r['flood']:<8} {r['key']:<14} {r['steps_per_s'] or 0:8.1f} {rel:>8} {r['sent']:8d}"
             f" {r['rate_per_s']:8.0f} {r['world_rejected']:9d}"
         )
 

@@ -94,6 +94,8 @@ class WorldNode:
         self.rejected = 0
         self.missing_commands = 0
         self._started: float | None = None
+        self._last_payload: dict[str, bytes] = {}
+        """The last payload on each command key (a byte-identical repeat is a duplicate)."""
         self._sub = bus.subscribe(keys.commands(run_id), self._on_command)
 
     # -- inbound --------------------------------------------------------------------------
@@ -102,7 +104,13 @@ class WorldNode:
         agree, its input is within bounds, its step is the one the world is at (realtime: at
         most :data:`~swarm.core.admission.REALTIME_LATE_STEPS` before it, and not older than
         one already applied); a second, different command for a step already answered is a
-        conflict. Sequence numbers play no part."""
+        conflict. Sequence numbers play no part. A payload equal, byte for byte, to the last
+        one on its key is a duplicate before any decoding (a flood of one forged command costs a
+        comparison each, docs/admission.md "Floods")."""
+        if self._last_payload.get(key) == payload:
+            self._reject(key, "duplicate", "the last payload on its key again")
+            return
+        self._last_payload[key] = payload
         try:
             cmd = decode(payload, Command)
         except MessageError as exc:

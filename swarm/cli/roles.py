@@ -14,6 +14,7 @@ import typer
 from swarm.cli.console import err_console, fail
 from swarm.cli.options import AgentsOpt, ControllerOpt, ScenarioArg, SeedOpt, StepsOpt
 from swarm.cli.scenario_input import resolve_scenario
+from swarm.core.ingress import ingress_caps_hz
 
 if TYPE_CHECKING:
     from swarm.transport.zenoh_bus import ZenohOptions
@@ -63,6 +64,7 @@ def _zenoh_options(
     tls: Path | None = None,
     role: str = "",
     access: dict[str, Any] | None = None,
+    ingress_caps_hz: dict[str, float] | None = None,
     connect_timeout_s: float | None = 120.0,
 ) -> ZenohOptions:
     """The zenoh session of this role (with ``tls``: ``role``'s certificate, and ``access``
@@ -82,6 +84,7 @@ def _zenoh_options(
             connect_timeout_s=connect_timeout_s,
             tls=role_files(tls, role) if tls is not None else None,
             access_control=access if tls is not None and mode != "client" else None,
+            ingress_caps_hz=ingress_caps_hz if listen and mode != "client" else None,
         )
     except ValueError as exc:  # CertError too
         raise fail(str(exc)) from None
@@ -153,6 +156,8 @@ def world(
                 tls=tls,
                 role="world",
                 access=_access(tls, run=run_id, n_agents=resolved.n_agents),
+                # the run's router: a flood on one key is cut per link (docs/admission.md)
+                ingress_caps_hz=ingress_caps_hz(run_id, resolved.n_agents),
             ),
             settings=settings,
             stop=stop,

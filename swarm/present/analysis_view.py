@@ -103,7 +103,8 @@ EVENTS_SHOWN: Final = 40
 
 
 def report_tables(report: AnalysisReport) -> list[Table]:
-    """``swarm analyze``'s tables: summary, per agent, messages, links, constraints, events."""
+    """``swarm analyze``'s tables: summary, per agent, the controllers' named values (if any),
+    messages, links, constraints, events, rejected messages (if any)."""
     m = report.metrics
     summary = Table(
         title=escape(f"{report.scenario} - {report.controller} ({report.mcap})"),
@@ -188,6 +189,8 @@ def report_tables(report: AnalysisReport) -> list[Table]:
             str(s.over_budget),
         )
     tables.append(agents)
+    if report.controller_values:
+        tables.append(_values_table(report))
 
     publishers = Table(title="messages per publisher (from sequence numbers) and per kind")
     for col in ("publisher / kind", "published", "recorded", "lost", "duplicated", "MB"):
@@ -289,4 +292,38 @@ def report_tables(report: AnalysisReport) -> list[Table]:
             *(Text(t) for t in (e.kind, e.detail, e.source, e.publisher)),
         )
     tables.append(events)
+    if report.rejections:
+        tables.append(_rejections_table(report))
     return tables
+
+
+def _values_table(report: AnalysisReport) -> Table:
+    """The controllers' named telemetry values (docs/controllers.md), one row per UAV and name."""
+    table = Table(title="controller values (Decision.telemetry) per agent")
+    for col in ("UAV", "name", "periods", "mean", "min", "max", "last"):
+        table.add_column(col, justify="left" if col == "name" else "right")
+    for v in report.controller_values:
+        table.add_row(
+            str(v.uav),
+            Text(v.name),
+            str(v.n),
+            *(f"{x:.4g}" for x in (v.mean, v.min, v.max, v.last)),
+        )
+    return table
+
+
+def _rejections_table(report: AnalysisReport) -> Table:
+    """What each receiver refused, per key and reason (docs/admission.md), and the conflicts."""
+    conflicts = ", ".join(report.conflicts)
+    table = Table(
+        title="messages rejected (per receiver, key and reason)",
+        caption=(f"conflicts (the run is degraded): {conflicts}" if conflicts else None)
+        if not report.seq_jumps
+        else f"{report.seq_jumps} sequence jumps not counted as lost"
+        + (f"; conflicts: {conflicts}" if conflicts else ""),
+    )
+    for col in ("receiver", "key", "reason", "count"):
+        table.add_column(col, justify="right" if col == "count" else "left")
+    for r in report.rejections:
+        table.add_row(Text(r.receiver), Text(r.key), r.reason, str(r.count))
+    return table

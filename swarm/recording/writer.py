@@ -193,6 +193,8 @@ class Recorder:
         self.ignored_after_close = 0
         """Payloads received after close (not written)."""
         self.counts: dict[str, int] = {}
+        self._last_payload: dict[str, bytes] = {}
+        """The last payload seen on each key (a byte-identical repeat is a duplicate)."""
         """Valid messages recorded, per key."""
         self.derived = 0
         """Messages written on the derived ``/foxglove/*`` channels (not in ``recorded``)."""
@@ -265,8 +267,19 @@ class Recorder:
                 self._close_chunk()
 
     def _record(self, key: str, payload: bytes) -> float | None:
-        """Write one publication (or its rejection); the world's time if it is a clock."""
+        """Write one publication (or its rejection); the world's time if it is a clock.
+
+        A payload equal, byte for byte, to the last one on its key is a ``duplicate``, counted
+        and not decoded or written again: a real publisher's messages always differ (their
+        seq), and a flood of one forged message then costs a comparison, not a record each
+        (docs/admission.md, "Floods")."""
         log_time = self._log_time_ns()
+        if self._last_payload.get(key) == payload:
+            self._reject(
+                key, "duplicate", "the last payload on its key again", len(payload), log_time
+            )
+            return None
+        self._last_payload[key] = payload
         message_type = keys.message_type_for(key) if key.startswith(self._prefix) else None
         if message_type is None:
             self._reject(

@@ -170,6 +170,8 @@ class AgentNumbers:
     """The commanded inputs, three values per command, in command_steps' order."""
     bundles: int = 0
     plans: int = 0
+    values: dict[str, array[float]] = field(default_factory=dict)
+    """The controller's named telemetry values (``Telemetry.values``), by name, in step order."""
 
 
 @dataclass
@@ -312,6 +314,11 @@ class Accumulator:
         a.solve_ms.append(m.solve_ms)
         a.cost.append(m.cost)
         a.neighbours_seen.append(m.neighbours_seen)
+        for name, value in m.values.items():
+            series = a.values.get(name)
+            if series is None:
+                series = a.values[name] = array("d")
+            series.append(value)
 
     def _event(self, log_ns: int, m: Event) -> None:
         if m.kind == REJECTED_KIND:

@@ -41,6 +41,7 @@ from swarm.results.sections import (
     links_report,
     message_report,
     report_warnings,
+    value_rows,
 )
 from swarm.results.summary import rejection_rows
 
@@ -131,5 +132,6 @@ def analyze_recording(path: str | Path) -> RunAnalysis:
         rejections=rejection_rows(acc.rejection_rows()),
         conflicts=acc.conflict_keys(),
         seq_jumps=acc.seq_jumps(),
+        controller_values=value_rows(acc),
     )
     return RunAnalysis(report=report, series=series, scenario=scenario)

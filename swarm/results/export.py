@@ -12,6 +12,9 @@ in the output directory, plus ``config.json`` (the resolved scenario of the run)
 - ``reference``: one row per recorded step: the virtual navigator;
 - ``telemetry``: one row per telemetry message (step and UAV): solve time, cost, gains, the
   controller's error and input, neighbours seen;
+- ``values``: one row per named telemetry value of a controller (``Decision.telemetry``,
+  docs/controllers.md): step, UAV, name and value, in long form (pivot on ``name`` for one
+  column per value);
 - ``messages``: one row per recorded message (every channel of the run's messages);
 - ``events``: one row per event;
 - ``impairments``: one row per impairment of a ``faults`` message.
@@ -92,6 +95,13 @@ TABLES: Final[dict[str, tuple[Column, ...]]] = {
         ("uz_mps2", "float"),
         ("neighbours_seen", "int"),
         ("publisher", "str"),
+        ("log_time_ns", "int"),
+    ),
+    "values": (
+        ("step", "int"),
+        ("uav", "int"),
+        ("name", "str"),
+        ("value", "float"),
         ("log_time_ns", "int"),
     ),
     "messages": (
@@ -254,6 +264,8 @@ class _Exporter:
                     log_ns,
                 )
             )
+            for name, value in m.values.items():
+                self.t["values"].add((m.step, m.agent, name, value, log_ns))
         elif isinstance(m, Clock):
             self.final_clock = self.final_clock or m.state in END_STATES
         elif isinstance(m, Event):

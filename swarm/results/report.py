@@ -234,6 +234,19 @@ class Constraints(msgspec.Struct, frozen=True, kw_only=True):
 # -- the report ------------------------------------------------------------------------------
 
 
+class ValueRow(msgspec.Struct, frozen=True, kw_only=True):
+    """One named telemetry value of one agent's controller over the run (``Decision.telemetry``,
+    docs/controllers.md): how many periods reported it, and its mean, extremes and last value."""
+
+    uav: int
+    name: str
+    n: int
+    mean: float
+    min: float
+    max: float
+    last: float
+
+
 class RejectionRow(msgspec.Struct, frozen=True, kw_only=True):
     """Messages one receiver rejected on one key for one reason (docs/admission.md); the
     receiver ``analysis`` is what the analysis itself set aside."""
@@ -294,3 +307,5 @@ class AnalysisReport(msgspec.Struct, frozen=True, kw_only=True):
     """The keys on which two different messages claimed one step (the run is degraded)."""
     seq_jumps: int
     """Messages whose sequence number jumped too far to be trusted (not counted as lost)."""
+    controller_values: list[ValueRow] = msgspec.field(default_factory=list)
+    """Each agent's named controller telemetry values, by UAV then name."""

@@ -31,6 +31,7 @@ from swarm.results.report import (
     PublisherRow,
     SensorFaultRow,
     SolveTimes,
+    ValueRow,
 )
 
 __all__ = ["agent_rows", "damage_report", "links_report", "message_report", "report_warnings"]
@@ -275,3 +276,23 @@ def report_warnings(
         error = end.get("error")
         out.append(f"run_end status {status!r}" + (f": {error}" if error else ""))
     return out
+
+
+def value_rows(acc: Accumulator) -> list[ValueRow]:
+    """One row per agent and named controller value (``Telemetry.values``), by UAV then name."""
+    rows = []
+    for uav in sorted(acc.agents):
+        for name, series in sorted(acc.agents[uav].values.items()):
+            values = np.frombuffer(series, dtype=np.float64)
+            rows.append(
+                ValueRow(
+                    uav=uav,
+                    name=name,
+                    n=int(values.size),
+                    mean=float(values.mean()),
+                    min=float(values.min()),
+                    max=float(values.max()),
+                    last=float(values[-1]),
+                )
+            )
+    return rows

@@ -49,6 +49,9 @@ class ZenohOptions:
     access_control: Mapping[str, Any] | None = None
     """zenoh's ``access_control`` settings (swarm/security/acl.py), enforced by this session on
     what it receives; only with ``tls`` (the rules name certificate common names)."""
+    ingress_caps_hz: Mapping[str, float] | None = None
+    """Per key, the most messages per second this session takes from each link
+    (swarm/core/ingress.py): zenoh drops the rest before routing them."""
 
     def __post_init__(self) -> None:
         scheme = "tls/" if self.tls is not None else "tcp/"
@@ -74,6 +77,8 @@ class ZenohOptions:
             conf.insert_json5("transport/link/tls", json.dumps(_tls_settings(self.tls)))
         if self.access_control is not None:
             conf.insert_json5("access_control", json.dumps(dict(self.access_control)))
+        if self.ingress_caps_hz:
+            conf.insert_json5("downsampling", json.dumps([_downsampling(self.ingress_caps_hz)]))
         conf.insert_json5("listen/endpoints", json.dumps(listen))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.connect:
@@ -89,6 +94,12 @@ class ZenohOptions:
                 '{"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}',
             )
         return conf
+
+
+def _downsampling(caps_hz: Mapping[str, float]) -> dict[str, object]:
+    """zenoh's ingress ``downsampling`` of puts: one rule per key, applied per link."""
+    rules = [{"key_expr": key, "freq": float(hz)} for key, hz in sorted(caps_hz.items())]
+    return {"messages": ["put"], "flows": ["ingress"], "rules": rules}
 
 
 def _tls_settings(files: RoleFiles) -> dict[str, object]:

@@ -560,3 +560,24 @@ def test_compare_side_by_side_with_an_overlay_plot(tmp_path: Path) -> None:
     analyses, _ = compare_recordings([a, a])
     assert len(set(recording_labels(analyses))) == 2
     assert runner.invoke(app, ["compare", str(a)]).exit_code == 2
+
+
+def test_a_controllers_named_values_are_summarised_per_agent(tmp_path: Path) -> None:
+    """``Decision.telemetry`` (examples/formation_pd.py: position_error_m) in ``swarm analyze``:
+    per UAV and name, the periods, mean, extremes and last value of what was recorded."""
+    out = tmp_path / "pd.mcap"
+    plugin = str(Path(__file__).parents[2] / "examples" / "formation_pd.py") + ":PLUGIN"
+    done = CliRunner().invoke(app, ["sim", "-c", plugin, "--steps", "12", "--out", str(out)])
+    assert done.exit_code == 0, done.output
+    recorded: dict[int, list[float]] = {}
+    for _k, _t, m in read_recording(out).messages:
+        if isinstance(m, Telemetry):
+            recorded.setdefault(m.agent, []).append(m.values["position_error_m"])
+    rows = report_json(out)["controller_values"]
+    assert [(r["uav"], r["name"]) for r in rows] == [(i, "position_error_m") for i in (1, 2, 3, 4)]
+    for r in rows:
+        mine = recorded[r["uav"]]
+        assert (r["n"], r["last"], r["min"], r["max"]) == (12, mine[-1], min(mine), max(mine))
+        assert r["mean"] == pytest.approx(float(np.mean(mine)), rel=1e-12)
+    shown = CliRunner().invoke(app, ["analyze", str(out)], terminal_width=200)
+    assert "controller values" in shown.output and "position_error_m" in shown.output

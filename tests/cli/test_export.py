@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from cli import app
 from swarm.core import config as cfg
-from swarm.core.messages import Event, Faults
+from swarm.core.messages import Event, Faults, Telemetry
 from swarm.core.metrics import compute_metrics
 from swarm.recording.writer import read_recording
 from swarm.results.export import TABLES, export_recording
@@ -169,3 +169,34 @@ def test_export_bad_input_exits_2(faulted: Path, tmp_path: Path) -> None:
     junk.write_bytes(b"\x00" * 64)
     result = runner.invoke(app, ["export", str(junk), "-o", str(tmp_path / "j")])
     assert result.exit_code == 2 and "not an MCAP file" in result.stderr
+
+
+def test_a_controllers_named_values_are_a_table_of_their_own(tmp_path: Path) -> None:
+    """``Decision.telemetry`` of a plugin (examples/formation_pd.py reports position_error_m)
+    becomes the ``values`` table: one row per agent, step and name, the recorded numbers."""
+    out = tmp_path / "pd.mcap"
+    plugin = str(Path(__file__).parents[2] / "examples" / "formation_pd.py") + ":PLUGIN"
+    result = runner.invoke(app, ["sim", "-c", plugin, "--steps", "12", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    tables = tmp_path / "tables"
+    result = runner.invoke(app, ["export", str(out), "-o", str(tables), "--json"])
+    assert result.exit_code == 0, result.output
+    values = _read_csv(tables / "values.csv")
+    recorded = [
+        (m.step, m.agent, name, value)
+        for _k, _t, m in read_recording(out).messages
+        if isinstance(m, Telemetry)
+        for name, value in m.values.items()
+    ]
+    assert len(recorded) == 12 * 4  # every agent, every step
+    exported = list(
+        zip(
+            map(int, values["step"]),
+            map(int, values["uav"]),
+            values["name"],
+            map(float, values["value"]),
+            strict=True,
+        )
+    )
+    assert exported == recorded
+    assert {name for _s, _u, name, _v in exported} == {"position_error_m"}

@@ -4,7 +4,8 @@ It imports zenoh, json and the standard library only - nothing of the project - 
 sends is what any stranger on the network could send. It connects to the world's endpoint as a
 zenoh client (multicast scouting off), follows the world's clock, and when the clock reaches
 ``--at`` fires its attacks; ``impersonate`` goes on for ``--for`` steps, the others fire once.
-It prints ``fired <attack>`` for each attack it has sent, then ``done``, and exits.
+Single attacks fire one per world step from ``--at`` on. It prints ``fired <attack>`` for each
+attack it has sent, then ``done``, and exits.
 
     python tests/helpers/rogue.py --connect tcp/127.0.0.1:7447 --run RUN --at 20 \\
         --attack far_sensors --attack impersonate --for 10
@@ -140,16 +141,20 @@ def main() -> int:
                 step = int(clock["step"])
             except (ValueError, KeyError, TypeError):
                 return
-            if clock.get("publisher") != "world" or step < args.at:
-                return
+            if clock.get("publisher") != "world" or not args.at <= step <= 2**53:
+                return  # not the world's clock (its own forgeries come back to it too)
             with lock:
                 attacks = once(args.run, step)
+                # One single-message attack per world step: the world's session keeps at most
+                # one message per key every 1/cap s from each link (swarm's ingress caps), and
+                # a step apart every one of them reaches the receivers.
                 for name in args.attack:
                     if name in attacks and name not in fired:
                         fired.add(name)
                         for key, payload in attacks[name]:
                             put(key, payload)
                         print(f"fired {name}", flush=True)
+                        break
                 if "impersonate" in args.attack and step < args.at + args.steps:
                     # A perfect impersonation of agent 2's step-k command, sent at once.
                     put(f"swarm/{args.run}/agent/2/cmd", _command(step, HUGE + step, [2.0, 2.0, 0]))

@@ -30,6 +30,11 @@ def _config(args: argparse.Namespace) -> zenoh.Config:
     conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
     conf.insert_json5("connect/timeout_ms", str(int(args.connect_timeout * 1000)))
     conf.insert_json5("connect/exit_on_failure", "true")
+    # retry often (zenoh's default back-off grows to seconds: a short run would be over)
+    conf.insert_json5(
+        "connect/retry",
+        '{"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}',
+    )
     tls: dict[str, object] = {"root_ca_certificate": args.ca}
     if args.cert:
         tls.update(

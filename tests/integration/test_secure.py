@@ -10,22 +10,25 @@ import contextlib
 import json
 import subprocess
 import sys
+import threading
 from collections import Counter
 from pathlib import Path
 
 import msgspec
 import pytest
+from conftest import scenario, truth_hash
 
 from swarm.core import keys
 from swarm.core.messages import Clock, Command, Truth, encode
 from swarm.recording.writer import read_recording
 from swarm.run.launcher import Child, RunOptions, RunResult, run_distributed
-from tests.conftest import scenario, truth_hash
 
 pytestmark = pytest.mark.integration
 
 INJECTOR = Path(__file__).resolve().parents[1] / "helpers" / "rogue_injector.py"
-STEPS = 8
+STEPS = 80
+"""Long enough (a second or two of lockstep) for the injectors, started with the run's
+processes, to be connected while it flies."""
 
 
 def _run(
@@ -86,36 +89,51 @@ def test_a_secure_lockstep_run_equals_the_plain_run_bit_for_bit(
     assert result.summary.messages.recorded == plain[1].summary.messages.recorded
 
 
-def _injector(
-    endpoint: str, certs: Path, role: str | None, puts: list[str], listen: list[str]
-) -> subprocess.Popen[str]:
-    """Started as the run's processes are: the world may listen only seconds later, so it keeps
-    trying to connect for a while (one without a certificate all that time, and in vain)."""
-    argv = [sys.executable, str(INJECTOR), "--connect", endpoint, "--ca", str(certs / "ca.crt")]
-    argv += ["--connect-timeout", "60" if role is not None else "20"]
-    if role is not None:
-        argv += ["--cert", str(certs / f"{role}.crt"), "--key", str(certs / f"{role}.key")]
-    argv += [a for p in puts for a in ("--put", p)] + [a for k in listen for a in ("--listen", k)]
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+class Injector:
+    """A rogue process (tests/helpers/rogue_injector.py) and what it printed, read as it
+    comes by a thread of its own (so that waiting for one line loses none of the others)."""
 
+    def __init__(
+        self, endpoint: str, certs: Path, role: str | None, puts: list[str], listen: list[str]
+    ) -> None:
+        argv = [sys.executable, str(INJECTOR), "--connect", endpoint]
+        argv += ["--ca", str(certs / "ca.crt"), "--connect-timeout", "60" if role else "5"]
+        if role is not None:
+            argv += ["--cert", str(certs / f"{role}.crt"), "--key", str(certs / f"{role}.key")]
+        argv += [a for p in puts for a in ("--put", p)]
+        argv += [a for k in listen for a in ("--listen", k)]
+        self.process = subprocess.Popen(
+            argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+        )
+        self.lines: list[str] = []
+        self.connected = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
 
-def _result(process: subprocess.Popen[str], *, wait_s: float = 0.0) -> dict[str, object]:
-    """The injector's JSON line, once it has ended by itself (within ``wait_s``) or on SIGTERM
-    (SIGKILL if even that fails)."""
-    if wait_s > 0:
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            process.wait(timeout=wait_s)
-    if process.poll() is None:
-        process.terminate()
-    try:
-        out, _ = process.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        out, _ = process.communicate()
-    lines = [line for line in out.splitlines() if line.startswith("{")]
-    assert lines, f"the injector printed no result: {out!r}"
-    result: dict[str, object] = json.loads(lines[-1])
-    return result
+    def _read(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            self.lines.append(line.strip())
+            if line.strip() == "connected":
+                self.connected.set()
+
+    def result(self, *, wait_s: float = 0.0) -> dict[str, object]:
+        """Its JSON line, once it has ended by itself (within ``wait_s``) or on SIGTERM
+        (SIGKILL if even that fails)."""
+        process = self.process
+        if wait_s > 0:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                process.wait(timeout=wait_s)
+        for stop in (process.terminate, process.kill):
+            if process.poll() is None:
+                stop()
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    process.wait(timeout=10)
+        self._reader.join(timeout=10)
+        lines = [line for line in self.lines if line.startswith("{")]
+        assert lines, f"the injector printed no result: {self.lines!r}"
+        result: dict[str, object] = json.loads(lines[-1])
+        return result
 
 
 def test_attacks_change_nothing_in_a_secure_run(
@@ -127,7 +145,7 @@ def test_attacks_change_nothing_in_a_secure_run(
         Command(publisher="agent-1", step=0, seq=0, agent=1, u_mps2=(5.0, 5.0, 5.0))
     ).hex()
     forged_truth = "7b7d"  # '{}'
-    injectors: list[subprocess.Popen[str]] = []
+    injectors: list[Injector] = []
 
     def attack(children: list[Child]) -> None:
         world = next(c for c in children if c.role == "world")
@@ -139,16 +157,20 @@ def test_attacks_change_nothing_in_a_secure_run(
             f"{keys.truth(run_id)}={forged_truth}",
         ]
         listen = [keys.truth(run_id), keys.sensors(run_id, 1), keys.sensors(run_id, 2)]
-        injectors.append(_injector(endpoint, certs, None, puts, listen))
-        injectors.append(_injector(endpoint, certs, "agent-2", puts, []))
+        injectors.append(Injector(endpoint, certs, "agent-2", puts, []))
         # apart: a session hears its own puts without the router (zenoh's local delivery)
-        injectors.append(_injector(endpoint, certs, "agent-2", [], listen))
+        injectors.append(Injector(endpoint, certs, "agent-2", [], listen))
+        for injector in injectors:
+            injector.connected.wait(timeout=60)
+        # Once the world listens (those two got in), one without a certificate: refused, not
+        # merely too early.
+        injectors.insert(0, Injector(endpoint, certs, None, puts, listen))
 
     try:
         result = _run(tmp_path / "attacked.mcap", secure=True, on_spawned=attack, run_id=run_id)
     finally:
         # the one without a certificate ends by itself when zenoh gives up connecting
-        outcomes = [_result(p, wait_s=60.0 if i == 0 else 0.0) for i, p in enumerate(injectors)]
+        outcomes = [p.result(wait_s=30.0 if i == 0 else 0.0) for i, p in enumerate(injectors)]
     anonymous, agent2, eavesdropper = outcomes
     assert anonymous["connected"] is False, anonymous
     assert "Unable to connect" in str(anonymous["error"]), anonymous  # refused, not stopped

@@ -476,12 +476,19 @@ SAMPLES = sample_messages()
     )
 )
 def test_every_valid_message_is_recorded(items: list[tuple[str, bytes, bool]]) -> None:
+    """Every valid message verbatim, except a byte-for-byte repeat of the last payload on its
+    key: a duplicate, counted among the rejections and not written again (docs/admission.md)."""
     out = io.BytesIO()
     rec = Recorder(out, run_id=RUN, config_json=CONFIG, metadata={}, log_time_ns=counter_clock())
     for key, payload, _ in items:
         rec.on_message(key, payload)
     rec.close()
-    valid = [(k, p) for k, p, ok in items if ok]
+    last: dict[str, bytes] = {}
+    fresh = []
+    for key, payload, ok in items:
+        fresh.append(ok and last.get(key) != payload)
+        last[key] = payload
+    valid = [(k, p) for (k, p, _ok), new in zip(items, fresh, strict=True) if new]
     assert rec.recorded == len(valid)
     assert rec.rejected == len(items) - len(valid)
     out.seek(0)
