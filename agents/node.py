@@ -418,22 +418,11 @@ class AgentNode:
     def _rejection_event(
         self, key: str, reason: str, count: int, detail: str, *, step: int
     ) -> None:
-        self._pub.send(
-            keys.events(self.run_id),
-            Event(
-                publisher=self.name,
-                step=min(max(step, 0), MAX_COUNT),
-                seq=self._pub.next_seq(),
-                t_s=0.0,
-                kind=REJECTED_KIND,
-                detail=detail,
-                source=key,
-                reason=reason,
-                count=count,
-            ),
-        )
+        self._event(REJECTED_KIND, detail, source=key, step=step, reason=reason, count=count)
 
-    def _event(self, kind: str, detail: str, *, source: str, step: int) -> None:
+    def _event(
+        self, kind: str, detail: str, *, source: str, step: int, reason: str = "", count: int = 0
+    ) -> None:
         self._pub.send(
             keys.events(self.run_id),
             Event(
@@ -444,6 +433,8 @@ class AgentNode:
                 kind=kind,
                 detail=detail,
                 source=source,
+                reason=reason,
+                count=count,
             ),
         )
 

@@ -198,20 +198,7 @@ class WorldNode:
             self.event(CONFLICT_KIND, detail, source=counted)
 
     def _rejection_event(self, key: str, reason: str, count: int, detail: str) -> None:
-        self._pub.send(
-            keys.events(self.run_id),
-            Event(
-                publisher=WORLD,
-                step=self.model.step,
-                seq=self._pub.next_seq(),
-                t_s=self.model.t_s,
-                kind=REJECTED_KIND,
-                detail=detail,
-                source=key,
-                reason=reason,
-                count=count,
-            ),
-        )
+        self.event(REJECTED_KIND, detail, source=key, reason=reason, count=count)
 
     def _publish_rejections(self) -> None:
         """The running counts of the rejections since they were last published."""
@@ -221,7 +208,9 @@ class WorldNode:
             self._rejection_event(key, reason, count, f"{count} rejected ({reason})")
 
     # -- outbound -------------------------------------------------------------------------
-    def event(self, kind: str, detail: str, *, source: str = "") -> None:
+    def event(
+        self, kind: str, detail: str, *, source: str = "", reason: str = "", count: int = 0
+    ) -> None:
         self._pub.send(
             keys.events(self.run_id),
             Event(
@@ -232,6 +221,8 @@ class WorldNode:
                 kind=kind,
                 detail=detail,
                 source=source,
+                reason=reason,
+                count=count,
             ),
         )
 

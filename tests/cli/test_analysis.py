@@ -385,14 +385,19 @@ def test_lost_and_duplicated_messages_per_publisher_and_kind(tmp_path: Path) -> 
             return 0  # three bundles lost: each between two sensors of the world
         if key.endswith("agent/1/telemetry") and message.step == 5:
             return 0  # between a command and a command: not attributable
-        if key.endswith("world/truth") and message.step in (7, 12):
-            return 2  # duplicated
         return 1
 
+    # Truths 7 and 12 duplicated, each copy arriving after the next truth: a late duplicate (the
+    # recorder itself refuses a byte-identical repeat of the last payload on a key).
+    truths = {
+        m.step: (i, k, t, m) for i, (k, t, m) in enumerate(rec.messages) if isinstance(m, Truth)
+    }
+    extra = {truths[s + 1][0]: [(truths[s][1], truths[s][3])] for s in (7, 12)}
     damaged = tmp_path / "damaged.mcap"
-    _rerecord(path, damaged, copies=copies)
+    _rerecord(path, damaged, copies=copies, extra=extra)
     report = report_json(damaged)
     kept = [(k, t, m) for i, (k, t, m) in enumerate(rec.messages) for _ in range(copies(i, k, m))]
+    kept += [(k, 0, m) for added in extra.values() for k, m in added]
     published, lost, duplicated = count_sequences(kept)
     msgs = report["messages"]
     assert (msgs["published"], msgs["lost"], msgs["duplicated"]) == (published, 4, 2)

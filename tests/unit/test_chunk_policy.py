@@ -149,10 +149,10 @@ def test_a_chunk_goes_to_disk_when_it_spans_half_a_second_of_flight() -> None:
     out, wall = io.BytesIO(), FakeWall()  # the wall clock never moves: only flight time counts
     rec = recorder(out, wall, chunk_limits=ChunkLimits(max_age_wall_s=1e9, max_age_sim_s=0.5))
     key = keys.clock(RUN)
-    event = encode(Event(publisher="agent/1", step=0, seq=0, t_s=0.0, kind="x", detail="y"))
     for step in range(4):  # 0.0 .. 0.375 s of flight
         rec.on_message(key, clock(step, step * 0.125))
-        rec.on_message(keys.events(RUN), event)
+        event = Event(publisher="agent/1", step=step, seq=step, t_s=0.0, kind="x", detail="y")
+        rec.on_message(keys.events(RUN), encode(event))
     assert steps_on_disk(out.getvalue()) == 0
     rec.on_message(key, clock(4, 0.5))
     assert steps_on_disk(out.getvalue()) == 9
