@@ -43,6 +43,7 @@ from swarm.run.kernels import cold_kernels
 from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from swarm.run.sim import run_metadata
 from swarm.run.supervisor import (
+    EXIT_CODES,
     STOP_BUDGET_S,
     Outcome,
     ProcessSpec,
@@ -206,6 +207,11 @@ def log_tail(path: Path, lines: int = 5) -> list[str]:
 
 def _likely_cause(child: Child, tail: list[str]) -> str:
     code = child.process.returncode
+    if child.role == "world" and code == EXIT_CODES[Outcome.STARTUP_FAILED]:
+        return (
+            "the world's own startup timeout passed before every process had announced "
+            "itself (its log names them): a loaded machine, try a longer --startup-timeout"
+        )
     if any("Traceback" in line or "Error" in line for line in tail):
         return f"{child.role} raised an error (exit code {code}): see its log"
     if code is not None and code != 0:
@@ -225,7 +231,10 @@ def _startup_details(report: Report, control: PopenControl) -> dict[str, Startup
         return {}
     by_role = {child.role: child for child in control.children}
     details = {}
-    for role in [*report.missing, *(r for r in report.exited if r not in report.missing)]:
+    roles = [*report.missing, *(r for r in report.exited if r not in report.missing)]
+    # Every process announced itself to the launcher, but the world gave up first (its own
+    # timeout): the world's log says whom it missed.
+    for role in roles or ["world"]:
         child = by_role.get(role)
         if child is None and external.is_external_role(role):
             details[role] = StartupDetail(

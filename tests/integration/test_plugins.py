@@ -47,7 +47,9 @@ def _fly(mode: str, out: Path, *args: str, env: dict[str, str] | None = None) ->
     return summary
 
 
-@pytest.mark.parametrize("faults", [(), FAULTS], ids=["clean", "faults"])
+# Fault-free: the entry-point plugin's test below; here the file path, loaded by every agent
+# process, under faults.
+@pytest.mark.parametrize("faults", [FAULTS], ids=["faults"])
 def test_a_file_plugin_flies_the_same_in_sim_and_run(
     tmp_path: Path, faults: tuple[str, ...]
 ) -> None:

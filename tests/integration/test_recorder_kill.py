@@ -28,7 +28,7 @@ from swarm.run.launcher import free_port
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
 
-@pytest.mark.parametrize("trial", range(3))  # 20 trials: benchmarks/bench_recorder_kill.py
+@pytest.mark.parametrize("trial", range(2))  # speeds 1 and 2; 20 trials: bench_recorder_kill
 def test_a_realtime_recorder_killed_at_random_loses_at_most_one_second_of_flight(
     tmp_path: Path, trial: int
 ) -> None:

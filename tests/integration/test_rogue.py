@@ -18,6 +18,7 @@ from conftest import scenario, strict_json_loads, truth_hash
 from swarm.core import keys
 from swarm.results.strict_json import dumps
 from swarm.run.launcher import Child, RunOptions, RunResult, run_distributed
+from swarm.run.sim import run_sim
 
 pytestmark = pytest.mark.integration
 
@@ -86,10 +87,9 @@ def test_single_forged_messages_change_nothing(tmp_path: Path) -> None:
     forged events: every one rejected or set aside and counted; the trajectory is the
     unattacked run's bit for bit and the run ends ok."""
     steps = 60
-    clean = run_distributed(
-        scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap", options=RunOptions()
-    )
-    assert clean.exit_code == 0
+    # the unattacked flight: swarm sim's, equal bit for bit to swarm run's (test_golden.py)
+    clean = run_sim(scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap")
+    assert clean.summary.metrics is not None
     run_id = "rogue1"
     attacks = [a for name in SINGLE for a in ("--attack", name)]
     result, rogue = _attacked(tmp_path / "a.mcap", run_id, steps, ["--at", "20", *attacks])
@@ -121,9 +121,7 @@ def test_an_impersonated_agent_is_a_conflict_and_the_flight_recovers(tmp_path: P
     key); the lockstep never waits for a timeout; once the attack stops the real agents fly
     the formation back (last-5-s error within 2x of the unattacked run)."""
     steps = 150
-    clean = run_distributed(
-        scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap", options=RunOptions()
-    )
+    clean = run_sim(scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap")
     run_id = "rogue2"
     result, rogue = _attacked(
         tmp_path / "b.mcap", run_id, steps, ["--at", "20", "--attack", "impersonate", "--for", "10"]
