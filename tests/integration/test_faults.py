@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import truth_states
 from typer.testing import CliRunner
 
 from cli import app
@@ -37,10 +38,6 @@ def _faulted(name: str, *, steps: int, **options: Any) -> cfg.Scenario:
 
 def _messages(path: Path, suffix: str) -> list[Any]:
     return [m for k, _t, m in read_recording(path).messages if k.endswith(suffix)]
-
-
-def _truth_states(path: Path) -> list[Any]:
-    return [m.states for m in sorted(_messages(path, "world/truth"), key=lambda m: m.step)]
 
 
 def _impairments(path: Path) -> list[Impairment]:
@@ -119,7 +116,7 @@ def test_link_faults_over_zenoh_record_the_trajectory_and_impairments_of_sim(
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
     assert result.exit_code == 0, result.summary.exit
-    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")
     key = lambda i: (i.link, i.made_step, i.target, i.source)  # noqa: E731
     run_impairments = sorted(_impairments(tmp_path / "run.mcap"), key=key)
     assert run_impairments == sorted(_impairments(tmp_path / "sim.mcap"), key=key)
@@ -152,8 +149,8 @@ def test_killed_agent_restarts_rejoins_and_recovers_over_zenoh(tmp_path: Path) -
     assert events["fault_kill"] == 1 and events["fault_restart"] == 1
     assert events["agent_killed"] == 1 and events["agent_joined"] == 1
     assert result.summary.lost_agents == []  # an injected crash is not an unexpected loss
-    states = _truth_states(tmp_path / "run.mcap")
-    assert states == _truth_states(tmp_path / "sim.mcap")
+    states = truth_states(tmp_path / "run.mcap")
+    assert states == truth_states(tmp_path / "sim.mcap")
     error = _agent_error_m(states, s, 3)
     ts = s.time.ts_s
     rejoin = round(7.0 / ts)
@@ -216,7 +213,7 @@ def test_forged_fault_requests_over_zenoh_are_rejected_and_change_nothing(tmp_pa
     processes = result.summary.exit.processes
     assert [r for r in processes if r.startswith("agent-3")] == ["agent-3", "agent-3-restarted"]
     assert processes["agent-3"] == -9
-    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")
 
 
 @pytest.mark.integration
@@ -231,7 +228,7 @@ def test_frozen_agent_over_zenoh_equals_the_emulation(tmp_path: Path) -> None:
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
     assert result.exit_code == 0, result.summary.exit
-    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")
     events = result.summary.events
     assert events["fault_freeze"] == 1 and events["fault_thaw"] == 1
     # The thawed agent answered the 10 bundles it missed: too late, each rejected.
@@ -332,7 +329,7 @@ def test_world_faults_over_zenoh_equal_the_sim(tmp_path: Path) -> None:
         s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
     assert result.exit_code == 0, result.summary.exit
-    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")
     assert result.summary.events["topology_changed"] == 1
 
 

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import scenario, truth_states
 
-from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.messages import Clock, Command, encode
 from swarm.recording.writer import read_recording
@@ -31,19 +31,6 @@ from swarm.run.sim import run_sim
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
 pytestmark = pytest.mark.integration
-
-
-def _truth_states(path: Path) -> list[Any]:
-    truth = [m for k, _t, m in read_recording(path).messages if k.endswith("world/truth")]
-    return [m.states for m in sorted(truth, key=lambda m: m.step)]  # type: ignore[attr-defined]
-
-
-def _scenario(
-    name: str, *, steps: int, controller: str = "dmpc", agents: int | None = None
-) -> cfg.Scenario:
-    return cfg.apply_overrides(
-        cfg.load_scenario(name), source=name, steps=steps, controller=controller, agents=agents
-    )
 
 
 @pytest.mark.parametrize(
@@ -59,7 +46,7 @@ def _scenario(
 def test_lockstep_run_records_exactly_the_trajectory_of_sim(
     tmp_path: Path, name: str, controller: str, agents: int | None, per_process: int
 ) -> None:
-    s = _scenario(name, steps=25, controller=controller, agents=agents)
+    s = scenario(name, steps=25, controller=controller, agents=agents)
     sim = run_sim(s, out=tmp_path / "sim.mcap")
     result = run_distributed(
         s,
@@ -72,7 +59,7 @@ def test_lockstep_run_records_exactly_the_trajectory_of_sim(
     assert summary.messages.lost == 0
     assert summary.messages.duplicated == 0
     assert summary.messages.published == summary.messages.recorded
-    assert _truth_states(tmp_path / "run.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")
     ran, simulated = summary.metrics, sim.summary.metrics
     assert ran is not None and simulated is not None
     for key in ("formation_rms_m", "iae_m_s", "control_tv", "settling_time_s"):
@@ -83,7 +70,7 @@ def test_lockstep_run_records_exactly_the_trajectory_of_sim(
 
 
 def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path: Path) -> None:
-    s = _scenario("paper-straight", steps=400)
+    s = scenario("paper-straight", steps=400)
     spawned: list[Child] = []
     killed = threading.Event()
 
@@ -119,7 +106,7 @@ def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path
 
 
 def test_bad_input_from_the_network_is_rejected_and_changes_nothing(tmp_path: Path) -> None:
-    s = _scenario("paper-straight", steps=60)
+    s = scenario("paper-straight", steps=60)
     sim = run_sim(s, out=tmp_path / "sim.mcap")
     run_id = "badinput"
     endpoint_holder: dict[str, str] = {}
@@ -170,12 +157,12 @@ def test_bad_input_from_the_network_is_rejected_and_changes_nothing(tmp_path: Pa
     assert result.exit_code == 0, result.summary.exit
     rejected = result.summary.events.get("rejected_message", 0)
     assert rejected >= 7
-    assert _truth_states(tmp_path / "bad.mcap") == _truth_states(tmp_path / "sim.mcap")
+    assert truth_states(tmp_path / "bad.mcap") == truth_states(tmp_path / "sim.mcap")
     assert result.summary.metrics.iae_m_s == sim.summary.metrics.iae_m_s
 
 
 def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
-    s = _scenario("paper-straight", steps=40)
+    s = scenario("paper-straight", steps=40)
     results: dict[str, Any] = {}
 
     def one(name: str) -> None:
@@ -194,11 +181,11 @@ def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
         rec = read_recording(tmp_path / f"{name}.mcap")
         assert all(k.startswith(f"swarm/{name}/") for k in rec.channels)
         assert result.summary.messages.lost == 0
-    assert _truth_states(tmp_path / "runa.mcap") == _truth_states(tmp_path / "runb.mcap")
+    assert truth_states(tmp_path / "runa.mcap") == truth_states(tmp_path / "runb.mcap")
 
 
 def test_realtime_run_is_paced_by_the_clock(tmp_path: Path) -> None:
-    s = _scenario("paper-straight", steps=20)
+    s = scenario("paper-straight", steps=20)
     result = run_distributed(
         s, out=tmp_path / "rt.mcap", options=RunOptions(time_mode="realtime", speed=2.0)
     )
@@ -212,7 +199,7 @@ def test_realtime_run_is_paced_by_the_clock(tmp_path: Path) -> None:
     # Paced: step k is published no earlier than k * Ts / speed (the world sleeps to deadlines).
     assert np.all(walls[1:] >= np.arange(1, len(walls)) * 0.05 - 1e-3)
     assert result.summary.steps == 20
-    assert all(math.isfinite(v) for v in np.ravel(_truth_states(tmp_path / "rt.mcap")))
+    assert all(math.isfinite(v) for v in np.ravel(truth_states(tmp_path / "rt.mcap")))
 
 
 def _pids_of_run(run_id: str) -> list[int]:
@@ -340,18 +327,22 @@ def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(tmp_path: Path) -
     with their likely cause, the log directory (kept, and there), a finalised recording."""
     out = tmp_path / "nostart.mcap"
     argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20", "-o", str(out)]
+    # Agent 2 never comes: an external agent nobody starts (a timeout of 0.01 s alone is a race
+    # that a quick machine can win: every process may be up within it).
     done = subprocess.run(
-        [*argv, "--startup-timeout", "0.01"], capture_output=True, timeout=120, text=True
+        [*argv, "--external-agent", "2", "--startup-timeout", "2"],
+        capture_output=True,
+        timeout=120,
+        text=True,
     )
     output = done.stdout + done.stderr
     assert done.returncode == 4, output
     assert "Traceback" not in output
     assert "no results: the run ended before step 1 (startup_failed" in output
     assert "formation error RMS" not in output  # no metrics of nothing
-    # Which processes were still starting at 0.01 s (or had exited, as the world does when its
-    # own startup timeout hits first) depends on the machine's load; each is named with its
-    # likely cause.
-    assert re.search(r"^\s*(world|recorder|agents?-[0-9-]+): \S", output, re.MULTILINE), output
+    # The missing process is named with its likely cause (and any other still starting, or the
+    # world if its own startup timeout hit first, depending on the machine's load).
+    assert re.search(r"^\s*external-agent-2: \S", output, re.MULTILINE), output
     logs = Path(next(line for line in output.splitlines() if "logs: " in line).split("logs: ")[1])
     assert logs.is_dir() and (logs / "world.log").exists()
     # Finalised by whoever got there first: the recorder (the world's "failed" clock, or the
