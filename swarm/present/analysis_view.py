@@ -314,13 +314,14 @@ def _values_table(report: AnalysisReport) -> Table:
 
 def _rejections_table(report: AnalysisReport) -> Table:
     """What each receiver refused, per key and reason (docs/admission.md), and the conflicts."""
-    conflicts = ", ".join(report.conflicts)
+    notes = []
+    if report.seq_jumps:
+        notes.append(f"{report.seq_jumps} sequence jumps not counted as lost")
+    if report.conflicts:
+        notes.append(f"conflicts (the run is degraded): {', '.join(report.conflicts)}")
     table = Table(
         title="messages rejected (per receiver, key and reason)",
-        caption=(f"conflicts (the run is degraded): {conflicts}" if conflicts else None)
-        if not report.seq_jumps
-        else f"{report.seq_jumps} sequence jumps not counted as lost"
-        + (f"; conflicts: {conflicts}" if conflicts else ""),
+        caption="; ".join(notes) or None,
     )
     for col in ("receiver", "key", "reason", "count"):
         table.add_column(col, justify="right" if col == "count" else "left")
