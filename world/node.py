@@ -23,6 +23,8 @@ import numpy as np
 
 from swarm.core import keys
 from swarm.core.admission import (
+    COMMANDS_LATE_KIND,
+    COMMANDS_MISSING_KIND,
     CONFLICT_KIND,
     REALTIME_LATE_STEPS,
     REJECTED_KIND,
@@ -93,6 +95,10 @@ class WorldNode:
         """Agents whose commands the world waits for (the runtime removes crashed ones)."""
         self.rejected = 0
         self.missing_commands = 0
+        self.late_by_agent = dict.fromkeys(range(1, self.n_agents + 1), 0)
+        """Per agent, commands applied after the step they were made for (realtime)."""
+        self.missing_by_agent = dict.fromkeys(range(1, self.n_agents + 1), 0)
+        """Per agent, steps integrated while its command had not arrived (the UAV held)."""
         self._started: float | None = None
         self._last_payload: dict[str, bytes] = {}
         """The last payload on each command key (a byte-identical repeat is a duplicate)."""
@@ -145,6 +151,8 @@ class WorldNode:
             else:
                 self._accepted[agent][cmd.step] = (cmd.publisher, u)
                 self._last_steps[agent] = cmd.step
+                if cmd.step < step:  # realtime: made for a step the world has left
+                    self.late_by_agent[agent] += 1
                 self._through_link(cmd)
                 self._answered.add(cmd.agent)
                 if self.live.issubset(self._answered):  # wake the barrier once, when complete
@@ -206,6 +214,21 @@ class WorldNode:
             pending = list(self._book.take_unpublished())
         for key, reason, count in pending:
             self._rejection_event(key, reason, count, f"{count} rejected ({reason})")
+
+    def _publish_command_timing(self) -> None:
+        """Per agent with any, the commands applied late and the steps without a command
+        (:data:`~swarm.core.admission.COMMANDS_LATE_KIND`, ``COMMANDS_MISSING_KIND``)."""
+        with self._cond:
+            late, missing = dict(self.late_by_agent), dict(self.missing_by_agent)
+        for agent in range(1, self.n_agents + 1):
+            source = keys.command(self.run_id, agent)
+            if late[agent]:
+                n = late[agent]
+                self.event(COMMANDS_LATE_KIND, f"{n} commands applied late", source=source, count=n)
+            if missing[agent]:
+                n = missing[agent]
+                what = f"{n} steps without a command: the UAV held its input"
+                self.event(COMMANDS_MISSING_KIND, what, source=source, count=n)
 
     # -- outbound -------------------------------------------------------------------------
     def event(
@@ -322,6 +345,7 @@ class WorldNode:
                     u[agent - 1] = cmd
                 if agent not in self._answered and agent in self.live:
                     missing.append(agent)
+                    self.missing_by_agent[agent] += 1
             self.missing_commands += len(missing)
             step, t_s = self.model.step, self.model.t_s
             self.model.advance(u)
@@ -344,7 +368,9 @@ class WorldNode:
         return missing
 
     def finish(self, state: str = "done") -> None:
-        """Publish the final truth (step K), the last rejection counts and the end of the run."""
+        """Publish the commands' timing, the final truth (step K), the last rejection counts and
+        the end of the run."""
+        self._publish_command_timing()
         self._publish_rejections()
         self._publish_truth()
         self._publish_clock(state)

@@ -100,16 +100,31 @@ def print_summary(summary: RunSummary) -> None:
             ("steps per second", "-" if sps is None else f"{sps:.1f}"),
             ("startup (launch to step 0)", "-" if startup is None else f"{startup:.2f} s"),
             ("agents lost", ", ".join(map(str, summary.lost_agents)) or "none"),
+            ("commands late / missing", _command_timing(summary)),
         ]
     for name, value in rows:
         table.add_row(name, value)
     out_console.print(table)
 
 
+def _command_timing(summary: RunSummary) -> str:
+    """Per agent with any: its commands applied late / its steps without one."""
+    late = [f"agent {c.agent}: {c.late} / {c.missing}" for c in summary.commands]
+    return "; ".join(late) or "none"
+
+
 def print_degraded(summary: RunSummary) -> None:
-    """Why a run is degraded: the agents lost, the controllers that failed."""
+    """Why a run is degraded: the agents lost, the controllers that failed, the agents that did
+    not answer a lockstep step."""
     if summary.lost_agents:
         err_console.print(f"[yellow]degraded:[/] agents lost during the run: {summary.lost_agents}")
+    if (summary.events or {}).get("command_missing"):
+        silent = [f"agent {c.agent} ({c.missing} steps)" for c in summary.commands if c.missing]
+        err_console.print(
+            "[yellow]degraded:[/] lockstep steps integrated without a command (not answered"
+            f" within the step timeout; the UAV held its input): {', '.join(silent) or '?'}",
+            highlight=False,
+        )
     for f in summary.controller_errors:
         err_console.print(
             f"[yellow]degraded:[/] agent {f.agent}: controller failed from step "

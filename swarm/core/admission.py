@@ -30,6 +30,8 @@ from collections.abc import Iterator
 from typing import Final
 
 __all__ = [
+    "COMMANDS_LATE_KIND",
+    "COMMANDS_MISSING_KIND",
     "COMMAND_BOUND_FACTOR",
     "CONFLICT_KIND",
     "LAUNCHER_PUBLISHER",
@@ -58,6 +60,14 @@ REJECTED_KIND: Final = "rejected_message"
 CONFLICT_KIND: Final = "message_conflict"
 """The event kind of a conflict: a second, different message for a key and step already
 answered. It degrades the run (swarm/results/accumulate.py, ``DEGRADING_EVENTS``)."""
+
+COMMANDS_LATE_KIND: Final = "commands_late"
+"""The event kind, at the end of a realtime run, of an agent's commands applied one step or more
+after the step they were made for (its ``count``; ``source``: the agent's command key)."""
+COMMANDS_MISSING_KIND: Final = "commands_missing"
+"""The event kind, at the end of a run, of the steps at which a live agent's command had not
+arrived when the world integrated (its ``count``; ``source``: the agent's command key): the UAV
+held its last input (docs/protocol.md, "A late, missing or bad command")."""
 
 REASONS: Final = (
     "undecodable",  # not a valid message of the key's type (bad JSON, schema, non-finite)

@@ -171,6 +171,8 @@ def report_tables(report: AnalysisReport) -> list[Table]:
         "p99",
         "max",
         "over Ts",
+        "late cmds",
+        "missing",
     ):
         agents.add_column(col, justify="right")
     for a in report.per_agent:
@@ -187,6 +189,8 @@ def report_tables(report: AnalysisReport) -> list[Table]:
             _fmt(s.p99),
             _fmt(s.max),
             str(s.over_budget),
+            str(a.commands_late),
+            str(a.commands_missing),
         )
     tables.append(agents)
     if report.controller_values:

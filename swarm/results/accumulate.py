@@ -21,9 +21,12 @@ import msgspec
 import numpy as np
 
 from swarm.core.admission import (
+    COMMANDS_LATE_KIND,
+    COMMANDS_MISSING_KIND,
     CONFLICT_KIND,
     REJECTED_KIND,
     SEQ_JUMP_MAX,
+    WORLD_PUBLISHER,
     publisher_may_send,
 )
 from swarm.core.frames import FloatArray
@@ -60,9 +63,16 @@ END_STATES: Final = ("done", "failed", "interrupted")
 KIND_CODE: Final = {kind: code for code, kind in enumerate(KINDS, start=1)}
 SEQ_CAP: Final = 1 << 26
 """Sequence numbers up to this are tracked in a byte array per publisher; beyond, in a dict."""
-DEGRADING_EVENTS: Final = frozenset({"agent_lost", CONTROLLER_ERROR, CONFLICT_KIND})
+LOCKSTEP_MISSING_KIND: Final = "command_missing"
+"""The world's event of a lockstep step integrated without the command of a live agent (it
+had not answered within the step timeout): that agent could not act."""
+DEGRADING_EVENTS: Final = frozenset(
+    {"agent_lost", CONTROLLER_ERROR, CONFLICT_KIND, LOCKSTEP_MISSING_KIND}
+)
 """Event kinds that make a run degraded (``degraded`` of the run summary and of the analysis
-report; ``swarm run`` then exits 3): a new kind of failure is one more name here. A conflict
+report; ``swarm run`` then exits 3): a new kind of failure is one more name here. A realtime
+run's late or missing commands are counted, not degrading (a controller slower than the period
+is a property of the controller under test, shown per agent). A conflict
 (docs/admission.md) degrades the run also when only a rejection count or this analysis saw
 it (:meth:`Accumulator.conflict_keys`)."""
 ANALYSIS_RECEIVER: Final = "analysis"
@@ -170,6 +180,10 @@ class AgentNumbers:
     """The commanded inputs, three values per command, in command_steps' order."""
     bundles: int = 0
     plans: int = 0
+    commands_late: int = 0
+    """Commands the world applied after their step (realtime; the world's end-of-run count)."""
+    commands_missing: int = 0
+    """Steps the world integrated without this agent's command (the UAV held its input)."""
     values: dict[str, array[float]] = field(default_factory=dict)
     """The controller's named telemetry values (``Telemetry.values``), by name, in step order."""
 
@@ -330,6 +344,8 @@ class Accumulator:
                 self.conflicts.add(m.source)
         elif m.kind == CONFLICT_KIND:
             self.conflicts.add(m.source)
+        elif m.kind in (COMMANDS_LATE_KIND, COMMANDS_MISSING_KIND):
+            self._command_timing(m)
         self.events.append(
             EventRecord(
                 step=m.step,
@@ -341,6 +357,17 @@ class Accumulator:
                 log_time_ns=log_ns,
             )
         )
+
+    def _command_timing(self, m: Event) -> None:
+        """The world's end-of-run count of one agent's late or missing commands."""
+        found = AGENT_IN.search(m.source)
+        if found is None or m.publisher != WORLD_PUBLISHER or m.count < 0:
+            return
+        a = self.agent(int(found.group(1)))
+        if m.kind == COMMANDS_LATE_KIND:
+            a.commands_late = max(a.commands_late, m.count)
+        else:
+            a.commands_missing = max(a.commands_missing, m.count)
 
     def _faults(self, _log_ns: int, m: Faults) -> None:
         for imp in m.impairments:

@@ -174,6 +174,10 @@ class AgentRow(msgspec.Struct, frozen=True, kw_only=True):
     solve_ms: SolveTimes
     telemetry: int
     commands: int
+    commands_late: int
+    """Applied after the step they were made for (realtime: the world's count)."""
+    commands_missing: int
+    """Steps integrated without this agent's command: its UAV held its input."""
     bundles: int
     plans: int
     cost_mean: float | None

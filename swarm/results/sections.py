@@ -237,6 +237,8 @@ def agent_rows(
                 ),
                 telemetry=len(a.solve_ms),
                 commands=len(a.command_steps),
+                commands_late=a.commands_late,
+                commands_missing=a.commands_missing,
                 bundles=a.bundles,
                 plans=a.plans,
                 cost_mean=float(np.mean(a.cost)) if a.cost else None,

@@ -22,11 +22,13 @@ from swarm.core.truth_series import truth_metrics
 from swarm.recording.damage import damage_warnings
 from swarm.recording.layout import RECORDER_PUBLISHER, RUN_END_METADATA
 from swarm.recording.reader import RecordingReader
+from swarm.results.accumulate import Accumulator
 from swarm.results.failures import ControllerFailure, controller_failures
 from swarm.results.reading import accumulate
 from swarm.results.report import RejectionRow
 
 __all__ = [
+    "CommandTiming",
     "ExitReport",
     "MessageCounts",
     "RejectionRow",
@@ -45,6 +47,26 @@ class MessageCounts(msgspec.Struct, frozen=True, kw_only=True):
     recorded: int
     lost: int | None
     duplicated: int | None
+
+
+class CommandTiming(msgspec.Struct, frozen=True, kw_only=True):
+    """One agent's commands that the world applied late or never had (the world's count at the
+    end of the run; docs/protocol.md, "A late, missing or bad command")."""
+
+    agent: int
+    late: int
+    """Applied one step or more after the step they were made for (realtime)."""
+    missing: int
+    """Steps integrated without a new command from this live agent: its UAV held its input."""
+
+
+def command_timing(acc: Accumulator) -> list[CommandTiming]:
+    """The agents with a late or missing command, in agent order."""
+    return [
+        CommandTiming(agent=i, late=a.commands_late, missing=a.commands_missing)
+        for i, a in sorted(acc.agents.items())
+        if a.commands_late or a.commands_missing
+    ]
 
 
 def rejection_rows(rows: list[tuple[str, str, str, int]]) -> list[RejectionRow]:
@@ -123,6 +145,9 @@ class RunSummary(msgspec.Struct, frozen=True, kw_only=True):
     """The keys on which two different messages claimed one step: the run is degraded."""
     seq_jumps: int = 0
     """Messages whose sequence number jumped too far to be trusted (not counted as lost)."""
+    commands: list[CommandTiming] = msgspec.field(default_factory=list)
+    """The agents whose commands came late or not at all (a controller slower than the
+    period, a stalled agent), in agent order; empty when every command was on time."""
 
 
 def summarise(
@@ -190,4 +215,5 @@ def summarise(
         rejections=rejection_rows(acc.rejection_rows()),
         conflicts=acc.conflict_keys(),
         seq_jumps=acc.seq_jumps(),
+        commands=command_timing(acc),
     )

@@ -41,6 +41,7 @@ SUMMARY_KEYS = {
     "rejections",
     "conflicts",
     "seq_jumps",
+    "commands",
 }
 """Every key of the run summary (swarm/results/summary.py); the sim leaves these null:"""
 SIM_NULLS = {"steps_per_s", "startup_s", "complete", "events", "status", "exit"}
@@ -71,6 +72,7 @@ def test_sim_json_summary_has_the_documented_shape(tmp_path: Path) -> None:
     assert summary["lost_agents"] == [] and summary["warnings"] == []
     # nothing on the in-memory bus is refused (docs/admission.md)
     assert (summary["rejections"], summary["conflicts"], summary["seq_jumps"]) == ([], [], 0)
+    assert summary["commands"] == []  # lockstep: every command for its step, none missing
     assert summary["scenario"] == "paper-straight"
     assert summary["controller"] == "dmpc"
     assert (summary["agents"], summary["steps"], summary["dt"]) == (4, 30, 0.1)

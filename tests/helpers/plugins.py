@@ -1,9 +1,10 @@
 """Controller plugins the tests load by module path (``tests.helpers.plugins:NAME``): one
-that raises, one that returns a non-finite input, one with required typed parameters, and
-objects that are not plugins (docs/controllers.md "Failures")."""
+that raises, one that returns a non-finite input, one slower than the period, one with required
+typed parameters, and objects that are not plugins (docs/controllers.md "Failures")."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +51,31 @@ RAISES = ControllerPlugin(
     name="raises", params=FailParams, build=lambda p, s: _Failing(p, s, nan=False)
 )
 NAN = ControllerPlugin(name="nan", params=FailParams, build=lambda p, s: _Failing(p, s, nan=True))
+
+
+@dataclass(frozen=True)
+class SlowParams:
+    agent: int = 2
+    """The agent whose controller is slow (the others answer at once with a zero input)."""
+    sleep_s: float = 0.15
+    """Wall time each of its periods takes."""
+
+
+class _Slow:
+    def __init__(self, params: SlowParams, setup: Setup) -> None:
+        self._params = params
+        self._agent = setup.agent
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, observation: Observation) -> Decision:
+        if self._agent == self._params.agent:
+            time.sleep(self._params.sleep_s)
+        return Decision(u_mps2=np.zeros(3), telemetry={"calls": 1.0})
+
+
+SLOW = ControllerPlugin(name="slow", params=SlowParams, build=_Slow)
 
 
 @dataclass(frozen=True)

@@ -149,10 +149,26 @@ def test_a_bad_plugin_fails_before_any_process_starts(
     assert not out.exists()
 
 
-def test_a_plugin_in_realtime_records_its_telemetry(tmp_path: Path) -> None:
+def test_a_plugin_slower_than_the_period_is_measured_in_realtime(tmp_path: Path) -> None:
+    """A file plugin in realtime whose agent 2 takes 0.15 s a period (the period: 0.05 s at
+    speed 2): its solve times are in its telemetry, and the world's count of its late and
+    missing commands is in the summary and `swarm analyze` (docs/protocol.md, "Late and
+    missing commands"); the run is not degraded by it."""
     out = tmp_path / "rt.mcap"
-    run = _fly("run", out, "--controller", "examples/formation_pd.py:PLUGIN",
+    run = _fly("run", out, "--controller", "tests/helpers/plugins.py:SLOW",
                "--time", "realtime", "--speed", "2")  # fmt: skip
     assert run["returncode"] == 0, run["stderr"]
     telemetry = [m for _k, _t, m in read_recording(out).messages if isinstance(m, Telemetry)]
-    assert telemetry and all("position_error_m" in m.values for m in telemetry)
+    assert telemetry and all("calls" in m.values for m in telemetry)
+    slow = [m.solve_ms for m in telemetry if m.agent == 2]
+    assert slow and min(slow) >= 150.0
+    timing = {c["agent"]: c for c in run["commands"]}
+    assert 2 in timing, run["commands"]
+    # one period in three gets a command at most: the rest of its steps are late or missing
+    assert timing[2]["late"] + timing[2]["missing"] >= int(STEPS) // 2, timing
+    analysed = json.loads(_swarm("analyze", str(out), "--json").stdout)
+    by_uav = {a["uav"]: a for a in analysed["per_agent"]}
+    assert (by_uav[2]["commands_late"], by_uav[2]["commands_missing"]) == (
+        timing[2]["late"],
+        timing[2]["missing"],
+    )

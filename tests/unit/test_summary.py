@@ -13,7 +13,7 @@ from swarm.core import config as cfg
 from swarm.core.messages import Event
 from swarm.results.accumulate import DEGRADING_EVENTS, Accumulator
 from swarm.results.strict_json import dumps
-from swarm.results.summary import RunSummary, summarise
+from swarm.results.summary import RunSummary, command_timing, summarise
 from swarm.run.sim import run_sim
 
 
@@ -71,3 +71,27 @@ def test_degraded_is_an_event_of_the_degrading_kinds(
     assert acc.degraded() is degraded
     assert acc.degraded() == any(k in DEGRADING_EVENTS for k in kinds)
     assert acc.lost_agents() == ([2] if degraded else [])
+
+
+def _counted(kind: str, agent: int, count: int, seq: int, publisher: str = "world") -> Event:
+    source = f"swarm/r/agent/{agent}/cmd"
+    return Event(
+        publisher=publisher, step=9, seq=seq, t_s=0.9, kind=kind, detail="", source=source,
+        count=count,
+    )  # fmt: skip
+
+
+def test_late_and_missing_commands_are_counted_per_agent_and_only_lockstep_misses_degrade() -> None:
+    """The world's end-of-run counts (docs/protocol.md, "A late, missing or bad command"):
+    per agent in the summary; a realtime run's late or missing commands do not degrade it, a
+    lockstep step without a live agent's command does; a forged count from another publisher
+    is ignored."""
+    acc = Accumulator()
+    acc.add("swarm/r/events", 0, _counted("commands_late", 2, 7, 0), 10)
+    acc.add("swarm/r/events", 1, _counted("commands_missing", 2, 3, 1), 10)
+    acc.add("swarm/r/events", 2, _counted("commands_missing", 4, 1, 2), 10)
+    acc.add("swarm/r/events", 3, _counted("commands_late", 3, 99, 3, publisher="agent-3"), 10)
+    assert [(c.agent, c.late, c.missing) for c in command_timing(acc)] == [(2, 7, 3), (4, 0, 1)]
+    assert acc.degraded() is False  # realtime: measured, not a failure
+    acc.add("swarm/r/events", 4, _event("command_missing", "", 4), 10)
+    assert acc.degraded() is True  # lockstep: an agent that did not answer could not act
