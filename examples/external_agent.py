@@ -195,8 +195,14 @@ class FormationPd:
 
 
 # -- the protocol -----------------------------------------------------------------------------
-def zenoh_config(endpoint: str, connect_timeout_s: float) -> zenoh.Config:
-    """A client of the world's endpoint; multicast scouting off (loopback only)."""
+def zenoh_config(
+    endpoint: str, connect_timeout_s: float, tls: dict[str, str] | None = None
+) -> zenoh.Config:
+    """A client of the world's endpoint; multicast scouting off (loopback only). With ``tls``
+    (a secure run's details: the run's CA, this agent's certificate and key), the link is TLS
+    with mutual authentication: the agent trusts the run's CA only and shows its certificate,
+    whose common name the world's access control knows (docs/protocol.md, "Connection
+    details")."""
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("scouting/multicast/enabled", "false")
@@ -208,6 +214,15 @@ def zenoh_config(endpoint: str, connect_timeout_s: float) -> zenoh.Config:
         "connect/retry",
         '{"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}',
     )
+    if tls is not None:
+        settings = {
+            "root_ca_certificate": tls["ca"],
+            "enable_mtls": True,
+            "connect_certificate": tls["cert"],
+            "connect_private_key": tls["key"],
+            "verify_name_on_connect": True,
+        }
+        conf.insert_json5("transport/link/tls", json.dumps(settings))
     return conf
 
 
@@ -242,7 +257,8 @@ class Agent:
             "congestion_control": zenoh.CongestionControl.BLOCK,
             "reliability": zenoh.Reliability.RELIABLE,
         }
-        with zenoh.open(zenoh_config(self.details["endpoint"], connect_timeout_s)) as session:
+        conf = zenoh_config(self.details["endpoint"], connect_timeout_s, self.details.get("tls"))
+        with zenoh.open(conf) as session:
             command = session.declare_publisher(self.keys["command"], **qos)
             plan = session.declare_publisher(self.keys["plan"], **qos)
             session.liveliness().declare_subscriber(

@@ -31,6 +31,9 @@ def print_external_agent(details: dict[str, Any], path: Path, timeout_s: float) 
         f"  details:  {path}",
         f"  start it: {hint(path)}",
     ]
+    tls = details.get("tls")
+    if tls is not None:  # a secure run: the agent's own certificate of this run's CA
+        lines[-2:-2] = [f"  tls:      CA {tls['ca']}, certificate {tls['cert']}, key {tls['key']}"]
     for line in lines:
         err_console.print(line, highlight=False, soft_wrap=True)
 

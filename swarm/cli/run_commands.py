@@ -276,12 +276,6 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         refused = check_external_agents(resolved, external)
         if refused is not None:
             raise fail(refused)
-        if external and secure:
-            raise fail(
-                "--external-agent with --secure: an external agent would need a certificate of "
-                "this run's own CA, which is not handed out yet; run it with --no-secure "
-                "(docs/security.md, docs/protocol.md)"
-            )
         if startup_timeout is None:
             startup_timeout = EXTERNAL_STARTUP_TIMEOUT_S if external else 30.0
         if startup_timeout <= 0:

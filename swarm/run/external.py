@@ -57,15 +57,24 @@ def check_external_agents(scenario: cfg.Scenario, agents: tuple[int, ...]) -> st
 
 
 def connection_details(
-    scenario: cfg.Scenario, *, run_id: str, endpoint: str, agent: int, time_mode: str
+    scenario: cfg.Scenario,
+    *,
+    run_id: str,
+    endpoint: str,
+    agent: int,
+    time_mode: str,
+    tls: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """The JSON an external agent ``agent`` is given (docs/protocol.md, "Connection details")."""
+    """The JSON an external agent ``agent`` is given (docs/protocol.md, "Connection details");
+    ``tls`` (a secure run): the paths of the run's CA and of the agent's certificate and key."""
     targets = [t + 1 for t in cfg.sensing_targets(scenario)[agent - 1]]
     heard = set(targets)
     for change in scenario.faults.topology:
         heard |= {t for o, t in change.sensing if o == agent}
     vehicle = scenario.vehicle
+    secure = {"tls": dict(tls)} if tls is not None else {}
     return {
+        **secure,
         "protocol_version": PROTOCOL_VERSION,
         "endpoint": endpoint,
         "run_id": run_id,

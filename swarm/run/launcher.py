@@ -281,7 +281,9 @@ def _specs(
     groups = _groups(scenario, per, options.external_agents)
     tls: tuple[str, ...] = ()
     if certs is not None:
-        issue_run_set(certs, groups, world_hosts=(options.host,))
+        # An external agent's certificate too: its person starts it with the printed details.
+        alone = [[agent] for agent in options.external_agents]
+        issue_run_set(certs, [*groups, *alone], world_hosts=(options.host,))
         tls = ("--tls", str(certs))
     world = ProcessSpec(
         "world",
@@ -372,8 +374,16 @@ def run_distributed(
         raise
     tls = role_files(certs, "launcher") if certs is not None else None
     for agent in options.external_agents:
+        files = role_files(certs, agent_role([agent])) if certs is not None else None
         details = external.connection_details(
-            scenario, run_id=run_id, endpoint=endpoint, agent=agent, time_mode=options.time_mode
+            scenario,
+            run_id=run_id,
+            endpoint=endpoint,
+            agent=agent,
+            time_mode=options.time_mode,
+            tls=None
+            if files is None
+            else {"ca": str(files.ca), "cert": str(files.cert), "key": str(files.key)},
         )
         details_path = external.write_details(work, details)
         if on_external is not None:

@@ -21,7 +21,6 @@ runner = CliRunner()
         (["--external-agent", "5"], "--external-agent: 5 is not an agent of this run (1..4)"),
         (["--external-agent", "2", "--kill", "2@0.5"], "agent 2 has a process fault"),
         (["--external-agent", "2", "--startup-timeout", "0"], "--startup-timeout: must be > 0"),
-        (["--external-agent", "2", "--secure"], "--external-agent with --secure"),
     ],
 )
 def test_refused_before_any_process_starts(tmp_path: Path, args: list[str], message: str) -> None:

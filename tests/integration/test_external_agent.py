@@ -65,9 +65,12 @@ def _swarm_run(*args: str) -> subprocess.Popen[str]:
     )  # fmt: skip
 
 
+@pytest.mark.parametrize("security", ["--no-secure", "--secure"])
 def test_the_example_agent_flies_the_plugin_trajectories(
-    tmp_path: Path, started: list[subprocess.Popen[Any]]
+    tmp_path: Path, started: list[subprocess.Popen[Any]], security: str
 ) -> None:
+    """Open, and secure: there the agent connects with the certificate the launcher issued it
+    (TLS, mutual authentication; the world's access control lets it send agent 2's keys)."""
     reference = tmp_path / "plugin.mcap"
     sim = subprocess.run(
         [sys.executable, "-m", "cli", "sim", "paper-straight", "--steps", STEPS, *PLUGIN,
@@ -77,7 +80,7 @@ def test_the_example_agent_flies_the_plugin_trajectories(
     assert sim.returncode == 0, sim.stderr[-2000:]
 
     out = tmp_path / "external.mcap"
-    run = _swarm_run(*PLUGIN, "--external-agent", "2", "--out", str(out), "--json")
+    run = _swarm_run(*PLUGIN, security, "--external-agent", "2", "--out", str(out), "--json")
     started.append(run)
     assert run.stderr is not None and run.stdout is not None
     said: queue.SimpleQueue[str] = queue.SimpleQueue()
@@ -90,6 +93,11 @@ def test_the_example_agent_flies_the_plugin_trajectories(
     assert "external agent 2" in text and details["endpoint"] in text
     assert details["run_id"] in text and details["keys"]["command"] in text
     assert f"details:  {found.group(1)}" in text
+    if security == "--secure":
+        assert details["endpoint"].startswith("tls/")
+        assert details["tls"]["cert"] in text and Path(details["tls"]["key"]).is_file()
+    else:
+        assert details["endpoint"].startswith("tcp/") and "tls" not in details
 
     # Its own process, isolated (-I: no PYTHONPATH, no script directory), from elsewhere.
     agent = subprocess.Popen(
