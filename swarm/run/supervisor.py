@@ -16,7 +16,10 @@ supervision loop acts on it, so spawning, signalling and the books of which proc
 agent happen in one place. Process faults (swarm/faults/process.py, docs/faults.md) are carried
 out here only: a request from the bus is done if it matches the scenario's schedule (action,
 agent, step) and has not been done yet; anything else is rejected, counted and recorded as a
-``fault_rejected`` event.
+``fault_rejected`` event. A request for step k is held until the world's clock has announced
+step k - 1 (the world asks for a step's faults right after that clock and waits for them before
+announcing k): a forged request for a scheduled fault cannot bring it forward, and in a secure
+run, where only the world can publish its clock (docs/security.md), it changes nothing at all.
 """
 
 from __future__ import annotations
@@ -202,6 +205,8 @@ class _Seen:
     gone: list[int] = field(default_factory=list)
     requests: list[Event] = field(default_factory=list)
     final_clock: str | None = None
+    clock_step: int = -1
+    """The step of the world's newest clock (-1 before the first)."""
 
 
 class Supervisor:
@@ -449,8 +454,12 @@ class Supervisor:
     # -- process faults (the one place they are carried out) -------------------------------
     def _apply_requests(self) -> None:
         with self._seen.lock:
-            requests, self._seen.requests = self._seen.requests, []
-        for event in requests:
+            now = self._seen.clock_step
+            # Held until the world has announced the step before theirs (the module docstring);
+            # one the world never reaches is never done.
+            due = [e for e in self._seen.requests if e.step <= now + 1]
+            self._seen.requests = [e for e in self._seen.requests if e not in due]
+        for event in due:
             what = event.kind.removeprefix("fault_")
             agent = keys.agent_of(f"{keys.run_prefix(self.run_id)}/{event.source}/cmd")
             wanted = (event.step, agent, what)
@@ -563,8 +572,10 @@ class Supervisor:
             return  # not the world's clock (docs/admission.md)
         if self._progress is not None and clock.state == "running":
             self._progress(clock.step, self.scenario.time.steps)
-        if clock.state in FINAL_CLOCK_STATES:
-            with self._seen.lock:
+        with self._seen.lock:
+            if clock.state == "running":
+                self._seen.clock_step = clock.step
+            if clock.state in FINAL_CLOCK_STATES:
                 self._seen.final_clock = clock.state
 
     def _on_events(self, _key: str, payload: bytes) -> None:

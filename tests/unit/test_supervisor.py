@@ -161,7 +161,15 @@ class Harness:
             assert self.thread.is_alive(), f"finished before {state}: {self.states}"
             time.sleep(0.002)
 
-    def world_event(self, kind: str, agent: int, step: int) -> None:
+    def world_clock(self, step: int) -> None:
+        clock = Clock(publisher="world", step=step, seq=0, t_s=step * 0.1, state="running")
+        self.bus.publish(keys.clock(RUN), encode(clock))
+
+    def world_event(self, kind: str, agent: int, step: int, *, clock: bool = True) -> None:
+        """A process-fault request as the world makes it: after its clock of the step before
+        (``clock=False``: the request alone, as a forger sends it ahead of time)."""
+        if clock:
+            self.world_clock(step - 1)
         event = Event(
             publisher="world",
             step=step,
@@ -376,6 +384,25 @@ def test_a_forged_fault_request_is_rejected_and_counted(kind: str, agent: int, s
     report = h.finish()
     assert report.rejected_requests == 1
     assert report.faults_done == []
+
+
+def test_a_request_ahead_of_the_worlds_clock_waits_for_it() -> None:
+    """A forged request for the scheduled kill (step 10), sent while the world is at step 4,
+    kills nothing until the world's clock announces step 9; then the kill is done once, and the
+    world's own request after it is one too many."""
+    h = Harness(_crash_restart()).start()
+    h.wait_state(State.RUNNING)
+    h.world_clock(4)
+    h.world_event("fault_kill", 2, step=10, clock=False)
+    time.sleep(0.3)  # many supervision periods: a request that were due would be done by now
+    assert not [e for e in h.events if e.kind in (FAULT_DONE, FAULT_REJECTED)]
+    assert len(h.control.spawned) == 6 and all(p.poll() is None for p in h.control.spawned)
+    h.world_event("fault_kill", 2, step=10)  # the world: its clock of step 9, then the request
+    h.wait_event(FAULT_DONE)
+    h.wait_event(FAULT_REJECTED)
+    assert h.control.role("agent-2").poll() == -9
+    report = h.finish()
+    assert report.rejected_requests == 1 and len(report.faults_done) == 1
 
 
 def test_a_request_repeated_is_carried_out_once() -> None:
