@@ -17,11 +17,12 @@ process dies).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import threading
 from collections import deque
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
+from typing import Generic, Protocol, TypeVar, runtime_checkable
 
 from swarm.core.messages import Message, encode
 
@@ -145,12 +146,83 @@ def key_matches(key_expr: str, key: str) -> bool:
     return _match_chunks(check_key_expr(key_expr), check_key(key))
 
 
+class _Interest(Protocol):
+    """A subscription or a watch, as :class:`_KeyIndex` files it."""
+
+    pattern: list[str]
+    order: int
+
+
+_I = TypeVar("_I", bound=_Interest)
+
+
+class _KeyIndex(Generic[_I]):
+    """Subscriptions (or watches) by key expression, for the keys they match in the order
+    they were made (the bus's delivery order). One without a wildcard is filed under its key,
+    so finding the matches of a key costs a look-up plus a scan of the wildcard ones only: a
+    swarm of N agents, each subscribing to its own keys, routes in O(N) instead of O(N^2)."""
+
+    def __init__(self) -> None:
+        self._exact: dict[str, dict[_I, None]] = {}
+        self._wild: dict[_I, None] = {}
+
+    @staticmethod
+    def _exact_key(item: _I) -> str | None:
+        pattern = item.pattern
+        return None if any(c in ("*", "**") for c in pattern) else "/".join(pattern)
+
+    def add(self, item: _I) -> str | None:
+        """File ``item``; returns its key when it has no wildcard (only that key's matches
+        change), None otherwise (any key's may)."""
+        key = self._exact_key(item)
+        if key is None:
+            self._wild[item] = None
+        else:
+            self._exact.setdefault(key, {})[item] = None
+        return key
+
+    def remove(self, item: _I) -> tuple[bool, str | None]:
+        """Unfile ``item``: (whether it was filed, its key or None as :meth:`add`)."""
+        key = self._exact_key(item)
+        bucket = self._wild if key is None else self._exact.get(key, {})
+        if item not in bucket:
+            return False, key
+        del bucket[item]
+        if key is not None and not bucket:
+            del self._exact[key]
+        return True, key
+
+    def matching(self, key: str) -> list[_I]:
+        """Every filed item whose expression matches the concrete ``key``, oldest first."""
+        exact = list(self._exact.get(key, ()))
+        chunks = key.split("/")
+        wild = [w for w in self._wild if _match_chunks(w.pattern, chunks)]
+        if not wild:
+            return exact
+        if not exact:
+            return wild
+        return sorted(exact + wild, key=lambda item: item.order)
+
+    def items(self) -> list[_I]:
+        every = [i for bucket in self._exact.values() for i in bucket] + list(self._wild)
+        return sorted(every, key=lambda item: item.order)
+
+    def clear(self) -> None:
+        self._exact.clear()
+        self._wild.clear()
+
+
+_ORDER = itertools.count()
+"""Creation order of subscriptions and watches (their delivery order)."""
+
+
 class _MemorySubscription:
     def __init__(self, bus: InMemoryBus, key_expr: str, callback: Callback) -> None:
         self.key_expr = key_expr
         self.pattern = check_key_expr(key_expr)
         self.callback = callback
         self.closed = False
+        self.order = next(_ORDER)
         self._bus = bus
 
     def close(self) -> None:
@@ -163,6 +235,7 @@ class _MemoryWatch:
         self.pattern = check_key_expr(key_expr)
         self.on_change = on_change
         self.closed = False
+        self.order = next(_ORDER)
         self._bus = bus
 
     def close(self) -> None:
@@ -208,13 +281,16 @@ class InMemoryBus:
         """Number of callback invocations (successful or not)."""
         self.callback_errors = 0
         """Number of callbacks that raised."""
-        self._subs: list[_MemorySubscription] = []
+        self._subs: _KeyIndex[_MemorySubscription] = _KeyIndex()
         self._routes: dict[str, tuple[_MemorySubscription, ...]] = {}
-        """Matching subscriptions per key, in subscription order (cleared when they change)."""
+        """Matching subscriptions per key, in subscription order (a key's entry goes when a
+        subscription on it changes; every entry when a wildcard one does)."""
         self._queue: deque[tuple[str, bytes | bool]] = deque()
         """Pending deliveries: (key, payload) of a publication, or (key, alive) of a token."""
-        self._watches: list[_MemoryWatch] = []
+        self._watches: _KeyIndex[_MemoryWatch] = _KeyIndex()
         self._tokens: list[_MemoryToken] = []
+        self._token_keys: dict[str, int] = {}
+        """Tokens per key, keys in the order of their first declaration."""
         self._lock = threading.RLock()
         self._draining = False
         self._closed = False
@@ -252,8 +328,7 @@ class InMemoryBus:
             self._draining = False
 
     def _deliver_presence(self, key: str, alive: bool) -> None:
-        chunks = key.split("/")
-        for watch in [w for w in self._watches if _match_chunks(w.pattern, chunks)]:
+        for watch in self._watches.matching(key):
             if watch.closed:
                 continue
             self.delivered += 1
@@ -266,9 +341,7 @@ class InMemoryBus:
     def _deliver(self, key: str, payload: bytes) -> None:
         route = self._routes.get(key)
         if route is None:
-            chunks = key.split("/")
-            route = tuple(s for s in self._subs if _match_chunks(s.pattern, chunks))
-            self._routes[key] = route
+            route = self._routes[key] = tuple(self._subs.matching(key))
         for sub in route:
             if sub.closed:
                 continue
@@ -284,16 +357,22 @@ class InMemoryBus:
         with self._lock:
             if self._closed:
                 raise RuntimeError("subscribe on a closed bus")
-            self._subs.append(sub)
-            self._routes.clear()
+            self._forget_routes(self._subs.add(sub))
         return sub
+
+    def _forget_routes(self, key: str | None) -> None:
+        """The routes a subscription change touches: its key's, or all for a wildcard."""
+        if key is None:
+            self._routes.clear()
+        else:
+            self._routes.pop(key, None)
 
     def _remove(self, sub: _MemorySubscription) -> None:
         with self._lock:
             sub.closed = True
-            if sub in self._subs:
-                self._subs.remove(sub)
-                self._routes.clear()
+            filed, key = self._subs.remove(sub)
+            if filed:
+                self._forget_routes(key)
 
     def declare_alive(self, key: str) -> AliveToken:
         check_key(key)
@@ -302,6 +381,7 @@ class InMemoryBus:
             if self._closed:
                 raise RuntimeError("declare_alive on a closed bus")
             self._tokens.append(token)
+            self._token_keys[key] = self._token_keys.get(key, 0) + 1
             self._enqueue(key, True)
         return token
 
@@ -311,7 +391,11 @@ class InMemoryBus:
                 return
             token.undeclared = True
             self._tokens.remove(token)
-            if not any(t.key == token.key for t in self._tokens):
+            left = self._token_keys[token.key] - 1
+            if left:
+                self._token_keys[token.key] = left
+            else:
+                del self._token_keys[token.key]
                 self._enqueue(token.key, False)
 
     def watch_alive(self, key_expr: str, on_change: AliveCallback) -> Subscription:
@@ -319,11 +403,16 @@ class InMemoryBus:
         with self._lock:
             if self._closed:
                 raise RuntimeError("watch_alive on a closed bus")
-            self._watches.append(watch)
-            present = dict.fromkeys(t.key for t in self._tokens)  # declaration order, once each
-            for key in present:
-                if _match_chunks(watch.pattern, key.split("/")):
-                    self._deliver_history(watch, key)
+            self._watches.add(watch)
+            # The present tokens, once a key, in the order their keys were first declared.
+            exact = "/".join(watch.pattern) if "*" not in watch.key_expr else None
+            if exact is not None:
+                if exact in self._token_keys:
+                    self._deliver_history(watch, exact)
+            else:
+                for key in list(self._token_keys):
+                    if _match_chunks(watch.pattern, key.split("/")):
+                        self._deliver_history(watch, key)
         return watch
 
     def _deliver_history(self, watch: _MemoryWatch, key: str) -> None:
@@ -338,8 +427,7 @@ class InMemoryBus:
     def _unwatch(self, watch: _MemoryWatch) -> None:
         with self._lock:
             watch.closed = True
-            if watch in self._watches:
-                self._watches.remove(watch)
+            self._watches.remove(watch)
 
     def close(self) -> None:
         with self._lock:
@@ -350,10 +438,10 @@ class InMemoryBus:
             for token in list(self._tokens):
                 self._undeclare(token)
             self._closed = True
-            for watch in self._watches:
+            for watch in self._watches.items():
                 watch.closed = True
             self._watches.clear()
-            for sub in self._subs:
+            for sub in self._subs.items():
                 sub.closed = True
             self._subs.clear()
             self._routes.clear()

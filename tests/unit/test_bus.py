@@ -460,3 +460,50 @@ def test_presence_changes_from_a_callback_are_queued_in_order() -> None:
     bus.watch_alive("a/alive", lambda _k, alive: order.append(f"alive={alive}"))
     bus.publish("a/data", b"x")
     assert order == ["data seen", "alive=True"]
+
+
+def test_routes_keep_subscription_order_across_exact_and_wildcard_changes() -> None:
+    """Subscriptions without a wildcard are filed by key (swarm/transport/bus.py, _KeyIndex):
+    delivery still follows subscription order, and a route changes with each subscription made
+    or closed on its key or by a wildcard, between publications."""
+    bus = InMemoryBus()
+    log: list[str] = []
+
+    def logger(name: str) -> Callable[[str, bytes], None]:
+        return lambda _key, _payload: log.append(name)
+
+    first = bus.subscribe("a/b", logger("exact1"))
+    bus.subscribe("a/*", logger("wild"))
+    bus.subscribe("a/b", logger("exact2"))
+    bus.publish("a/b", b"1")
+    assert log == ["exact1", "wild", "exact2"]
+    log.clear()
+    first.close()
+    late = bus.subscribe("**", logger("all"))
+    bus.subscribe("a/c", logger("other key"))
+    bus.publish("a/b", b"2")
+    assert log == ["wild", "exact2", "all"]
+    log.clear()
+    late.close()
+    bus.publish("a/b", b"3")
+    bus.publish("a/c", b"4")
+    assert log == ["wild", "exact2", "wild", "other key"]
+
+
+def test_a_new_watcher_sees_the_present_tokens_of_its_key_or_pattern() -> None:
+    bus = InMemoryBus()
+    tokens = [bus.declare_alive(k) for k in ("r/agent/2/alive", "r/agent/1/alive", "r/world")]
+    bus.declare_alive("r/agent/2/alive")  # a second token on one key: one appearance
+    seen: list[tuple[str, str, bool]] = []
+    bus.watch_alive("r/agent/*/alive", lambda k, a: seen.append(("wild", k, a)))
+    bus.watch_alive("r/world", lambda k, a: seen.append(("exact", k, a)))
+    bus.watch_alive("r/nothing", lambda k, a: seen.append(("none", k, a)))
+    assert seen == [
+        ("wild", "r/agent/2/alive", True),
+        ("wild", "r/agent/1/alive", True),
+        ("exact", "r/world", True),
+    ]
+    seen.clear()
+    tokens[0].undeclare()  # agent 2 still has its second token
+    tokens[2].undeclare()
+    assert seen == [("exact", "r/world", False)]
