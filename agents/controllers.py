@@ -5,6 +5,9 @@
 - ``dmpc``: Algorithm II, eq. 12 minimised by ACO_R over the backstepping gains along the horizon
   (paper section III.C: "the continuous optimization of the coefficients in the Backstepping
   Control by the MPC"); receding horizon, the first input is applied.
+- ``dmpc`` with ``search = "inputs"``: eq. 12 minimised by ACO_R over the input sequence
+  itself (agents/input_search.py); the first input is applied, the plan shifted is the next
+  warm start.
 - ``qp``: the same cost on the linearised condensed model, solved exactly (agents/qp.py).
 """
 
@@ -12,9 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents import gain_search
+from agents import gain_search, input_search
 from agents.aco import AcoSettings, draw
 from agents.gain_search import gain_sequences, search_gains
+from agents.input_search import search_inputs, shifted
 from agents.interface import Controller, ControlResult
 from agents.prediction import (
     CostWeights,
@@ -26,6 +30,7 @@ from agents.prediction import (
 )
 from agents.qp import QpController
 from swarm.core.config import ControllerConfig, DmpcConfig, VehicleConfig
+from swarm.core.frames import FloatArray
 
 
 def input_limits(vehicle: VehicleConfig) -> InputLimits:
@@ -143,6 +148,69 @@ class DmpcController:
         )
 
 
+class InputDmpcController:
+    """Algorithm II over the input sequence (``search = "inputs"``, agents/input_search.py):
+    ACO_R over u(0..N-1), warm-started from the previous plan shifted by one step, the fixed
+    gains' backstepping plan and u = 0."""
+
+    name = "dmpc"
+
+    def __init__(
+        self,
+        *,
+        config: DmpcConfig,
+        fixed_gains: tuple[float, float],
+        weights: CostWeights,
+        rng: np.random.Generator,
+    ) -> None:
+        self._config = config
+        self._weights = weights
+        self._rng = rng
+        warm_up()
+        input_search.warm_up()
+        self._fixed = fixed_gains
+        self._previous: FloatArray | None = None
+        """The plan chosen at the last step (None: no warm start yet)."""
+        self._settings = AcoSettings(
+            ants=config.ants,
+            archive=config.archive,
+            iterations=config.iterations,
+            q=config.q,
+            xi=config.xi,
+            initial=config.initial,
+        )
+
+    def reset(self) -> None:
+        """Forget the previous plan: the next search starts without it."""
+        self._previous = None
+
+    def solve(self, problem: TrackingProblem) -> ControlResult:
+        horizon = self._config.horizon
+        prediction = predict(problem, horizon)
+        k1 = np.full((1, horizon), self._fixed[0])
+        k2 = np.full((1, horizon), self._fixed[1])
+        law_plan = rollout(problem, prediction, self._weights, k1, k2).inputs_mps2[0]
+        seeds = [law_plan, np.zeros((horizon, 3))]
+        if self._previous is not None:
+            seeds.insert(0, shifted(self._previous))
+        found = search_inputs(
+            problem,
+            prediction,
+            self._weights,
+            horizon=horizon,
+            seeds=np.stack(seeds),
+            settings=self._settings,
+            rng=self._rng,
+        )
+        self._previous = found.plan_mps2
+        return ControlResult(
+            u_mps2=found.plan_mps2[0].copy(),
+            cost=found.best_cost,
+            gains=np.zeros((0, 2)),
+            plan_mps2=found.plan_mps2,
+        )
+
+
 class NullController:
     """Zero input, no solve: the same messages as a real controller with the work removed.
 
@@ -169,6 +237,8 @@ def make_controller(config: ControllerConfig, *, rng: np.random.Generator) -> Co
         return BacksteppingController(
             k1=gains[0], k2=gains[1], horizon=config.dmpc.horizon, weights=weights
         )
+    if config.kind == "dmpc" and config.dmpc.search == "inputs":
+        return InputDmpcController(config=config.dmpc, fixed_gains=gains, weights=weights, rng=rng)
     if config.kind == "dmpc":
         return DmpcController(config=config.dmpc, fixed_gains=gains, weights=weights, rng=rng)
     if config.kind == "none":

@@ -239,6 +239,13 @@ class DmpcConfig(_Cfg, frozen=True, kw_only=True):
     """ACO_R locality of the search (rank-weight spread)."""
     xi: float = 0.85
     """ACO_R speed of convergence (pheromone evaporation analogue)."""
+    search: Literal["gains", "inputs"] = "gains"
+    """What ACO_R searches. 'gains': the backstepping gains (k1, k2), the input following from
+    the law (section III.C's reading, the default); 'inputs': the input sequence u(0..N-1)
+    itself, 3 N values in the rate-reachable box, as eq. 12 states the problem
+    (agents/input_search.py, docs/model.md section 7, docs/decisions.md). Both use the
+    settings above (ants, archive, iterations, initial, q, xi); the gain fields do not apply
+    to 'inputs'."""
 
 
 class ControllerConfig(_Cfg, frozen=True, kw_only=True):
