@@ -1,5 +1,6 @@
-"""Run every benchmark in turn: world step, controller solve, ACO gap, distributed runtime,
-analysis, transport, the DMPC's robustness to faults, a flood on one key, and secure runs.
+"""Run every benchmark in turn: world step, controller solve, ACO gap, the DMPC over gains or
+inputs, distributed runtime, analysis, transport, the DMPC's robustness to faults, a flood on
+one key, and secure runs.
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
@@ -21,6 +22,7 @@ from typing import Any
 from benchmarks import (
     bench_aco_gap,
     bench_analysis,
+    bench_dmpc_search,
     bench_faults,
     bench_flood,
     bench_runtime,
@@ -39,6 +41,7 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_world", bench_world.main, ["--reps", "50", "--warmup", "5"] if quick else []),
         ("bench_solve", bench_solve.main, ["--quick"] if quick else []),
         ("bench_aco_gap", bench_aco_gap.main, ["--quick"] if quick else []),
+        ("bench_dmpc_search", bench_dmpc_search.main, ["--quick"] if quick else []),
         (
             "bench_runtime",
             bench_runtime.main,

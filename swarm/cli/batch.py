@@ -23,6 +23,7 @@ from swarm.cli.options import (
     JsonOpt,
     KillOpt,
     LatencyOpt,
+    PresetOpt,
     RestartOpt,
     ScenarioArg,
     SetOpt,
@@ -101,6 +102,7 @@ def sweep(
     kill: KillOpt = None,
     restart: RestartOpt = None,
     fault: FaultOpt = None,
+    preset: PresetOpt = None,
     set_: SetOpt = None,
 ) -> None:
     """Run a grid of settings x seeds (in-process lockstep runs in parallel), resumably;
@@ -119,7 +121,13 @@ def sweep(
     if controller is not None and any(a.name == "controller" for a in axes):
         raise fail("--controller: the controller is also swept (--grid controller=...)")
     base = resolve_scenario(
-        scenario, controller=controller, seed=None, steps=steps, agents=agents, sets=set_
+        scenario,
+        controller=controller,
+        seed=None,
+        steps=steps,
+        agents=agents,
+        presets=preset,
+        sets=set_,
     )
     source = scenario or cfg.DEFAULT_SCENARIO
     faults = fault_options(dropout, burst, latency, jitter, kill, restart, fault)

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from swarm.core.config.presets import PRESETS
+
 if TYPE_CHECKING:
     from swarm.faults.options import FaultOptions
 
@@ -120,6 +122,17 @@ SetOpt = Annotated[
         help="Any scenario field by its dotted path, VALUE in TOML: controller.dmpc.horizon=10, "
         'estimator.method="polynomial" (repeatable; after the other options; in a sweep, '
         "to the base scenario, under the grid).",
+    ),
+]
+
+PresetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--preset",
+        metavar="NAME",
+        help="A named set of --set assignments, applied before --set (which still wins): "
+        + ", ".join(f"{name} ({PRESETS[name].description})" for name in sorted(PRESETS))
+        + ". Listed by `swarm scenarios` (repeatable).",
     ),
 ]
 

@@ -27,6 +27,7 @@ from swarm.cli.options import (
     KillOpt,
     LatencyOpt,
     OutOpt,
+    PresetOpt,
     RestartOpt,
     ScenarioArg,
     SecureOpt,
@@ -43,6 +44,7 @@ from swarm.cli.printers import (
 )
 from swarm.cli.scenario_input import recording_path, resolve_scenario
 from swarm.core import config as cfg
+from swarm.core.config.presets import describe
 from swarm.results import strict_json
 from swarm.run.external import EXTERNAL_STARTUP_TIMEOUT_S, check_external_agents
 from swarm.security import SECURE_BY_DEFAULT
@@ -64,6 +66,7 @@ def sim(
     kill: KillOpt = None,
     restart: RestartOpt = None,
     fault: FaultOpt = None,
+    preset: PresetOpt = None,
     set_: SetOpt = None,
 ) -> None:
     """Run world, agents and recorder in one process (in-memory bus, lockstep)."""
@@ -76,6 +79,7 @@ def sim(
         steps=steps,
         agents=agents,
         faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+        presets=preset,
         sets=set_,
     )
     path = recording_path(scenario, resolved, out=out, force=force, mode="sim")
@@ -112,6 +116,14 @@ def scenarios() -> None:
     out_console.print(
         "Any scenario with --agents N: a generated formation of N UAVs (tree sensing)."
     )
+    presets = Table(show_header=True, title="presets (--preset NAME on sim, run, sweep, validate)")
+    presets.add_column("name", style="bold")
+    presets.add_column("sets")
+    presets.add_column("description")
+    for name in sorted(cfg.PRESETS):
+        p = cfg.PRESETS[name]
+        presets.add_row(name, describe(p), p.description)
+    out_console.print(presets)
 
 
 def controllers(as_json: JsonOpt = False) -> None:
@@ -170,6 +182,7 @@ def validate(
     kill: KillOpt = None,
     restart: RestartOpt = None,
     fault: FaultOpt = None,
+    preset: PresetOpt = None,
     set_: SetOpt = None,
 ) -> None:
     """Validate a scenario (with overrides) and print the resolved configuration as JSON."""
@@ -180,6 +193,7 @@ def validate(
         steps=steps,
         agents=agents,
         faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+        presets=preset,
         sets=set_,
     )
     sys.stdout.write(json.dumps(json.loads(cfg.to_json(resolved)), indent=2) + "\n")
@@ -239,6 +253,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         kill: KillOpt = None,
         restart: RestartOpt = None,
         fault: FaultOpt = None,
+        preset: PresetOpt = None,
         set_: SetOpt = None,
         secure: SecureOpt = SECURE_BY_DEFAULT,
     ) -> None:
@@ -264,6 +279,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
             steps=steps,
             agents=agents,
             faults=fault_options(dropout, burst, latency, jitter, kill, restart, fault),
+            presets=preset,
             sets=set_,
         )
         if time_mode not in ("lockstep", "realtime"):

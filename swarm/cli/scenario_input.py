@@ -48,12 +48,14 @@ def resolve_scenario(
     steps: int | None,
     agents: int | None,
     faults: FaultOptions | None = None,
+    presets: list[str] | None = None,
     sets: list[str] | None = None,
 ) -> cfg.Scenario:
     """Load (a built-in, a TOML file, or a resolved .json from `swarm validate`), override and
     validate a scenario; exit 2 naming the field on any problem. ``faults``: a
-    :class:`swarm.faults.options.FaultOptions` from the fault shorthands; ``sets``: the
-    ``--set KEY=VALUE`` assignments."""
+    :class:`swarm.faults.options.FaultOptions` from the fault shorthands; ``presets``: the
+    ``--preset NAME`` names (swarm/core/config/presets.py), applied before ``sets``, the
+    ``--set KEY=VALUE`` assignments, so that a ``--set`` of the same field wins."""
     source = scenario or cfg.DEFAULT_SCENARIO
     try:
         loaded = load_scenario(scenario)
@@ -66,6 +68,10 @@ def resolve_scenario(
             fields = fault_fields(faults, resolved, source=source)
             if fields:
                 resolved = cfg.set_fields(resolved, fields, source=source)
+        if presets:
+            resolved = cfg.set_fields(
+                resolved, cfg.preset_fields(presets, source=source), source=source
+            )
         if sets:
             from swarm.faults.options import parse_assignment
 

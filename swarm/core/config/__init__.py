@@ -13,7 +13,8 @@ module (docs/architecture.md, "Configuration"):
 - ``load``: builtin scenarios (``swarm/scenarios/*.toml``) and TOML files;
 - ``serialise``: :func:`to_json` / :func:`from_json`;
 - ``generate``: :func:`generated_scenario`, a formation of any size;
-- ``overrides``: :func:`apply_overrides`, :func:`set_fields`, command-line values.
+- ``overrides``: :func:`apply_overrides`, :func:`set_fields`, command-line values;
+- ``presets``: named sets of assignments (``--preset delay-aware``), :func:`preset_fields`.
 
 Every error is a :class:`ScenarioError` naming the source (file, builtin or generator), the
 dotted path of the field (``time.ts_s``, ``formation.offsets_m[2]``) and a readable reason.
@@ -41,6 +42,7 @@ from swarm.core.config.load import (
     parse_scenario,
 )
 from swarm.core.config.overrides import apply_overrides, parse_value, set_fields, split_values
+from swarm.core.config.presets import PRESETS, Preset, preset_fields
 from swarm.core.config.schema import (
     BacksteppingConfig,
     ConstantWind,
@@ -72,6 +74,7 @@ __all__ = [
     "DEFAULT_SCENARIO",
     "GRID_SPACING_M",
     "LINK_KINDS",
+    "PRESETS",
     "BacksteppingConfig",
     "ConstantWind",
     "ControllerConfig",
@@ -86,6 +89,7 @@ __all__ = [
     "LinkFaults",
     "LinkKind",
     "PaperWind",
+    "Preset",
     "ReferenceConfig",
     "Scenario",
     "ScenarioError",
@@ -106,6 +110,7 @@ __all__ = [
     "parse_controller_ref",
     "parse_scenario",
     "parse_value",
+    "preset_fields",
     "sensing_targets",
     "set_fields",
     "split_values",
