@@ -1,6 +1,6 @@
 """Algorithm II over the input sequence, as eq. 12 states it: ACO_R searches u(0..N-1).
 
-``controller.dmpc.search = "inputs"`` (docs/model.md section 7, "The input search";
+``controller.dmpc.search = "inputs"`` (docs/model.md section 7.5;
 docs/decisions.md, "The DMPC over the input sequence"). The decision vector is the input
 sequence itself, 3 N values [u_x(0), u_y(0), u_z(0), u_x(1), ...] in m/s^2, instead of the
 backstepping gains (agents/gain_search.py). Its box is the set the rate bound lets the inputs

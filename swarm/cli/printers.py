@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from rich.table import Table
 
 from swarm.cli.console import err_console, out_console
+from swarm.core.metrics import separation_text
 
 if TYPE_CHECKING:
     from swarm.results.summary import RunSummary
@@ -71,7 +72,7 @@ def print_summary(summary: RunSummary) -> None:
     if m is None:
         rows.append(("metrics", "none: no truth recorded"))
     else:
-        settle, separation = m.settling_time_s, m.min_separation_m
+        settle = m.settling_time_s
         rows += [
             ("formation error RMS", f"{m.formation_rms_m:.3f} m"),
             ("formation error RMS, last 5 s", f"{m.formation_rms_last5_m:.3f} m"),
@@ -81,7 +82,7 @@ def print_summary(summary: RunSummary) -> None:
             ("IAE of the errors", f"{m.iae_m_s:.2f} m s"),
             ("control total variation", f"{m.control_tv:.1f} m/s^2"),
             ("control effort", f"{m.control_effort:.1f} m^2/s^3"),
-            ("min separation", "-" if separation is None else f"{separation:.2f} m"),
+            ("min separation", separation_text(m)),
             (
                 "solve time p50 / p99 / max",
                 f"{m.solve_ms.p50:.3f} / {m.solve_ms.p99:.3f} / {m.solve_ms.max:.3f} ms",

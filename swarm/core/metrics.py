@@ -45,15 +45,37 @@ def settling_time(
     return round((last + 1) * ts_s, 9)  # k * Ts without float noise (4.8, not 4.800000000000001)
 
 
+class ClosestPair(msgspec.Struct, frozen=True, kw_only=True):
+    """Where the smallest distance between two UAVs occurred (:func:`closest_pair`)."""
+
+    distance_m: float
+    frame: int
+    """Index of the first frame (row of the positions) at which it occurred."""
+    pair: tuple[int, int]
+    """The two UAVs, 1-based ids, smaller first."""
+
+
+def closest_pair(positions_m: FloatArray) -> ClosestPair | None:
+    """The smallest distance between any two UAVs over the run, the first frame it occurs at
+    and the pair; None for one UAV. positions_m (K+1, N, 3)."""
+    if positions_m.shape[1] < 2:
+        return None
+    best: ClosestPair | None = None
+    for k, frame in enumerate(positions_m):
+        d, idx = cKDTree(frame).query(frame, k=2)
+        j = int(np.argmin(d[:, 1]))
+        if best is None or d[j, 1] < best.distance_m:
+            # Two UAVs at one point: the nearest of j may be listed as j itself.
+            other = int(idx[j, 1]) if int(idx[j, 1]) != j else int(idx[j, 0])
+            a, b = sorted((j + 1, other + 1))
+            best = ClosestPair(distance_m=float(d[j, 1]), frame=k, pair=(a, b))
+    return best
+
+
 def min_separation(positions_m: FloatArray) -> float:
     """Smallest distance between any two UAVs over the run, m (inf for one UAV)."""
-    if positions_m.shape[1] < 2:
-        return float("inf")
-    best = np.inf
-    for frame in positions_m:
-        d, _ = cKDTree(frame).query(frame, k=2)
-        best = min(best, float(d[:, 1].min()))
-    return best
+    found = closest_pair(positions_m)
+    return float("inf") if found is None else found.distance_m
 
 
 LAST_WINDOW_S = 5.0
@@ -104,6 +126,23 @@ class Metrics(msgspec.Struct, frozen=True, kw_only=True):
     min_separation_m: float | None
     """:func:`min_separation`; None for one UAV (no pair: the distance is not finite)."""
     solve_ms: SolveStats
+    min_separation_pair: tuple[int, int] | None = None
+    """The two UAVs (1-based ids) at ``min_separation_m`` (:func:`closest_pair`); None for one
+    UAV."""
+    min_separation_t_s: float | None = None
+    """The first time they were that close, s; None for one UAV."""
+
+
+def separation_text(metrics: Metrics) -> str:
+    """The summary's and ``swarm analyze``'s wording of the minimum separation:
+    ``0.00 m (UAVs 6 and 8, t = 0.0 s)``; ``-`` for one UAV."""
+    if metrics.min_separation_m is None:
+        return "-"
+    text = f"{metrics.min_separation_m:.2f} m"
+    pair, t_s = metrics.min_separation_pair, metrics.min_separation_t_s
+    if pair is not None and t_s is not None:
+        text += f" (UAVs {pair[0]} and {pair[1]}, t = {t_s:.1f} s)"
+    return text
 
 
 def percentiles_ms(samples: list[float]) -> SolveStats:
@@ -136,6 +175,7 @@ def compute_metrics(
     followers = err[:, 1:]
     du = np.diff(inputs_mps2, axis=0)
     times_s: FloatArray = np.arange(err.shape[0], dtype=np.float64) * ts_s
+    closest = closest_pair(positions_m)
     return Metrics(
         formation_rms_m=float(np.sqrt(np.mean(followers**2))) if followers.size else 0.0,
         formation_rms_last5_m=window_rms(err, times_s, LAST_WINDOW_S),
@@ -145,6 +185,8 @@ def compute_metrics(
         iae_m_s=float(np.trapezoid(err.sum(axis=1), dx=ts_s)),
         control_tv=float(np.abs(du).sum()),
         control_effort=float((inputs_mps2**2).sum() * ts_s),
-        min_separation_m=finite_or_none(min_separation(positions_m)),
+        min_separation_m=None if closest is None else finite_or_none(closest.distance_m),
         solve_ms=percentiles_ms(solve_ms),
+        min_separation_pair=None if closest is None else closest.pair,
+        min_separation_t_s=None if closest is None else round(closest.frame * ts_s, 9),
     )

@@ -18,6 +18,7 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
+from swarm.core.metrics import separation_text
 from swarm.results.analysis import RunAnalysis
 from swarm.results.compare import COMPARED
 from swarm.results.report import AnalysisReport, Separation
@@ -132,7 +133,7 @@ def report_tables(report: AnalysisReport) -> list[Table]:
             ("IAE of the errors", f"{m.iae_m_s:.2f} m s"),
             ("control total variation", f"{m.control_tv:.1f} m/s^2"),
             ("control effort", f"{m.control_effort:.1f} m^2/s^3"),
-            ("min separation", _fmt(m.min_separation_m, "{:.2f} m")),
+            ("min separation", separation_text(m)),
             (
                 "solve time p50 / p99 / max",
                 f"{solve.p50:.3f} / {solve.p99:.3f} / {solve.max:.3f} ms",
@@ -191,6 +192,8 @@ def report_tables(report: AnalysisReport) -> list[Table]:
     tables.append(agents)
     if report.controller_values:
         tables.append(_values_table(report))
+    if report.gain_smoothness:
+        tables.append(_gains_table(report))
 
     publishers = Table(title="messages per publisher (from sequence numbers) and per kind")
     for col in ("publisher / kind", "published", "recorded", "lost", "duplicated", "MB"):
@@ -308,6 +311,35 @@ def _values_table(report: AnalysisReport) -> Table:
             Text(v.name),
             str(v.n),
             *(f"{x:.4g}" for x in (v.mean, v.min, v.max, v.last)),
+        )
+    return table
+
+
+def _gains_table(report: AnalysisReport) -> Table:
+    """Each agent's gain smoothness (swarm/results/gains.py): total variation, mean step and
+    interquartile range of k1 and k2."""
+    table = Table(title="gain smoothness per agent (k1, k2 of the first horizon step)")
+    for col in (
+        "UAV",
+        "periods",
+        "k1 TV",
+        "k1 step",
+        "k1 IQR",
+        "k2 TV",
+        "k2 step",
+        "k2 IQR",
+    ):
+        table.add_column(col, justify="right")
+    for g in report.gain_smoothness:
+        table.add_row(
+            str(g.uav),
+            str(g.n),
+            f"{g.k1_tv:.2f}",
+            f"{g.k1_mean_step:.3f}",
+            f"{g.k1_q25:.2f}-{g.k1_q75:.2f}",
+            f"{g.k2_tv:.2f}",
+            f"{g.k2_mean_step:.3f}",
+            f"{g.k2_q25:.2f}-{g.k2_q75:.2f}",
         )
     return table
 

@@ -172,6 +172,9 @@ class AgentNumbers:
     plans: int = 0
     values: dict[str, array[float]] = field(default_factory=dict)
     """The controller's named telemetry values (``Telemetry.values``), by name, in step order."""
+    gains: array[float] = field(default_factory=lambda: array("d"))
+    """(k1, k2) of the first horizon step of each telemetry message that has gains, two values
+    each, in step order (the gain smoothness, swarm/results/gains.py)."""
 
 
 @dataclass
@@ -314,6 +317,8 @@ class Accumulator:
         a.solve_ms.append(m.solve_ms)
         a.cost.append(m.cost)
         a.neighbours_seen.append(m.neighbours_seen)
+        if len(m.gains) >= 2:
+            a.gains.extend(m.gains[:2])
         for name, value in m.values.items():
             series = a.values.get(name)
             if series is None:

@@ -33,6 +33,7 @@ from swarm.recording.layout import RUN_END_METADATA, RUN_METADATA
 from swarm.recording.reader import RecordingReader
 from swarm.results.accumulate import Accumulator
 from swarm.results.constraints import constraints
+from swarm.results.gains import gain_rows
 from swarm.results.reading import AnalysisError, accumulate, load_scenario
 from swarm.results.report import AnalysisReport, Events, Timing
 from swarm.results.sections import (
@@ -133,5 +134,6 @@ def analyze_recording(path: str | Path) -> RunAnalysis:
         conflicts=acc.conflict_keys(),
         seq_jumps=acc.seq_jumps(),
         controller_values=value_rows(acc),
+        gain_smoothness=gain_rows(acc),
     )
     return RunAnalysis(report=report, series=series, scenario=scenario)

@@ -247,6 +247,24 @@ class ValueRow(msgspec.Struct, frozen=True, kw_only=True):
     last: float
 
 
+class GainRow(msgspec.Struct, frozen=True, kw_only=True):
+    """How smoothly one agent's controller chose its gains (the DMPC's k1, k2 of the first
+    horizon step, ``Telemetry.gains``; swarm/results/gains.py): over the ``n`` periods that
+    reported them, each gain's total variation sum |k(t+1) - k(t)|, its mean step (the total
+    variation over n - 1) and its interquartile range [q25, q75]."""
+
+    uav: int
+    n: int
+    k1_tv: float
+    k2_tv: float
+    k1_mean_step: float
+    k2_mean_step: float
+    k1_q25: float
+    k1_q75: float
+    k2_q25: float
+    k2_q75: float
+
+
 class RejectionRow(msgspec.Struct, frozen=True, kw_only=True):
     """Messages one receiver rejected on one key for one reason (docs/admission.md); the
     receiver ``analysis`` is what the analysis itself set aside."""
@@ -309,3 +327,6 @@ class AnalysisReport(msgspec.Struct, frozen=True, kw_only=True):
     """Messages whose sequence number jumped too far to be trusted (not counted as lost)."""
     controller_values: list[ValueRow] = msgspec.field(default_factory=list)
     """Each agent's named controller telemetry values, by UAV then name."""
+    gain_smoothness: list[GainRow] = msgspec.field(default_factory=list)
+    """Each agent's gain total variation and interquartile range, by UAV (agents that reported
+    gains only: none for the input search, backstepping's are constant)."""

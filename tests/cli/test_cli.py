@@ -54,6 +54,8 @@ METRIC_KEYS = {
     "control_tv",
     "control_effort",
     "min_separation_m",
+    "min_separation_pair",
+    "min_separation_t_s",
     "solve_ms",
 }
 

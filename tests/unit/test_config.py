@@ -28,7 +28,7 @@ from swarm.core.config import (
     validate,
 )
 
-BUILTINS = ["paper-8", "paper-straight", "paper-turn"]
+BUILTINS = ["paper-8", "paper-8-separated", "paper-straight", "paper-turn"]
 SCENARIO_DIR = Path(str(config.builtin_scenario_dir()))
 
 
@@ -407,7 +407,7 @@ def test_unknown_builtin_name_lists_the_builtins() -> None:
         load_scenario("paper-nine")
     assert info.value.source == "paper-nine"
     assert info.value.field == "<scenario>"
-    assert "paper-8, paper-straight, paper-turn" in info.value.reason
+    assert ", ".join(BUILTINS) in info.value.reason
 
 
 def test_missing_file_names_it_and_lists_the_builtins(tmp_path: Path) -> None:

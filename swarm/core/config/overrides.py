@@ -126,10 +126,20 @@ def _set_path(data: Any, path: str, value: object, source: str) -> None:
                 node = node[int(index)]
 
 
+def _as_lists(data: Any) -> Any:
+    """``data`` with every tuple a list (msgspec keeps a Vec3 a tuple), so that one item of
+    any list can be set (``initial.positions_m[7][1]``)."""
+    if isinstance(data, dict):
+        return {k: _as_lists(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [_as_lists(v) for v in data]
+    return data
+
+
 def set_fields(scenario: Scenario, fields: Mapping[str, object], *, source: str) -> Scenario:
     """Set fields by dotted path (``faults.vision.loss_p``, ``wind.components[0].kind``) and
     re-validate; an unknown path or a bad value raises :class:`ScenarioError` naming it."""
-    data = to_builtins(scenario)
+    data = _as_lists(to_builtins(scenario))
     for path, value in fields.items():
         _set_path(data, path, value, source)
     try:
