@@ -22,6 +22,7 @@ from benchmarks import __main__ as run_all
 from benchmarks import (
     bench_aco_gap,
     bench_analysis,
+    bench_dmpc_search,
     bench_faults,
     bench_solve,
     bench_transport,
@@ -183,3 +184,15 @@ def _check_faults_quick(out: dict[str, Any]) -> None:
     assert leader["agent"] == 1
     ahead, change = leader["plan_ahead_error_mps2"], leader["applied_change_mps2"]
     assert all(a > c for a, c in zip(ahead, change, strict=True)), (ahead, change)
+
+
+def test_bench_dmpc_search_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run_json(bench_dmpc_search.main, ["--quick"], capsys)
+    rows = {(r["scenario"], r["variant"]): r for r in out["results"]}
+    variants = [name for name, _fields in bench_dmpc_search.VARIANTS]
+    assert set(rows) == {(s, v) for s in bench_dmpc_search.SCENARIOS for v in variants}
+    for (_scenario, variant), r in rows.items():
+        assert 0.0 < r["p50_ms"] <= r["p95_ms"]
+        assert r["formation_rms_last5_m"] >= 0.0
+        # Only the gain search chooses gains.
+        assert (r["k1_tv_mean"] is None) == variant.startswith("inputs")
