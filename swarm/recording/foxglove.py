@@ -43,10 +43,9 @@ The tests validate every emitted message against the official schemas of ``@foxg
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Sequence
-from typing import Annotated, Any, Final
+from typing import Annotated, Final
 
 import msgspec
 import numpy as np
@@ -57,6 +56,7 @@ from swarm.core.frames import FloatArray, direction
 from swarm.core.messages import Truth
 from swarm.core.metrics import formation_errors
 from swarm.faults.topology import sensing_at
+from swarm.recording.foxglove_schema import foxglove_schema_bytes
 
 __all__ = [
     "FORMATION_ERRORS_SCHEMA",
@@ -294,28 +294,10 @@ class FormationErrors(_Fox, frozen=True, kw_only=True, forbid_unknown_fields=Tru
     max_m: Annotated[float, msgspec.Meta(description="largest of errors_m, m")]
 
 
-def _inline(node: Any, defs: dict[str, Any]) -> Any:
-    """``node`` with every ``{"$ref": "#/$defs/X"}`` replaced by a copy of X (siblings win)."""
-    if isinstance(node, list):
-        return [_inline(item, defs) for item in node]
-    if not isinstance(node, dict):
-        return node
-    out = {k: _inline(v, defs) for k, v in node.items() if k != "$ref"}
-    ref = node.get("$ref")
-    if ref is not None:
-        out = {**_inline(defs[ref.removeprefix("#/$defs/")], defs), **out}
-    return out
-
-
 def _json_schema(name: str, struct: type[_Fox]) -> bytes:
-    """The JSON Schema (draft 2020-12) of ``struct``, inlined, titled ``name``."""
-    generated = msgspec.json.schema(struct)
-    schema = _inline({"$ref": generated["$ref"]}, generated.get("$defs", {}))
-    schema["title"] = name
-    return json.dumps(
-        {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema},
-        separators=(",", ":"),
-    ).encode()
+    """The JSON Schema (draft 2020-12) of ``struct``, titled ``name``, in the form Foxglove's
+    reader takes (swarm/recording/foxglove_schema.py)."""
+    return foxglove_schema_bytes(msgspec.json.schema(struct), title=name)
 
 
 SCHEMAS: Final[dict[str, tuple[str, bytes]]] = {

@@ -14,15 +14,25 @@ Layout of a recording (profile ``swarm``), written in zstd-compressed chunks:
 - one channel per concrete key (topic = the key, created on the key's first message),
   ``message_encoding`` ``json``, channel metadata ``{"message_type": "<type name>"}``;
 - one schema per message type, named ``swarm.<TypeName>`` (e.g. ``swarm.Sensors``), encoding
-  ``jsonschema``, data = :func:`swarm.core.messages.json_schema`;
+  ``jsonschema``, data = :func:`channel_schema` (the message type's JSON Schema in the form
+  Foxglove's reader takes, swarm/recording/foxglove_schema.py; recordings made before it hold
+  :func:`swarm.core.messages.json_schema`, which the reader never needs);
 - an attachment ``config.json`` (``application/json``): the resolved configuration of the run;
 - a metadata record ``run`` (``run_id`` and the caller's metadata), written at start, and a
   metadata record ``run_end`` (``status``, ``recorded``, ``rejected``, ...) written at close.
 
-Each message's ``log_time`` is the injected clock read at receipt (under the write lock, so log
-times follow file order for a monotonic clock); ``publish_time`` is the same value, because the
-Bus seam carries no sender timestamp. ``sequence`` is the message's ``seq`` modulo 2**32 (the
-MCAP field is a uint32; the full value stays in the payload).
+Time (docs/decisions.md, "log_time is simulated time"): given ``sim_step_ns`` (the control
+period Ts in ns; ``swarm sim`` and ``swarm run`` pass it), a message's ``log_time`` is the
+simulated time of the control step it belongs to, ``t_k = k Ts`` on the epoch t = 0 at step 0
+(so 0 ns is step 0, and a recording spans exactly the flight's simulated duration): its
+``step`` field times ``sim_step_ns``. What carries no trusted step (a rejected payload, an
+impostor, the recorder's own events, the configuration attachment) takes the time of the last
+step the world's clock announced. ``publish_time`` is the injected clock read at receipt
+(``swarm run``: the wall clock; ``swarm sim``: the simulated time). Without ``sim_step_ns``
+both are that injected clock (tests). Several messages share a log time (every message of a
+step); readers go in file order (swarm/recording/reader.py), Foxglove by log time.
+``sequence`` is the message's ``seq`` modulo 2**32 (the MCAP field is a uint32; the full value
+stays in the payload).
 
 A payload that is not a valid message for its key is never written on a data channel: it is
 counted in ``rejected`` (per key and reason, docs/admission.md), logged, and
@@ -64,10 +74,12 @@ from importlib.metadata import PackageNotFoundError, version
 from types import TracebackType
 from typing import IO, Final
 
+import msgspec
 from mcap.exceptions import UnsupportedCompressionError
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
+from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.admission import RejectionBook, publisher_may_send
 from swarm.core.messages import (
@@ -78,11 +90,11 @@ from swarm.core.messages import (
     Truth,
     decode,
     encode,
-    json_schema,
 )
 from swarm.recording.chunk_policy import ChunkAge, ChunkLimits
 from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
 from swarm.recording.foxglove import FoxgloveDeriver
+from swarm.recording.foxglove_schema import foxglove_schema_bytes
 from swarm.recording.layout import (
     CONFIG_ATTACHMENT,
     IMPOSTOR_METADATA,
@@ -107,13 +119,17 @@ __all__ = [
     "SCHEMA_PREFIX",
     "Recorder",
     "Recording",
+    "channel_schema",
     "read_recording",
     "schema_name",
+    "sim_step_ns",
 ]
 
 _log = logging.getLogger(__name__)
 
 _UINT32 = 1 << 32
+_MAX_LOG_NS = (1 << 63) - 1
+"""The largest log time written (a forged step far in the future is clamped, not a crash)."""
 _LOG_FIRST = 10
 """Rejections logged one by one; after that, one log line per 100."""
 
@@ -137,6 +153,19 @@ def _compression() -> CompressionType:
     return CompressionType.NONE
 
 
+def sim_step_ns(scenario: cfg.Scenario) -> int:
+    """The control period Ts of ``scenario`` in ns: the ``sim_step_ns`` of its recorder."""
+    return round(scenario.time.ts_s * 1e9)
+
+
+@functools.cache
+def channel_schema(message_type: type[Message]) -> bytes:
+    """The JSON Schema written for a message type's channels: msgspec's schema of the struct in
+    the form Foxglove's reader takes (swarm/recording/foxglove_schema.py), titled
+    ``swarm.<TypeName>``. Every valid message of the type validates against it."""
+    return foxglove_schema_bytes(msgspec.json.schema(message_type), title=schema_name(message_type))
+
+
 class Recorder:
     """Writes every message it is given into one MCAP stream.
 
@@ -150,6 +179,9 @@ class Recorder:
     ``chunk_size`` is the mcap writer's size limit, bytes. Whoever runs a recorder with limits
     calls :meth:`flush_if_due` now and then, so that a chunk whose messages stopped coming
     reaches the file too.
+
+    ``sim_step_ns`` (None: none) makes ``log_time`` simulated time, ``log_time_ns`` then giving
+    ``publish_time`` only (the module docstring, "Time").
     """
 
     def __init__(
@@ -163,7 +195,11 @@ class Recorder:
         chunk_size: int = 1 << 20,
         chunk_limits: ChunkLimits | None = None,
         wall_clock_s: Callable[[], float] = time.monotonic,
+        sim_step_ns: int | None = None,
     ) -> None:
+        if sim_step_ns is not None and sim_step_ns <= 0:
+            raise ValueError(f"sim_step_ns must be positive, not {sim_step_ns}")
+        self._sim_step_ns = sim_step_ns
         self.run_id = keys.check_run_id(run_id)
         self._prefix = keys.run_prefix(run_id) + "/"
         self._events_key = keys.events(run_id)
@@ -220,7 +256,7 @@ class Recorder:
         self._output = stream
         self._writer = Writer(stream, chunk_size=chunk_size, compression=_compression())
         self._writer.start(profile=PROFILE, library=LIBRARY)
-        now = log_time_ns()
+        now = self._now_log_ns()
         self._writer.add_attachment(
             create_time=now,
             log_time=now,
@@ -273,7 +309,8 @@ class Recorder:
         and not decoded or written again: a real publisher's messages always differ (their
         seq), and a flood of one forged message then costs a comparison, not a record each
         (docs/admission.md, "Floods")."""
-        log_time = self._log_time_ns()
+        publish_time = self._log_time_ns()
+        log_time = self._now_log_ns(publish_time)
         if self._last_payload.get(key) == payload:
             self._reject(
                 key, "duplicate", "the last payload on its key again", len(payload), log_time
@@ -294,7 +331,17 @@ class Recorder:
         impostor = not publisher_may_send(key, message.publisher)
         if impostor:
             self.impostors += 1
-        self._write(key, message_type, message.seq, bytes(payload), log_time, impostor=impostor)
+        elif self._sim_step_ns is not None:
+            log_time = self._step_log_ns(message.step)
+        self._write(
+            key,
+            message_type,
+            message.seq,
+            bytes(payload),
+            log_time,
+            impostor=impostor,
+            publish_time=publish_time,
+        )
         self.recorded += 1
         self.counts[key] = self.counts.get(key, 0) + 1
         if impostor:
@@ -305,6 +352,20 @@ class Recorder:
         if isinstance(message, Truth):
             self._derive(key, message, log_time)
         return None
+
+    # -- time --------------------------------------------------------------------------------
+
+    def _step_log_ns(self, step: int) -> int:
+        """The log time of step ``step``: k Ts in ns (within MCAP's uint64)."""
+        assert self._sim_step_ns is not None
+        return min(step * self._sim_step_ns, _MAX_LOG_NS)
+
+    def _now_log_ns(self, publish_time: int | None = None) -> int:
+        """The log time of something without a trusted step of its own: the last step the
+        world's clock announced (simulated time), or the injected clock."""
+        if self._sim_step_ns is not None:
+            return self._step_log_ns(self._last_step)
+        return self._log_time_ns() if publish_time is None else publish_time
 
     # -- chunks ------------------------------------------------------------------------------
 
@@ -426,6 +487,7 @@ class Recorder:
         log_time: int,
         *,
         impostor: bool = False,
+        publish_time: int | None = None,
     ) -> None:
         channels = self._impostor_channels if impostor else self._channels
         channel_id = channels.get(key)
@@ -444,7 +506,7 @@ class Recorder:
             channel_id=channel_id,
             log_time=log_time,
             data=data,
-            publish_time=log_time,
+            publish_time=log_time if publish_time is None else publish_time,
             sequence=seq % _UINT32,
         )
 
@@ -454,7 +516,7 @@ class Recorder:
             schema_id = self._writer.register_schema(
                 name=schema_name(message_type),
                 encoding=SchemaEncoding.JSONSchema,
-                data=json_schema(message_type),
+                data=channel_schema(message_type),
             )
             self._schemas[message_type] = schema_id
         return schema_id
@@ -483,7 +545,7 @@ class Recorder:
             except Exception:
                 _log.exception("recorder: closing a subscription failed")
         with self._lock:
-            now = self._log_time_ns()
+            now = self._now_log_ns()
             for key, reason, count in list(self._book.take_unpublished()):
                 self._rejection_event(key, reason, count, f"{count} rejected ({reason})", now)
             end = {

@@ -36,7 +36,7 @@ import msgspec
 from swarm.core import config as cfg
 from swarm.core.messages import Event
 from swarm.faults.process import faulted_agents
-from swarm.recording.writer import Recorder
+from swarm.recording.writer import Recorder, sim_step_ns
 from swarm.results.summary import ExitReport, RunSummary, StartupDetail, summarise
 from swarm.run import external
 from swarm.run.kernels import cold_kernels
@@ -328,6 +328,7 @@ def _write_empty_recording(scenario: cfg.Scenario, out: Path, run_id: str, statu
             config_json=cfg.to_json(scenario),
             metadata=run_metadata(scenario, mode="distributed"),
             log_time_ns=time.time_ns,
+            sim_step_ns=sim_step_ns(scenario),
         ).close(status=status)
 
 

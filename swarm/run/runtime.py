@@ -30,7 +30,7 @@ from swarm.core.admission import WORLD_PUBLISHER
 from swarm.core.messages import Clock, Event, MessageError, decode
 from swarm.faults.process import ProcessAction, process_schedule
 from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS
-from swarm.recording.writer import Recorder
+from swarm.recording.writer import Recorder, sim_step_ns
 from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 from world.node import WorldNode
@@ -416,7 +416,8 @@ def run_recorder(
             run_id=run_id,
             config_json=cfg.to_json(scenario),
             metadata=metadata,
-            log_time_ns=time.time_ns,
+            log_time_ns=time.time_ns,  # publish_time: the wall clock at receipt
+            sim_step_ns=sim_step_ns(scenario),  # log_time: simulated time (writer.py, "Time")
             chunk_limits=DEFAULT_CHUNK_LIMITS,  # a SIGKILL costs at most ~1 s (the docstring)
         )
         status = "ok"

@@ -26,7 +26,7 @@ from swarm.core.frames import FloatArray
 from swarm.core.messages import Event, MessageError, decode
 from swarm.core.truth_series import truth_metrics
 from swarm.faults.process import ProcessAction, process_schedule
-from swarm.recording.writer import Recorder
+from swarm.recording.writer import Recorder, sim_step_ns
 from swarm.results.failures import controller_failures
 from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.collector import RunCollector
@@ -110,6 +110,7 @@ def run_sim(
             config_json=cfg.to_json(scenario),
             metadata=run_metadata(scenario, mode="sim"),
             log_time_ns=lambda: round(world.model.t_s * 1e9),
+            sim_step_ns=sim_step_ns(scenario),
         )
         with recorder:
             recorder.attach(bus)

@@ -38,7 +38,14 @@ from swarm.core.messages import (
     json_schema,
 )
 from swarm.recording import foxglove
-from swarm.recording.writer import Recorder, Recording, read_recording, schema_name
+from swarm.recording.foxglove_schema import violations
+from swarm.recording.writer import (
+    Recorder,
+    Recording,
+    channel_schema,
+    read_recording,
+    schema_name,
+)
 from swarm.transport.bus import InMemoryBus, Publisher
 
 RUN = "test-run_1"
@@ -176,8 +183,8 @@ def test_record_and_read_back_with_mcap() -> None:
         schema = summary.schemas[channel.schema_id]
         assert schema.name == schema_name(message_type) == f"swarm.{message_type.__name__}"
         assert schema.encoding == "jsonschema"
-        assert schema.data == json_schema(message_type)
-        json.loads(schema.data)
+        assert schema.data == channel_schema(message_type)
+        assert violations(json.loads(schema.data)) == []  # Foxglove's reader takes it
 
     everything = list(reader.iter_messages(log_time_order=False))
     got = [(s, c, m) for s, c, m in everything if c.topic in distinct_keys]
