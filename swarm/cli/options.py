@@ -133,6 +133,33 @@ SecureOpt = Annotated[
     ),
 ]
 
+LiveOpt = Annotated[
+    bool,
+    typer.Option(
+        "--live/--no-live",
+        help="Serve the run to Foxglove while it flies (WebSocket, its 3D scene, poses, "
+        "formation errors and event log; the server's time is the simulated time; prints the "
+        "address; docs/foxglove.md).",
+    ),
+]
+LiveHostOpt = Annotated[
+    str,
+    typer.Option("--live-host", help="Address the live view listens on (this machine only)."),
+]
+LivePortOpt = Annotated[
+    int,
+    typer.Option("--live-port", help="Port of the live view (0: one the kernel picks).", min=0),
+]
+LiveWaitOpt = Annotated[
+    float,
+    typer.Option(
+        "--live-wait-s",
+        help="Wait up to this many s for a viewer to subscribe before the flight starts "
+        "(0: start at once).",
+        min=0.0,
+    ),
+]
+
 RecordingArg = Annotated[Path, typer.Argument(help="An MCAP recording (of swarm sim, run, sweep).")]
 
 

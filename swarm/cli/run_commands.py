@@ -15,6 +15,7 @@ import typer
 from rich.table import Table
 
 from swarm.cli.console import err_console, fail, out_console, progress_bar
+from swarm.cli.live_view import DEFAULT_LIVE_PORT, LIVE_HOST, start_live_view
 from swarm.cli.options import (
     AgentsOpt,
     BurstOpt,
@@ -26,6 +27,10 @@ from swarm.cli.options import (
     JsonOpt,
     KillOpt,
     LatencyOpt,
+    LiveHostOpt,
+    LiveOpt,
+    LivePortOpt,
+    LiveWaitOpt,
     OutOpt,
     RestartOpt,
     ScenarioArg,
@@ -65,6 +70,10 @@ def sim(
     restart: RestartOpt = None,
     fault: FaultOpt = None,
     set_: SetOpt = None,
+    live: LiveOpt = False,
+    live_host: LiveHostOpt = LIVE_HOST,
+    live_port: LivePortOpt = DEFAULT_LIVE_PORT,
+    live_wait_s: LiveWaitOpt = 0.0,
 ) -> None:
     """Run world, agents and recorder in one process (in-memory bus, lockstep)."""
     from swarm.run.sim import run_sim
@@ -79,16 +88,24 @@ def sim(
         sets=set_,
     )
     path = recording_path(scenario, resolved, out=out, force=force, mode="sim")
-    with progress_bar() as bar:
-        task = bar.add_task(
-            f"{resolved.name} ({resolved.controller.kind})", total=resolved.time.steps
-        )
-        try:
-            result = run_sim(
-                resolved, out=path, progress=lambda done, _total: bar.update(task, completed=done)
+    view = start_live_view(host=live_host, port=live_port, wait_s=live_wait_s) if live else None
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task(
+                f"{resolved.name} ({resolved.controller.kind})", total=resolved.time.steps
             )
-        except OSError as exc:
-            raise fail(f"cannot write {path}: {exc}", code=1) from None
+            try:
+                result = run_sim(
+                    resolved,
+                    out=path,
+                    progress=lambda done, _total: bar.update(task, completed=done),
+                    live=view,
+                )
+            except OSError as exc:
+                raise fail(f"cannot write {path}: {exc}", code=1) from None
+    finally:
+        if view is not None:
+            view.close()
     if as_json:
         sys.stdout.write(strict_json.dumps(result.summary) + "\n")
     else:

@@ -53,14 +53,18 @@ from numpy.typing import ArrayLike
 
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray, direction
-from swarm.core.messages import Truth
+from swarm.core.messages import Event, Faults, Truth
 from swarm.core.metrics import formation_errors
 from swarm.faults.topology import sensing_at
 from swarm.recording.foxglove_schema import foxglove_schema_bytes
 
 __all__ = [
+    "ERROR",
     "FORMATION_ERRORS_SCHEMA",
     "FORMATION_ERRORS_TOPIC",
+    "INFO",
+    "LINK_STATES",
+    "LOG_TOPIC",
     "POSES_TOPIC",
     "REFERENCE_FRAME",
     "SCENE_TOPIC",
@@ -69,6 +73,8 @@ __all__ = [
     "TOPIC_PREFIX",
     "TRAIL_S",
     "TRANSFORMS_TOPIC",
+    "TRUTH_TOPICS",
+    "WARNING",
     "WORLD_FRAME",
     "ArrowPrimitive",
     "Color",
@@ -78,6 +84,7 @@ __all__ = [
     "FrameTransforms",
     "KeyValuePair",
     "LinePrimitive",
+    "Log",
     "Pose",
     "PosesInFrame",
     "Quaternion",
@@ -89,7 +96,9 @@ __all__ = [
     "Unused",
     "Vector3",
     "attitude_quaternions",
+    "log_level",
     "timestamp",
+    "uav_color",
     "uav_frame",
 ]
 
@@ -100,6 +109,7 @@ SCENE_TOPIC: Final = "/foxglove/scene"
 POSES_TOPIC: Final = "/foxglove/poses"
 TRANSFORMS_TOPIC: Final = "/foxglove/transforms"
 FORMATION_ERRORS_TOPIC: Final = "/foxglove/formation_errors"
+LOG_TOPIC: Final = "/foxglove/log"
 
 WORLD_FRAME: Final = "world"
 """The inertial ENU frame I, m."""
@@ -294,6 +304,40 @@ class FormationErrors(_Fox, frozen=True, kw_only=True, forbid_unknown_fields=Tru
     max_m: Annotated[float, msgspec.Meta(description="largest of errors_m, m")]
 
 
+class Log(_Fox, frozen=True, kw_only=True):
+    """One event of the run (``events``) as a log line, for the Log panel."""
+
+    timestamp: Annotated[Time, msgspec.Meta(description="log time of the Event")]
+    level: Annotated[
+        int, msgspec.Meta(ge=0, le=5, description="1 debug, 2 info, 3 warning, 4 error, 5 fatal")
+    ]
+    message: Annotated[str, msgspec.Meta(description="kind: detail (source)")]
+    name: Annotated[str, msgspec.Meta(description="the publisher (world, agent/<i>, recorder)")]
+    file: Annotated[str, msgspec.Meta(description="the event's source (a key, an agent)")]
+    line: Annotated[int, msgspec.Meta(ge=0, description="the step k of the event")]
+
+
+INFO: Final = 2
+WARNING: Final = 3
+ERROR: Final = 4
+_ERROR_KINDS: Final = frozenset(
+    {"world_error", "startup_failed", "controller_error", "agent_lost", "duplicate_agent"}
+)
+_WARNING_KINDS: Final = frozenset(
+    {"command_missing", "command_timeout", "interrupted", "rejected_message", "agent_killed"}
+)
+
+
+def log_level(kind: str) -> int:
+    """The foxglove.Log level of an event kind: ERROR for what breaks the run or a controller,
+    WARNING for faults, lost commands and rejected messages, INFO for the rest."""
+    if kind in _ERROR_KINDS:
+        return ERROR
+    if kind in _WARNING_KINDS or kind.startswith("fault_"):
+        return WARNING
+    return INFO
+
+
 def _json_schema(name: str, struct: type[_Fox]) -> bytes:
     """The JSON Schema (draft 2020-12) of ``struct``, titled ``name``, in the form Foxglove's
     reader takes (swarm/recording/foxglove_schema.py)."""
@@ -307,10 +351,13 @@ SCHEMAS: Final[dict[str, tuple[str, bytes]]] = {
         (SCENE_TOPIC, "foxglove.SceneUpdate", SceneUpdate),
         (POSES_TOPIC, "foxglove.PosesInFrame", PosesInFrame),
         (FORMATION_ERRORS_TOPIC, FORMATION_ERRORS_SCHEMA, FormationErrors),
+        (LOG_TOPIC, "foxglove.Log", Log),
     )
 }
 """Topic -> (schema name, JSON Schema text) of every derived channel."""
 TOPICS: Final = tuple(SCHEMAS)
+TRUTH_TOPICS: Final = TOPICS[:-1]
+"""The channels derived from each Truth (one message each per Truth), in the order written."""
 
 
 # -- geometry ----------------------------------------------------------------------------------
@@ -355,11 +402,40 @@ _LINK_PX = 2.0
 _TRAIL_PX = 1.5
 
 _LEADER = Color(r=1.0, g=0.55, b=0.1, a=1.0)
-_FOLLOWER = Color(r=0.2, g=0.55, b=1.0, a=1.0)
+"""UAV 1, the leader: orange, a colour no follower has."""
+_FOLLOWERS: Final = tuple(
+    Color(r=r, g=g, b=b, a=1.0)
+    for r, g, b in (
+        (0.20, 0.55, 1.00),  # blue
+        (0.30, 0.85, 0.35),  # green
+        (0.90, 0.30, 0.85),  # magenta
+        (0.10, 0.85, 0.85),  # cyan
+        (0.95, 0.90, 0.25),  # yellow
+        (0.60, 0.40, 1.00),  # violet
+        (0.95, 0.45, 0.50),  # pink
+        (0.65, 0.80, 0.30),  # olive
+        (0.55, 0.75, 0.95),  # sky
+        (0.85, 0.65, 0.45),  # tan
+    )
+)
+"""Followers 2, 3, ... take these in turn (UAV i: index (i - 2) mod 10)."""
 _WHITE = Color(r=1.0, g=1.0, b=1.0, a=1.0)
 _REFERENCE_COLOR = Color(r=0.2, g=0.9, b=0.3, a=0.7)
-_LINK_COLOR = Color(r=0.85, g=0.85, b=0.2, a=0.8)
-_TRAIL_COLOR = Color(r=0.6, g=0.8, b=1.0, a=0.6)
+_LINK_COLORS: Final = {
+    "up": Color(r=0.3, g=0.9, b=0.3, a=0.8),
+    "lossy": Color(r=1.0, g=0.8, b=0.1, a=0.9),
+    "down": Color(r=1.0, g=0.15, b=0.15, a=0.9),
+}
+"""A sensing link by its state at the step (:meth:`FoxgloveDeriver.note_faults`)."""
+LINK_STATES: Final = tuple(_LINK_COLORS)
+_TRAIL_ALPHA = 0.6
+
+
+def uav_color(uav: int) -> Color:
+    """The colour of UAV ``uav`` (1-based) in every entity that is its own: the leader orange,
+    each follower one of ten colours in turn."""
+    return _LEADER if uav == 1 else _FOLLOWERS[(uav - 2) % len(_FOLLOWERS)]
+
 
 _IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
 _ORIGIN = Pose(position=Vector3(x=0.0, y=0.0, z=0.0), orientation=_IDENTITY)
@@ -433,8 +509,11 @@ def _label(anchor: Vector3, text: str) -> TextPrimitive:
     )
 
 
-def _segments(points: list[Vector3], color: Color, px: float) -> LinePrimitive:
-    """A LINE_LIST in world (segments 0-1, 2-3, ... of the 2M points), ``px`` thick."""
+def _segments(
+    points: list[Vector3], color: Color, px: float, colors: Sequence[Color] = ()
+) -> LinePrimitive:
+    """A LINE_LIST in world (segments 0-1, 2-3, ... of the 2M points), ``px`` thick; ``colors``
+    one per point (empty: ``color`` for all)."""
     return LinePrimitive(
         type=_LINE_LIST,
         pose=_ORIGIN,
@@ -442,7 +521,7 @@ def _segments(points: list[Vector3], color: Color, px: float) -> LinePrimitive:
         scale_invariant=True,
         points=points,
         color=color,
-        colors=[],
+        colors=list(colors),
         indices=[],
     )
 
@@ -469,7 +548,11 @@ class FoxgloveDeriver:
         """(step, rounded positions of its N UAVs) of the last Truth, for the trail."""
         self._static: list[tuple[str, list[KeyValuePair], Color, str, str]] = []
         """Per UAV: entity id, metadata, colour, label, frame id (built for the UAV count)."""
+        self._trail_colors: list[Color] = []
+        """Per trail point (two per UAV): its UAV's colour, translucent."""
         self._mismatch_logged = False
+        self._link_faults: dict[tuple[int, int], tuple[int, str]] = {}
+        """(observer, observed) -> (last step with a vision impairment, "lossy" or "down")."""
 
     @classmethod
     def from_config_json(cls, config_json: bytes) -> FoxgloveDeriver:
@@ -495,11 +578,16 @@ class FoxgloveDeriver:
                 (
                     f"uav/{i}",
                     [KeyValuePair(key="uav", value=str(i))],
-                    _LEADER if i == 1 else _FOLLOWER,
+                    uav_color(i),
                     f"UAV {i}",
                     uav_frame(i),
                 )
                 for i in range(1, n + 1)
+            ]
+            self._trail_colors = [
+                msgspec.structs.replace(uav_color(i), a=_TRAIL_ALPHA)
+                for i in range(1, n + 1)
+                for _ in range(2)
             ]
         stamp = timestamp(log_time_ns)
         states = np.asarray(truth.states, dtype=np.float64)
@@ -525,10 +613,14 @@ class FoxgloveDeriver:
         entities.append(self._reference(truth, ref_pose, stamp))
         pairs = self._sensing(truth.step, n)
         if pairs is not None:
-            entities.append(self._links(pairs, positions, stamp))
+            entities.append(
+                self._links(pairs, self._link_states(pairs, truth.step), positions, stamp)
+            )
         previous = self._previous
         if previous is not None and previous[0] < truth.step and len(previous[1]) == n:
-            entities.append(self._trail(truth.step, previous[1], positions, stamp))
+            entities.append(
+                self._trail(truth.step, previous[1], positions, self._trail_colors, stamp)
+            )
         self._previous = (truth.step, positions)
 
         poses = [Pose(position=p, orientation=q) for p, q in zip(positions, quats, strict=True)]
@@ -600,27 +692,74 @@ class FoxgloveDeriver:
             texts=[_label(anchor, "reference")],
         )
 
-    @staticmethod
-    def _links(pairs: list[tuple[int, int]], positions: list[Vector3], stamp: Time) -> SceneEntity:
-        """The sensing links: a segment observer -> observed per pair (metadata ``pairs``)."""
-        points = [positions[k - 1] for pair in pairs for k in pair]
-        return _entity(
-            stamp,
-            "sensing",
-            metadata=[KeyValuePair(key="pairs", value=" ".join(f"{o}>{t}" for o, t in pairs))],
-            lines=[_segments(points, _LINK_COLOR, _LINK_PX)] if pairs else [],
-        )
+    def note_faults(self, faults: Faults) -> None:
+        """Remember the vision-link impairments of one ``Faults`` message: the sensing link
+        observer i -> observed j is ``down`` at a step where a measurement of j by i was
+        dropped for a ``link_down`` window, ``lossy`` where one was lost or delayed
+        (docs/faults.md), else ``up``."""
+        for imp in faults.impairments:
+            if imp.link != "vision" or imp.action not in ("lost", "delayed", "link_down"):
+                continue
+            state = "down" if imp.action == "link_down" else "lossy"
+            pair = (imp.target, imp.source)
+            step = max(faults.step, imp.made_step)
+            seen = self._link_faults.get(pair)
+            if seen is None or seen[0] < step or (seen[0] == step and state == "down"):
+                self._link_faults[pair] = (step, state)
+
+    def _link_states(self, pairs: list[tuple[int, int]], step: int) -> list[str]:
+        """Each pair's state at ``step``: from impairments of this step or the one before (the
+        world reports a step's faults after that step's Truth), else ``up``."""
+        states = []
+        for pair in pairs:
+            seen = self._link_faults.get(pair)
+            states.append(seen[1] if seen is not None and seen[0] >= step - 1 else "up")
+        return states
 
     @staticmethod
-    def _trail(step: int, before: list[Vector3], now: list[Vector3], stamp: Time) -> SceneEntity:
-        """Each UAV's move since the previous Truth, shown for TRAIL_S."""
+    def _links(
+        pairs: list[tuple[int, int]], states: list[str], positions: list[Vector3], stamp: Time
+    ) -> SceneEntity:
+        """The sensing links: a segment observer -> observed per pair, one line per state
+        (:data:`LINK_STATES`, coloured green, amber, red); metadata ``pairs`` (every pair) and
+        per state the pairs in it (``lossy``: ``"2>1"``)."""
+        metadata = [KeyValuePair(key="pairs", value=" ".join(f"{o}>{t}" for o, t in pairs))]
+        lines = []
+        for state in LINK_STATES:
+            chosen = [pair for pair, s in zip(pairs, states, strict=True) if s == state]
+            metadata.append(KeyValuePair(key=state, value=" ".join(f"{o}>{t}" for o, t in chosen)))
+            if chosen:
+                points = [positions[k - 1] for pair in chosen for k in pair]
+                lines.append(_segments(points, _LINK_COLORS[state], _LINK_PX))
+        return _entity(stamp, "sensing", metadata=metadata, lines=lines)
+
+    @staticmethod
+    def _trail(
+        step: int, before: list[Vector3], now: list[Vector3], colors: list[Color], stamp: Time
+    ) -> SceneEntity:
+        """Each UAV's move since the previous Truth, in its colour, shown for TRAIL_S."""
         segments = [p for pair in zip(before, now, strict=True) for p in pair]
         return _entity(
             stamp,
             f"trail/{step}",
             lifetime=_TRAIL_LIFETIME,
-            lines=[_segments(segments, _TRAIL_COLOR, _TRAIL_PX)],
+            lines=[_segments(segments, colors[0], _TRAIL_PX, colors)],
         )
+
+    def derive_event(self, event: Event, log_time_ns: int) -> list[tuple[str, bytes]]:
+        """(topic, JSON payload) of the ``/foxglove/log`` line of one Event, at
+        ``log_time_ns`` (:func:`log_level` gives its level)."""
+        source = f" ({event.source})" if event.source else ""
+        count = f" [{event.count}]" if event.count > 1 else ""
+        line = Log(
+            timestamp=timestamp(log_time_ns),
+            level=log_level(event.kind),
+            message=f"{event.kind}: {event.detail}{source}{count}",
+            name=event.publisher,
+            file=event.source,
+            line=event.step,
+        )
+        return [(LOG_TOPIC, self._encode(line))]
 
     def _matches(self, n: int) -> bool:
         scenario = self.scenario

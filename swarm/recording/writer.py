@@ -50,13 +50,18 @@ time:
   (``foxglove.PosesInFrame``), ``/foxglove/transforms`` (``foxglove.FrameTransforms``) and, when
   ``config.json`` is a scenario with as many UAVs as the Truth, ``/foxglove/formation_errors``
   (``uav_swarm_sil.FormationErrors``);
+- after each Event it records (the world's, an agent's, its own ``rejected_message``), its line
+  on ``/foxglove/log`` (``foxglove.Log``), with the Event's log time; the world's ``Faults``
+  set the state of the sensing links the scene draws;
 - ``message_encoding`` ``json``, schema encoding ``jsonschema`` (this project's own minimal
-  schema of the emitted fields), channel metadata ``{"derived_from": "<truth key>"}``;
+  schema of the emitted fields), channel metadata ``{"derived_from": "<truth or events key>"}``;
   ``sequence`` counts per derived channel from 0.
 
 They are counted in ``derived`` (run_end ``derived``), never in ``recorded``: the file holds
 ``recorded + rejected + derived`` messages. A failure while deriving is logged and counted in
-``derive_failures``; it never costs a swarm message.
+``derive_failures``; it never costs a swarm message. Given a ``live`` sink
+(:class:`LiveSink`; ``--live``, swarm/recording/live.py), every derived message also goes to it,
+after it is written: the one place that computes the views feeds the file and the viewer.
 
 Reading is swarm/recording/reader.py's (the one reader); :func:`read_recording` and
 :class:`Recording` are imported here too, for the callers that import them from this module.
@@ -72,7 +77,7 @@ import time
 from collections.abc import Callable, Mapping
 from importlib.metadata import PackageNotFoundError, version
 from types import TracebackType
-from typing import IO, Final
+from typing import IO, Final, Protocol
 
 import msgspec
 from mcap.exceptions import UnsupportedCompressionError
@@ -85,6 +90,7 @@ from swarm.core.admission import RejectionBook, publisher_may_send
 from swarm.core.messages import (
     Clock,
     Event,
+    Faults,
     Message,
     MessageError,
     Truth,
@@ -117,6 +123,7 @@ __all__ = [
     "RUN_END_METADATA",
     "RUN_METADATA",
     "SCHEMA_PREFIX",
+    "LiveSink",
     "Recorder",
     "Recording",
     "channel_schema",
@@ -166,6 +173,18 @@ def channel_schema(message_type: type[Message]) -> bytes:
     return foxglove_schema_bytes(msgspec.json.schema(message_type), title=schema_name(message_type))
 
 
+class LiveSink(Protocol):
+    """Where the derived messages also go as they are written (swarm/recording/live.py).
+    Neither call may block or raise: the recorder runs on the lockstep's critical path in
+    ``swarm sim``."""
+
+    def derived(self, topic: str, payload: bytes, log_time_ns: int) -> None:
+        """One derived message (a /foxglove/* topic, its JSON payload, its log time)."""
+
+    def time(self, log_time_ns: int) -> None:
+        """The simulated time of the Truth whose views were just given."""
+
+
 class Recorder:
     """Writes every message it is given into one MCAP stream.
 
@@ -181,7 +200,8 @@ class Recorder:
     reaches the file too.
 
     ``sim_step_ns`` (None: none) makes ``log_time`` simulated time, ``log_time_ns`` then giving
-    ``publish_time`` only (the module docstring, "Time").
+    ``publish_time`` only (the module docstring, "Time"). ``live`` (None: none) also gets every
+    derived message (the module docstring, "Derived channels").
     """
 
     def __init__(
@@ -196,10 +216,12 @@ class Recorder:
         chunk_limits: ChunkLimits | None = None,
         wall_clock_s: Callable[[], float] = time.monotonic,
         sim_step_ns: int | None = None,
+        live: LiveSink | None = None,
     ) -> None:
         if sim_step_ns is not None and sim_step_ns <= 0:
             raise ValueError(f"sim_step_ns must be positive, not {sim_step_ns}")
         self._sim_step_ns = sim_step_ns
+        self._live = live
         self.run_id = keys.check_run_id(run_id)
         self._prefix = keys.run_prefix(run_id) + "/"
         self._events_key = keys.events(run_id)
@@ -351,6 +373,10 @@ class Recorder:
             return message.t_s
         if isinstance(message, Truth):
             self._derive(key, message, log_time)
+        elif isinstance(message, Faults):
+            self._foxglove.note_faults(message)
+        elif isinstance(message, Event):
+            self._derive(key, message, log_time)
         return None
 
     # -- time --------------------------------------------------------------------------------
@@ -392,17 +418,21 @@ class Recorder:
         finally:
             self._lock.release()
 
-    def _derive(self, key: str, truth: Truth, log_time: int) -> None:
-        """Write the Foxglove views of one recorded Truth (swarm/recording/foxglove.py)."""
+    def _derive(self, key: str, message: Truth | Event, log_time: int) -> None:
+        """Write the Foxglove views of one recorded Truth, or the log line of an Event
+        (swarm/recording/foxglove.py)."""
         try:
-            derived = self._foxglove.derive(truth, log_time)
+            if isinstance(message, Truth):
+                derived = self._foxglove.derive(message, log_time)
+            else:
+                derived = self._foxglove.derive_event(message, log_time)
         except Exception:
             self.derive_failures += 1
             if self.derive_failures <= _LOG_FIRST or self.derive_failures % 100 == 0:
                 _log.exception(
                     "recorder: deriving the Foxglove views of %r step %d failed (%d so far)",
                     key,
-                    truth.step,
+                    message.step,
                     self.derive_failures,
                 )
             return
@@ -420,6 +450,12 @@ class Recorder:
             )
             self.derived_counts[topic] = count + 1
             self.derived += 1
+        live = self._live
+        if live is not None:
+            for topic, data in derived:
+                live.derived(topic, data, log_time)
+            if isinstance(message, Truth):
+                live.time(log_time)
 
     def _register_derived(self, topic: str, source_key: str) -> int:
         name, schema = DERIVED_SCHEMAS[topic]
@@ -477,6 +513,7 @@ class Recorder:
         )
         self._event_seq += 1
         self._write(self._events_key, Event, event.seq, encode(event), log_time)
+        self._derive(self._events_key, event, log_time)
 
     def _write(
         self,

@@ -26,7 +26,7 @@ from swarm.core.frames import FloatArray
 from swarm.core.messages import Event, MessageError, decode
 from swarm.core.truth_series import truth_metrics
 from swarm.faults.process import ProcessAction, process_schedule
-from swarm.recording.writer import Recorder, sim_step_ns
+from swarm.recording.writer import LiveSink, Recorder, sim_step_ns
 from swarm.results.failures import controller_failures
 from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.collector import RunCollector
@@ -96,8 +96,11 @@ def run_sim(
     out: Path,
     run_id: str = "sim",
     progress: Progress | None = None,
+    live: LiveSink | None = None,
 ) -> SimResult:
-    """Run ``scenario`` in one process, record it to ``out`` and return its summary."""
+    """Run ``scenario`` in one process, record it to ``out`` and return its summary; ``live``
+    (``--live``, swarm/recording/live.py) also gets the derived Foxglove views as they are
+    written."""
     started = time.perf_counter()
     out.parent.mkdir(parents=True, exist_ok=True)
     bus = InMemoryBus()
@@ -111,6 +114,7 @@ def run_sim(
             metadata=run_metadata(scenario, mode="sim"),
             log_time_ns=lambda: round(world.model.t_s * 1e9),
             sim_step_ns=sim_step_ns(scenario),
+            live=live,
         )
         with recorder:
             recorder.attach(bus)

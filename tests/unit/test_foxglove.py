@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import msgspec
 import numpy as np
 import pytest
 from conftest import count_sequences
@@ -25,7 +26,7 @@ from mcap.reader import make_reader
 
 from swarm.core import config as cfg
 from swarm.core.frames import direction, velocity_to_inertial
-from swarm.core.messages import Truth, decode
+from swarm.core.messages import Event, Truth, decode
 from swarm.core.metrics import formation_errors
 from swarm.faults.topology import sensing_at
 from swarm.recording import foxglove
@@ -131,6 +132,8 @@ class Run:
     summary: dict[str, Any]
     truths: list[tuple[int, Truth]]
     """(log time, Truth), in file order."""
+    events: list[tuple[int, Event]]
+    """(log time, Event), in file order."""
     derived: list[Derived]
     """Every /foxglove/* message, in file order."""
 
@@ -152,6 +155,17 @@ def _scenarios() -> dict[str, cfg.Scenario]:
             controller="backstepping",
             fields={"faults.topology": [{"at_s": 1.0, "sensing": [[2, 1], [3, 1], [4, 1]]}]},
         ),
+        "link-faults": cfg.apply_overrides(
+            straight,
+            source="test",
+            steps=20,
+            controller="backstepping",
+            fields={
+                "faults.link_down": [
+                    {"kind": "vision", "source": 1, "target": 2, "start_s": 0.5, "end_s": 1.0}
+                ]
+            },
+        ),
     }
 
 
@@ -161,12 +175,15 @@ SCENARIOS = _scenarios()
 def _record(scenario: cfg.Scenario, path: Path) -> Run:
     result = run_sim(scenario, out=path)
     truths: list[tuple[int, Truth]] = []
+    events: list[tuple[int, Event]] = []
     derived: list[Derived] = []
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
             assert schema is not None
             if channel.topic.endswith("/world/truth"):
                 truths.append((message.log_time, decode(message.data, Truth)))
+            elif channel.topic.endswith("/events"):
+                events.append((message.log_time, decode(message.data, Event)))
             elif channel.topic.startswith(foxglove.TOPIC_PREFIX):
                 assert channel.message_encoding == "json"
                 assert schema.encoding == "jsonschema"
@@ -180,7 +197,7 @@ def _record(scenario: cfg.Scenario, path: Path) -> Run:
                         payload=json.loads(message.data),
                     )
                 )
-    return Run(scenario, path, result.summary, truths, derived)
+    return Run(scenario, path, result.summary, truths, events, derived)
 
 
 @pytest.fixture(scope="module", params=list(SCENARIOS))
@@ -204,12 +221,19 @@ def _problems(validator: jsonschema.Draft202012Validator, payload: Json) -> list
 # -- validity --------------------------------------------------------------------------------
 
 
+def _expected_channels(run: Run) -> dict[str, str]:
+    """The derived channels of a run: every Truth's, and the log when it had events."""
+    used = [*foxglove.TRUTH_TOPICS, *([foxglove.LOG_TOPIC] if run.events else [])]
+    return {topic: foxglove.SCHEMAS[topic][0] for topic in used}
+
+
 def test_the_channels_and_their_schemas(run: Run) -> None:
     topics = {d.topic: d.schema_name for d in run.derived}
-    assert topics == {topic: name for topic, (name, _) in foxglove.SCHEMAS.items()}
+    assert topics == _expected_channels(run)
     for topic, (_, data) in foxglove.SCHEMAS.items():
         messages = run.on(topic)
-        assert len(messages) == len(run.truths)  # one per Truth
+        per = run.events if topic == foxglove.LOG_TOPIC else run.truths
+        assert len(messages) == len(per)  # one per Truth, or per Event
         assert [d.sequence for d in messages] == list(range(len(messages)))
         assert all(d.schema == json.loads(data) for d in messages)
 
@@ -257,7 +281,9 @@ def test_messages_validate_against_the_official_schema(
     per_channel = min(steps, 20) + len(
         [k for k in range(20, steps) if k % 10 == 0 or k == steps - 1]
     )
-    assert checked == len(sampled) == len(foxglove.SCHEMAS) * per_channel
+    truth_checked = [d for d in sampled if d.topic in foxglove.TRUTH_TOPICS]
+    assert len(truth_checked) == len(foxglove.TRUTH_TOPICS) * per_channel
+    assert checked == len(sampled)
 
 
 def test_messages_validate_against_the_schema_in_the_file(run: Run) -> None:
@@ -394,13 +420,22 @@ def test_the_scene_shows_every_uav_the_reference_the_links_and_a_trail(run: Run)
 
         (links,) = [e for e in entities if e["id"] == "sensing"]
         pairs = sensing_at(run.scenario, truth.step)
-        assert links["metadata"] == [
-            {"key": "pairs", "value": " ".join(f"{o}>{t}" for o, t in pairs)}
-        ]
-        (line,) = links["lines"]
-        assert line["type"] == 2  # LINE_LIST: segment per pair, observer first
-        expected = [states[k - 1, :3] for pair in pairs for k in pair]
-        np.testing.assert_allclose([_xyz(p) for p in line["points"]], expected, atol=1e-4)
+        meta = {kv["key"]: kv["value"] for kv in links["metadata"]}
+        assert list(meta) == ["pairs", *foxglove.LINK_STATES]
+        assert meta["pairs"] == " ".join(f"{o}>{t}" for o, t in pairs)
+        by_state = {state: meta[state].split() for state in foxglove.LINK_STATES}
+        every = [pair for chosen in by_state.values() for pair in chosen]
+        assert sorted(every) == sorted(f"{o}>{t}" for o, t in pairs)
+        lines = iter(links["lines"])
+        for state in foxglove.LINK_STATES:  # one line per state that has a link, in order
+            if not by_state[state]:
+                continue
+            line = next(lines)
+            assert line["type"] == 2  # LINE_LIST: segment per pair, observer first
+            chosen = [tuple(map(int, pair.split(">"))) for pair in by_state[state]]
+            expected = [states[k - 1, :3] for pair in chosen for k in pair]
+            np.testing.assert_allclose([_xyz(p) for p in line["points"]], expected, atol=1e-4)
+        assert next(lines, None) is None
 
         trails = [e for e in entities if e["id"].startswith("trail/")]
         if previous is None:
@@ -412,8 +447,62 @@ def test_the_scene_shows_every_uav_the_reference_the_links_and_a_trail(run: Run)
             points = np.array([_xyz(p) for p in trail["lines"][0]["points"]])
             np.testing.assert_allclose(points[0::2], previous, atol=1e-4)
             np.testing.assert_allclose(points[1::2], states[:, :3], atol=1e-4)
+            colors = trail["lines"][0]["colors"]  # each UAV's segment in its colour
+            assert len(colors) == 2 * n
+            for i in range(1, n + 1):
+                own = msgspec.to_builtins(foxglove.uav_color(i))
+                for c in colors[2 * i - 2 : 2 * i]:
+                    assert [c[k] for k in "rgb"] == [own[k] for k in "rgb"]
         previous = states[:, :3]
         assert len(entities) == n + 2 + len(trails)
+
+
+def test_a_link_down_window_shows_in_the_scene(tmp_path: Path) -> None:
+    # [[faults.link_down]] vision 1 -> 2 in [0.5, 1.0) s: UAV 2 loses sight of UAV 1 at steps
+    # 5..9; the world reports a step's faults after its Truth, so the scene shows it from the
+    # next Truth on, for one Truth after the window (swarm/recording/foxglove.py, note_faults)
+    run = _record(SCENARIOS["link-faults"], tmp_path / "links.mcap")
+    states: dict[int, dict[str, str]] = {}
+    for d, (_, truth) in zip(run.on(foxglove.SCENE_TOPIC), run.truths, strict=True):
+        (links,) = [e for e in d.payload["entities"] if e["id"] == "sensing"]
+        states[truth.step] = {kv["key"]: kv["value"] for kv in links["metadata"]}
+    down = [k for k, meta in states.items() if "2>1" in meta["down"].split()]
+    assert down == list(range(6, 11))
+    assert all("2>1" in states[k]["up"].split() for k in (*range(6), *range(11, 21)))
+    colors = {
+        tuple(line["color"].values())
+        for d in run.on(foxglove.SCENE_TOPIC)[7:9]
+        for e in d.payload["entities"]
+        if e["id"] == "sensing"
+        for line in e["lines"]
+    }
+    assert len(colors) == 2  # up and down, drawn apart
+
+
+def test_each_uav_has_its_colour_and_the_leader_its_own() -> None:
+    colors = [msgspec.to_builtins(foxglove.uav_color(i)) for i in range(1, 12)]
+    assert len({json.dumps(c) for c in colors}) == 11
+    assert foxglove.uav_color(12) == foxglove.uav_color(2)  # ten follower colours in turn
+
+
+def test_events_are_log_lines(run: Run) -> None:
+    lines = run.on(foxglove.LOG_TOPIC)
+    assert len(lines) == len(run.events)
+    for d, (log_time, event) in zip(lines, run.events, strict=True):
+        assert d.log_time == log_time == event.step * round(run.scenario.time.ts_s * 1e9)
+        assert d.payload["level"] == foxglove.log_level(event.kind)
+        assert d.payload["message"].startswith(f"{event.kind}: {event.detail}")
+        assert (d.payload["name"], d.payload["line"]) == (event.publisher, event.step)
+        assert d.payload["timestamp"] == {"sec": log_time // 10**9, "nsec": log_time % 10**9}
+    if run.scenario.faults.topology:
+        assert any("topology_changed" in d.payload["message"] for d in lines)
+
+
+def test_log_levels() -> None:
+    assert foxglove.log_level("controller_error") == foxglove.ERROR
+    assert foxglove.log_level("fault_kill") == foxglove.WARNING
+    assert foxglove.log_level("rejected_message") == foxglove.WARNING
+    assert foxglove.log_level("topology_changed") == foxglove.INFO
 
 
 def test_the_links_follow_a_topology_change() -> None:
@@ -475,7 +564,7 @@ def _stamps(value: Any) -> Iterator[Json]:
 
 def test_timestamps_are_the_log_times_and_increase(run: Run) -> None:
     ts_ns = round(run.scenario.time.ts_s * 1e9)
-    for topic in foxglove.SCHEMAS:
+    for topic in foxglove.TRUTH_TOPICS:
         messages = run.on(topic)
         times = [d.log_time for d in messages]
         assert times == [log_time for log_time, _ in run.truths]
@@ -492,8 +581,11 @@ def test_the_accounting_still_counts_only_the_swarm_messages(run: Run) -> None:
     rec = read_recording(run.path)
     assert all(not k.startswith(foxglove.TOPIC_PREFIX) for k, _, _ in rec.messages)
     assert all(k.startswith("swarm/") for k in rec.channels)
-    assert rec.other_channels == {t: name for t, (name, _) in foxglove.SCHEMAS.items()}
-    assert rec.other_counts == dict.fromkeys(foxglove.SCHEMAS, len(run.truths))
+    assert rec.other_channels == _expected_channels(run)
+    counts = dict.fromkeys(foxglove.TRUTH_TOPICS, len(run.truths))
+    if run.events:
+        counts[foxglove.LOG_TOPIC] = len(run.events)
+    assert rec.other_counts == counts
     published, lost, duplicated = count_sequences(rec.messages)
     assert (lost, duplicated) == (0, 0)
     assert published == len(rec.messages) == run.summary.messages.published

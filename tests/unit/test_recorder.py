@@ -64,6 +64,10 @@ def n_truth(messages: list[tuple[str, Message]]) -> int:
     return sum(isinstance(m, Truth) for _, m in messages)
 
 
+def n_events(messages: list[tuple[str, Message]]) -> int:
+    return sum(isinstance(m, Event) for _, m in messages)
+
+
 def counter_clock(start: int = 1_000, step: int = 10) -> Callable[[], int]:
     return itertools.count(start, step).__next__
 
@@ -146,9 +150,13 @@ def test_record_and_read_back_with_mcap() -> None:
     assert rec.recorded == len(sent)
     assert rec.rejected == 0
     assert rec.counts == {k: sum(1 for k2, _ in sent if k2 == k) for k, _ in sent}
-    derived = len(FOXGLOVE_TOPICS) * n_truth(sent)  # one per derived channel per Truth
+    # one per derived channel per Truth, a log line per Event
+    derived = len(FOXGLOVE_TOPICS) * n_truth(sent) + n_events(sent)
     assert rec.derived == derived
-    assert rec.derived_counts == dict.fromkeys(FOXGLOVE_TOPICS, n_truth(sent))
+    assert rec.derived_counts == {
+        **dict.fromkeys(FOXGLOVE_TOPICS, n_truth(sent)),
+        foxglove.LOG_TOPIC: n_events(sent),
+    }
 
     out.seek(0)
     reader = make_reader(out)
@@ -160,18 +168,19 @@ def test_record_and_read_back_with_mcap() -> None:
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == len(sent) + derived
     distinct_keys = {k for k, _ in sent}
-    assert summary.statistics.channel_count == len(distinct_keys) + len(FOXGLOVE_TOPICS)
-    assert summary.statistics.schema_count == len(MESSAGE_TYPES) + len(FOXGLOVE_TOPICS)
+    assert summary.statistics.channel_count == len(distinct_keys) + len(FOXGLOVE_TOPICS) + 1
+    assert summary.statistics.schema_count == len(MESSAGE_TYPES) + len(FOXGLOVE_TOPICS) + 1
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
 
     all_channels = {c.topic: c for c in summary.channels.values()}
     channels = {t: c for t, c in all_channels.items() if not t.startswith("/foxglove/")}
     assert set(channels) == distinct_keys
-    assert set(all_channels) - set(channels) == set(FOXGLOVE_TOPICS)
-    for topic, name in FOXGLOVE_TOPICS.items():
+    assert set(all_channels) - set(channels) == {*FOXGLOVE_TOPICS, foxglove.LOG_TOPIC}
+    for topic, name in {**FOXGLOVE_TOPICS, foxglove.LOG_TOPIC: "foxglove.Log"}.items():
         channel = all_channels[topic]
         assert channel.message_encoding == "json"
-        assert channel.metadata == {"derived_from": keys.truth(RUN)}
+        source = keys.events(RUN) if topic == foxglove.LOG_TOPIC else keys.truth(RUN)
+        assert channel.metadata == {"derived_from": source}
         schema = summary.schemas[channel.schema_id]
         assert (schema.name, schema.encoding) == (name, "jsonschema")
         assert schema.data == foxglove.SCHEMAS[topic][1]
@@ -224,8 +233,11 @@ def _check_recording(recording: Recording, sent: list[tuple[str, Message]]) -> N
     assert recording.metadata["run_end"]["status"] == "ok"
     assert [(k, m) for k, _, m in recording.messages] == sent
     assert recording.channels == {k: schema_name(type(m)) for k, m in sent}
-    assert recording.other_channels == FOXGLOVE_TOPICS
-    assert recording.other_counts == dict.fromkeys(FOXGLOVE_TOPICS, n_truth(sent))
+    assert recording.other_channels == {**FOXGLOVE_TOPICS, foxglove.LOG_TOPIC: "foxglove.Log"}
+    assert recording.other_counts == {
+        **dict.fromkeys(FOXGLOVE_TOPICS, n_truth(sent)),
+        foxglove.LOG_TOPIC: n_events(sent),
+    }
 
 
 def test_read_recording_from_stream_file_and_path(tmp_path: Path) -> None:
@@ -528,12 +540,17 @@ def test_a_failing_derivation_costs_no_swarm_message(
     sent = sample_messages()
     with caplog.at_level(logging.ERROR, logger="swarm.recording.writer"):
         rec = record(out, sent)
-    assert (rec.recorded, rec.derived, rec.derive_failures) == (len(sent), 0, n_truth(sent))
+    # the events' log lines are derived by derive_event, which still works
+    assert (rec.recorded, rec.derived, rec.derive_failures) == (
+        len(sent),
+        n_events(sent),
+        n_truth(sent),
+    )
     assert len([r for r in caplog.records if "no views today" in r.getMessage() + str(r.exc_info)])
     out.seek(0)
     recording = read_recording(out)
     assert [(k, m) for k, _, m in recording.messages] == sent
-    assert recording.other_channels == {}
+    assert recording.other_channels == {foxglove.LOG_TOPIC: "foxglove.Log"}
     assert recording.metadata["run_end"]["derive_failures"] == str(n_truth(sent))
 
 
@@ -598,3 +615,60 @@ def test_a_message_from_a_publisher_that_cannot_send_it_is_recorded_marked() -> 
     assert marks == [None, "true"]
     out.seek(0)
     assert read_recording(out).metadata["run_end"]["impostors"] == "1"
+
+
+def test_log_time_is_simulated_time_with_sim_step_ns() -> None:
+    """Given sim_step_ns, log_time is k Ts of each message's step (writer.py, "Time"), whatever
+    the order of arrival; publish_time is the injected clock of receipt."""
+    ts_ns = 100_000_000
+    out = io.BytesIO()
+    sent = sample_messages()
+    wall = counter_clock(start=10**18, step=7)
+    rec = Recorder(
+        out, run_id=RUN, config_json=CONFIG, metadata={}, log_time_ns=wall, sim_step_ns=ts_ns
+    )
+    for key, message in reversed(sent):  # late messages keep their step's time
+        rec.on_message(key, encode(message))
+    rec.close()
+    out.seek(0)
+    reader = make_reader(out)
+    for _, channel, m in reader.iter_messages(log_time_order=False):
+        if channel.topic.startswith(foxglove.TOPIC_PREFIX):
+            assert m.publish_time == m.log_time
+            continue
+        message = decode(m.data, keys.message_type_for(channel.topic))  # type: ignore[arg-type]
+        assert m.log_time == message.step * ts_ns
+        assert m.publish_time >= 10**18  # the wall clock of receipt
+    (attachment,) = reader.iter_attachments()
+    assert attachment.log_time == 0  # before any clock: t = 0
+    with pytest.raises(ValueError, match="sim_step_ns"):
+        Recorder(io.BytesIO(), run_id=RUN, config_json=CONFIG, metadata={},
+                 log_time_ns=wall, sim_step_ns=0)  # fmt: skip
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.messages: list[tuple[str, bytes, int]] = []
+        self.times: list[int] = []
+
+    def derived(self, topic: str, payload: bytes, log_time_ns: int) -> None:
+        self.messages.append((topic, payload, log_time_ns))
+
+    def time(self, log_time_ns: int) -> None:
+        self.times.append(log_time_ns)
+
+
+def test_the_live_sink_gets_what_is_written() -> None:
+    sink = _Sink()
+    out = io.BytesIO()
+    sent = sample_messages()
+    record(out, sent, live=sink)
+    out.seek(0)
+    written = [
+        (c.topic, m.data, m.log_time)
+        for _, c, m in make_reader(out).iter_messages(log_time_order=False)
+        if c.topic.startswith(foxglove.TOPIC_PREFIX)
+    ]
+    assert sink.messages == written and len(written) > 0
+    truth_times = [t for topic, _, t in written if topic == foxglove.SCENE_TOPIC]
+    assert sink.times == truth_times and len(truth_times) == n_truth(sent)

@@ -1,0 +1,146 @@
+"""The live view (``--live``, swarm/recording/live.py) seen by a real WebSocket client: a
+``swarm sim`` process serves Foxglove's protocol (subprotocol ``foxglove.sdk.v1``) on a port the
+kernel picks, prints the address; the client (the ``websockets`` package) reads serverInfo and
+the advertised channels, subscribes to the scene and receives scene updates and time messages
+whose time is the simulated time, advancing with the flight."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import re
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import IO, Any
+
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from swarm.recording import foxglove
+
+ROOT = Path(__file__).resolve().parents[2]
+ADDRESS = re.compile(r"live view: (ws://127\.0\.0\.1:(\d+))")
+SUBPROTOCOL = "foxglove.sdk.v1"
+MESSAGE_DATA, TIME = 0x01, 0x02
+"""Binary opcodes of the server's messages (Foxglove WebSocket protocol)."""
+TS_NS = 100_000_000
+"""paper-straight's Ts, ns."""
+
+
+def _stop(process: subprocess.Popen[Any]) -> None:
+    """SIGINT, SIGTERM, then SIGKILL, to this process only (the one the test started)."""
+    for sig, wait_s in ((signal.SIGINT, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        if process.poll() is not None:
+            return
+        process.send_signal(sig)
+        try:
+            process.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def _lines(stream: IO[str], into: queue.SimpleQueue[str]) -> None:
+    for line in stream:
+        into.put(line)
+
+
+def _address(lines: queue.SimpleQueue[str], process: subprocess.Popen[str]) -> str:
+    seen: list[str] = []
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            line = lines.get(timeout=0.5)
+        except queue.Empty:
+            assert process.poll() is None, f"sim exited {process.returncode}: {''.join(seen)}"
+            continue
+        seen.append(line)
+        found = ADDRESS.search(line)
+        if found:
+            assert int(found.group(2)) > 0  # the real port, not the 0 asked for
+            return found.group(1)
+    raise AssertionError(f"no address printed: {''.join(seen)}")
+
+
+def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
+    out = tmp_path / "live.mcap"
+    live = ("--live", "--live-port", "0", "--live-wait-s", "60")
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cli",
+            "sim",
+            "paper-straight",
+            "--steps",
+            "150",
+            "--out",
+            str(out),
+            *live,
+        ],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    lines: queue.SimpleQueue[str] = queue.SimpleQueue()
+    assert process.stderr is not None
+    threading.Thread(target=_lines, args=(process.stderr, lines), daemon=True).start()
+    times: list[int] = []
+    scenes: list[tuple[int, dict[str, Any]]] = []
+    try:
+        address = _address(lines, process)
+        with connect(address, subprotocols=[SUBPROTOCOL], open_timeout=30) as ws:  # type: ignore[list-item]
+            assert ws.subprotocol == SUBPROTOCOL
+            info = json.loads(ws.recv(timeout=30))
+            assert info["op"] == "serverInfo"
+            assert "time" in info["capabilities"]
+            advertised: dict[str, dict[str, Any]] = {}
+            while foxglove.SCENE_TOPIC not in advertised:
+                frame = ws.recv(timeout=30)
+                assert isinstance(frame, str)
+                message = json.loads(frame)
+                if message["op"] == "advertise":
+                    advertised.update({c["topic"]: c for c in message["channels"]})
+            scene = advertised[foxglove.SCENE_TOPIC]
+            assert scene["schemaName"] == "foxglove.SceneUpdate"
+            assert scene["encoding"] == "json"
+            ws.send(
+                json.dumps(
+                    {"op": "subscribe", "subscriptions": [{"id": 7, "channelId": scene["id"]}]}
+                )
+            )
+            # The flight starts once subscribed (--live-wait-s); read until it ends.
+            try:
+                while len(scenes) < 40 or len(times) < 40:
+                    frame = ws.recv(timeout=60)
+                    if isinstance(frame, str):
+                        continue  # status, (un)advertise
+                    if frame[0] == TIME:
+                        (stamp,) = struct.unpack_from("<Q", frame, 1)
+                        times.append(stamp)
+                    elif frame[0] == MESSAGE_DATA:
+                        subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+                        assert subscription == 7
+                        scenes.append((log_time, json.loads(frame[13:])))
+            except ConnectionClosed:
+                pass  # the flight ended: the server stopped
+        assert process.wait(timeout=120) == 0
+    finally:
+        _stop(process)
+    assert len(times) >= 2 and len(scenes) >= 2, (len(times), len(scenes))
+    # The server's time is the simulated time k Ts: it advances with the flight, never back.
+    assert times == sorted(times) and times[-1] > times[0]
+    assert all(t % TS_NS == 0 and t <= 150 * TS_NS for t in times)
+    log_times = [t for t, _ in scenes]
+    assert log_times == sorted(log_times) and log_times[-1] > log_times[0]
+    for _, update in scenes:
+        ids = {e["id"] for e in update["entities"]}
+        assert {f"uav/{i}" for i in range(1, 5)} <= ids and "reference" in ids
+    assert out.exists()  # the recording is written as before
