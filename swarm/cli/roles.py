@@ -12,11 +12,25 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from swarm.cli.console import err_console, fail
-from swarm.cli.options import AgentsOpt, ControllerOpt, ScenarioArg, SeedOpt, StepsOpt
+from swarm.cli.live_view import DEFAULT_LIVE_PORT, LIVE_HOST, start_live_view
+from swarm.cli.options import (
+    AgentsOpt,
+    ControllerOpt,
+    LiveHostOpt,
+    LiveOpt,
+    LivePortOpt,
+    LiveWaitOpt,
+    ScenarioArg,
+    SeedOpt,
+    StepsOpt,
+)
 from swarm.cli.scenario_input import resolve_scenario
 from swarm.core.ingress import ingress_caps_hz
 
 if TYPE_CHECKING:
+    from swarm.core import config as cfg
+    from swarm.recording.live import LiveView
+    from swarm.run.runtime import StopFlag
     from swarm.transport.zenoh_bus import ZenohOptions
 
 RunIdOpt = Annotated[str, typer.Option("--run-id", help="Run id shared by every process of a run.")]
@@ -242,10 +256,14 @@ def record(
     seed: SeedOpt = None,
     steps: StepsOpt = None,
     agents: AgentsOpt = None,
+    live: LiveOpt = False,
+    live_host: LiveHostOpt = LIVE_HOST,
+    live_port: LivePortOpt = DEFAULT_LIVE_PORT,
+    live_wait_s: LiveWaitOpt = 0.0,
 ) -> None:
-    """The recorder process: every key of the run into one MCAP file, finalised on exit."""
-    from swarm.run.runtime import StopFlag, run_recorder
-    from swarm.run.sim import run_metadata
+    """The recorder process: every key of the run into one MCAP file, finalised on exit; with
+    --live it also serves the run's Foxglove views (swarm/recording/live.py)."""
+    from swarm.run.runtime import StopFlag
 
     resolved = resolve_scenario(
         scenario, controller=controller, seed=seed, steps=steps, agents=agents
@@ -253,7 +271,30 @@ def record(
     _setup_logging()
     stop = StopFlag(grace_s=4.0)  # time to finalise the file
     stop.install()
-    code = run_recorder(
+    view = start_live_view(host=live_host, port=live_port, wait_s=live_wait_s) if live else None
+    try:
+        code = _record(resolved, out, run_id, connect, listen, tls, mode, stop, view)
+    finally:
+        if view is not None:
+            view.close()
+    raise typer.Exit(code)
+
+
+def _record(
+    resolved: cfg.Scenario,
+    out: Path,
+    run_id: str,
+    connect: list[str] | None,
+    listen: list[str] | None,
+    tls: Path | None,
+    mode: str,
+    stop: StopFlag,
+    view: LiveView | None,
+) -> int:
+    from swarm.run.runtime import run_recorder
+    from swarm.run.sim import run_metadata
+
+    return run_recorder(
         resolved,
         run_id=run_id,
         out=out,
@@ -267,8 +308,8 @@ def record(
         ),
         stop=stop,
         metadata=run_metadata(resolved, mode="distributed"),
+        live=view,
     )
-    raise typer.Exit(code)
 
 
 def _is_loopback(endpoint: str) -> bool:

@@ -258,6 +258,10 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         fault: FaultOpt = None,
         set_: SetOpt = None,
         secure: SecureOpt = SECURE_BY_DEFAULT,
+        live: LiveOpt = False,
+        live_host: LiveHostOpt = LIVE_HOST,
+        live_port: LivePortOpt = DEFAULT_LIVE_PORT,
+        live_wait_s: LiveWaitOpt = 0.0,
     ) -> None:
         """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
         # First: a Ctrl-C from here on stops the run cleanly (exit 130), whatever it is doing; one
@@ -272,7 +276,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         if early_stop.is_set():
             stop.set()
 
-        from swarm.run.launcher import RunOptions, run_distributed
+        from swarm.run.launcher import RunOptions, free_port, run_distributed
 
         resolved = resolve_scenario(
             scenario,
@@ -304,6 +308,11 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         if startup_timeout <= 0:
             raise fail(f"--startup-timeout: must be > 0, got {startup_timeout}")
         path = recording_path(scenario, resolved, out=out, force=force, mode="run")
+        # The recorder process serves the live view; a port is picked here (as for zenoh's
+        # endpoint) so that the address can be printed before the processes start.
+        port = (live_port or free_port(live_host)) if live else None
+        if port is not None:
+            err_console.print(f"live view: ws://{live_host}:{port}", highlight=False)
 
         def on_event(event: Any) -> None:
             if event.kind in (
@@ -338,6 +347,9 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
                     run_id=run_id,
                     secure=secure,
                     external_agents=external,
+                    live_port=port,
+                    live_host=live_host,
+                    live_wait_s=live_wait_s,
                 ),
                 progress=lambda done, _total: bar.update(task, completed=done + 1),
                 on_event=on_event,

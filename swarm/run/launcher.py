@@ -169,6 +169,13 @@ class RunOptions:
     external_agents: tuple[int, ...] = ()
     """Agents whose process the launcher does not start: agents written elsewhere join over
     the protocol of docs/protocol.md (swarm/run/external.py)."""
+    live_port: int | None = None
+    """The recorder serves the live view on this port (``--live``, swarm/recording/live.py;
+    None: no live view); a real port, the caller picks one for 0 (:func:`free_port`)."""
+    live_host: str = "127.0.0.1"
+    live_wait_s: float = 0.0
+    """The recorder waits this long for a viewer before it joins the run (the world waits for
+    it: the startup timeouts grow by as much)."""
 
 
 @dataclass
@@ -296,16 +303,20 @@ def _specs(
                 "--speed",
                 repr(options.speed),
                 "--startup-timeout",
-                repr(options.startup_timeout_s),
+                repr(options.startup_timeout_s + options.live_wait_s),
                 "--step-timeout",
                 repr(options.step_timeout_s),
                 *tls,
             )
         ),
     )
+    live: tuple[str, ...] = ()
+    if options.live_port is not None:
+        live = ("--live", "--live-host", options.live_host, "--live-port", str(options.live_port))
+        live += ("--live-wait-s", repr(options.live_wait_s))
     recorder = ProcessSpec(
         "recorder",
-        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out), *tls)),
+        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out), *tls, *live)),
     )
     agents = []
     for group in groups:
@@ -405,7 +416,7 @@ def run_distributed(
         # recorder, then exits 4); the supervisor's own limit is the backstop, a little later,
         # so that its view through a second session cannot fail a start the world accepted.
         settings=SupervisorSettings(
-            startup_timeout_s=options.startup_timeout_s + STARTUP_BACKSTOP_S
+            startup_timeout_s=options.startup_timeout_s + options.live_wait_s + STARTUP_BACKSTOP_S
         ),
         compile_kernels=(
             ProcessSpec("compile-kernels", (sys.executable, "-m", "swarm.run.kernels"))

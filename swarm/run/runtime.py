@@ -30,7 +30,7 @@ from swarm.core.admission import WORLD_PUBLISHER
 from swarm.core.messages import Clock, Event, MessageError, decode
 from swarm.faults.process import ProcessAction, process_schedule
 from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS
-from swarm.recording.writer import Recorder, sim_step_ns
+from swarm.recording.writer import LiveSink, Recorder, sim_step_ns
 from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 from world.node import WorldNode
@@ -385,8 +385,10 @@ def run_recorder(
     metadata: dict[str, str],
     quiet_s: float = 0.5,
     drain_limit_s: float = 60.0,
+    live: LiveSink | None = None,
 ) -> int:
-    """Record ``swarm/<run>/**`` until the world's final clock, then drain and finalise.
+    """Record ``swarm/<run>/**`` until the world's final clock, then drain and finalise;
+    ``live`` (``--live``, swarm/recording/live.py) also gets the derived Foxglove views.
 
     "Final clock" means the one this recorder has *written*, from the world's publisher; a
     running clock after it shows that it was not the world's, and recording goes on
@@ -418,7 +420,8 @@ def run_recorder(
             metadata=metadata,
             log_time_ns=time.time_ns,  # publish_time: the wall clock at receipt
             sim_step_ns=sim_step_ns(scenario),  # log_time: simulated time (writer.py, "Time")
-            chunk_limits=DEFAULT_CHUNK_LIMITS,  # a SIGKILL costs at most ~1 s (the docstring)
+            chunk_limits=DEFAULT_CHUNK_LIMITS,
+            live=live,  # a SIGKILL costs at most ~1 s (the docstring)
         )
         status = "ok"
         try:
