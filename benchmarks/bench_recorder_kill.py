@@ -87,7 +87,8 @@ def scenario_for(agents: int, *, steps: int, controller: str = "dmpc") -> cfg.Sc
 
 
 def _recovered_tail(path: Path, clock_key: str) -> tuple[int | None, int | None, int]:
-    """(last clock step, last message log time ns, messages) of a recovered file."""
+    """(last clock step, last message's wall clock of receipt ns, messages) of a recovered file
+    (its publish_time: log_time is simulated time, swarm/recording/writer.py)."""
     channels: dict[int, str] = {}
     last_step: int | None = None
     last_log_ns: int | None = None
@@ -99,7 +100,9 @@ def _recovered_tail(path: Path, clock_key: str) -> tuple[int | None, int | None,
             elif isinstance(record, McapMessage):
                 count += 1
                 last_log_ns = (
-                    record.log_time if last_log_ns is None else max(last_log_ns, record.log_time)
+                    record.publish_time
+                    if last_log_ns is None
+                    else max(last_log_ns, record.publish_time)
                 )
                 if channels.get(record.channel_id) == clock_key:
                     last_step = int(json.loads(record.data)["step"])

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mcap.reader import make_reader
 
 from benchmarks.process_watch import Launched, cleanup, launch
 from benchmarks.runtime_costs import breakdown, codec_costs, process_start_cpu_s, world_model_ms
@@ -102,6 +103,19 @@ def _lost_detail(messages: list[tuple[str, int, Message]]) -> list[str]:
     return out
 
 
+def _final_clock_receipt_ns(out: Path) -> int | None:
+    """The wall clock (time.time_ns) at which the recorder received the world's last final
+    clock: its ``publish_time`` (log_time is simulated time, swarm/recording/writer.py)."""
+    found: int | None = None
+    with open(out, "rb") as f:
+        for _schema, channel, record in make_reader(f).iter_messages(log_time_order=False):
+            if channel.topic.endswith("/world/clock"):
+                state = json.loads(record.data).get("state")
+                if state in ("done", "failed"):
+                    found = record.publish_time
+    return found
+
+
 def run_lockstep(layout: Layout, controller: str, *, steps: int, tmp: Path) -> Run:
     """One lockstep run of ``layout`` with ``controller`` in the loop."""
     scenario = scenario_for(layout.agents, steps=steps, controller=controller)
@@ -116,7 +130,8 @@ def run_lockstep(layout: Layout, controller: str, *, steps: int, tmp: Path) -> R
     launched = launch(scenario, out=out, options=options, label=f"{layout.label} {controller}")
     exit_code = launched.exit_code
     messages = read_recording(out).messages if exit_code >= 0 and out.exists() else []
-    row = _row(layout, controller, steps, launched, messages)
+    final_ns = _final_clock_receipt_ns(out) if messages else None
+    row = _row(layout, controller, steps, launched, messages, final_ns)
     cleanup(out, launched, keep_logs=not row["clean"])
     return Run(row=row, messages=messages)
 
@@ -127,6 +142,7 @@ def _row(
     steps: int,
     launched: Launched,
     messages: list[tuple[str, int, Message]],
+    final_clock_ns: int | None,
 ) -> dict[str, Any]:
     summary, exit_code = launched.summary, launched.exit_code
     solve_by_agent: dict[int, list[float]] = {}
@@ -152,13 +168,10 @@ def _row(
     signalled = sorted(role for role, code in processes.items() if code is not None and code < 0)
     failed = sorted(role for role, code in processes.items() if code is None or code > 0)
     shutdown = launched.shutdown
-    final_clock_ns = [
-        t for _k, t, m in messages if isinstance(m, Clock) and m.state in ("done", "failed")
-    ]
     world_exit_ns = shutdown.get("world_exit_ns")
     world_exit_s = (
-        (world_exit_ns - final_clock_ns[-1]) / 1e9
-        if world_exit_ns is not None and final_clock_ns
+        (world_exit_ns - final_clock_ns) / 1e9
+        if world_exit_ns is not None and final_clock_ns is not None
         else None
     )
     clean = exit_code == 0 and counts.lost == 0 and counts.duplicated == 0 and steps_done == steps

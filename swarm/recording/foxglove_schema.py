@@ -1,5 +1,6 @@
 """JSON Schemas that Foxglove's JSON Schema reader accepts: its rules, and the form of a
-schema that keeps them (docs/architecture.md, "Foxglove"; docs/decisions.md).
+schema that keeps them (docs/foxglove.md, "Reading a recording completely"; docs/decisions.md,
+"Channel schemas in the form Foxglove's reader takes").
 
 Foxglove turns a channel's JSON Schema into the field list that its panels browse and plot.
 Its reader takes a subset of JSON Schema, and rejects the whole channel when the schema leaves

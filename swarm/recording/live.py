@@ -1,6 +1,6 @@
 """The live view: a run's derived Foxglove channels served over Foxglove's WebSocket protocol
-while it flies (``--live``; docs/architecture.md, "Foxglove"; docs/decisions.md, "The live
-view").
+while it flies (``--live``; docs/foxglove.md, "Watching a run live";
+docs/decisions.md, "The live view").
 
 :class:`LiveView` is a :class:`~swarm.recording.writer.LiveSink`: the recorder hands it every
 derived message it has just written (swarm/recording/foxglove.py computes them once, for the

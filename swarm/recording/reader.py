@@ -168,6 +168,9 @@ class RecordingReader:
         self.damage: list[Damage] = []
         self.messages = 0
         """Messages returned so far."""
+        self.last_publish_ns: int | None = None
+        """The ``publish_time`` of the entry returned last: the recorder's clock at receipt
+        (``swarm run``: the wall clock; log_time is simulated time, swarm/recording/writer.py)."""
         self.message_bytes = 0
         """Their payload bytes."""
         self.other_channels: dict[str, int] = {}
@@ -200,6 +203,7 @@ class RecordingReader:
                     size = len(event.data)
                     self.messages += 1
                     self.message_bytes += size
+                    self.last_publish_ns = event.publish_time
                     yield event.channel.topic, event.log_time, message, size
                 elif isinstance(event, ChannelInfo):
                     if decoder.message_type(event) == _FOREIGN:

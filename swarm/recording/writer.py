@@ -21,7 +21,7 @@ Layout of a recording (profile ``swarm``), written in zstd-compressed chunks:
 - a metadata record ``run`` (``run_id`` and the caller's metadata), written at start, and a
   metadata record ``run_end`` (``status``, ``recorded``, ``rejected``, ...) written at close.
 
-Time (docs/decisions.md, "log_time is simulated time"): given ``sim_step_ns`` (the control
+Time (docs/decisions.md, "log_time is the simulated time"): given ``sim_step_ns`` (the control
 period Ts in ns; ``swarm sim`` and ``swarm run`` pass it), a message's ``log_time`` is the
 simulated time of the control step it belongs to, ``t_k = k Ts`` on the epoch t = 0 at step 0
 (so 0 ns is step 0, and a recording spans exactly the flight's simulated duration): its

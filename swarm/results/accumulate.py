@@ -203,7 +203,10 @@ class Accumulator:
         self.events: list[EventRecord] = []
         self.clocks = 0
         self.first_running_ns: int | None = None
+        """Receipt clock (publish_time, ns) of the first running clock."""
         self.last_end_ns: int | None = None
+        """Receipt clock (publish_time, ns) of the last end clock."""
+        self._publish_ns = 0
         self.final_state: str | None = None
         self.last_clock_step: int | None = None
         self.last_wall_s: float | None = None
@@ -240,7 +243,12 @@ class Accumulator:
             link = self.links[key] = Link()
         return link
 
-    def add(self, key: str, log_ns: int, message: Message, size: int) -> None:
+    def add(
+        self, key: str, log_ns: int, message: Message, size: int, publish_ns: int | None = None
+    ) -> None:
+        """Fold one entry in; ``publish_ns`` (its receipt clock, default ``log_ns``) times the
+        world's clocks for the throughput and startup (:meth:`stepping_s`)."""
+        self._publish_ns = log_ns if publish_ns is None else publish_ns
         code = self.kind_of.get(key)
         if code is None:
             code = self.kind_of[key] = KIND_CODE.get(key.rsplit("/", 1)[-1], 0)
@@ -275,10 +283,11 @@ class Accumulator:
         self.clocks += 1
         self.last_clock_step = m.step
         self.last_wall_s = m.wall_s
+        receipt_ns = self._publish_ns  # the recorder's clock at receipt, not simulated time
         if m.state == "running" and self.first_running_ns is None:
-            self.first_running_ns = log_ns
+            self.first_running_ns = receipt_ns
         elif m.state in END_STATES:
-            self.last_end_ns = log_ns
+            self.last_end_ns = receipt_ns
             self.final_state = m.state
 
     def _truth(self, _log_ns: int, m: Truth) -> None:
@@ -398,7 +407,8 @@ class Accumulator:
         return [(r, k, why, n) for (r, k, why), n in sorted(self.rejections.items())]
 
     def stepping_s(self) -> float | None:
-        """From the first ``running`` clock to the last end clock, log time, s."""
+        """From the first ``running`` clock to the last end clock, by the recorder's clock at
+        receipt (publish_time: the wall clock in ``swarm run``; older recordings: log time), s."""
         if self.first_running_ns is None or self.last_end_ns is None:
             return None
         return (self.last_end_ns - self.first_running_ns) / 1e9

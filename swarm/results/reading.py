@@ -34,7 +34,7 @@ def accumulate(reader: RecordingReader) -> Accumulator:
     """Every entry of ``reader``, in one pass, folded into an accumulator."""
     acc = Accumulator()
     for key, log_ns, message, size in open_entries(reader):
-        acc.add(key, log_ns, message, size)
+        acc.add(key, log_ns, message, size, publish_ns=reader.last_publish_ns)
     return acc
 
 

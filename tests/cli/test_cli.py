@@ -96,12 +96,13 @@ def test_the_recording_holds_every_channel_message_and_the_configuration(tmp_pat
         reader = make_reader(f)
         stats = reader.get_summary()
         assert stats is not None and stats.statistics is not None
-        # Every published message, plus the Foxglove channels derived from each truth (21).
+        # Every published message, plus the Foxglove channels derived from each truth (21);
+        # a fault-free flight has no events, so no log lines.
         truths = 21
-        derived = truths * len(foxglove.TOPICS)
+        derived = truths * len(foxglove.TRUTH_TOPICS)
         assert stats.statistics.message_count == summary["messages"]["recorded"] + derived
         topics = {channel.topic for channel in stats.channels.values()}
-        expected = {"swarm/sim/world/clock", "swarm/sim/world/truth", *foxglove.TOPICS}
+        expected = {"swarm/sim/world/clock", "swarm/sim/world/truth", *foxglove.TRUTH_TOPICS}
         for i in range(1, 5):
             expected |= {f"swarm/sim/agent/{i}/{kind}" for kind in ("sensors", "cmd", "telemetry")}
         assert topics == expected

@@ -155,7 +155,7 @@ def test_a_chunk_goes_to_disk_when_it_spans_half_a_second_of_flight() -> None:
         rec.on_message(keys.events(RUN), encode(event))
     assert steps_on_disk(out.getvalue()) == 0
     rec.on_message(key, clock(4, 0.5))
-    assert steps_on_disk(out.getvalue()) == 9
+    assert steps_on_disk(out.getvalue()) == 13  # 5 clocks, 4 events and their 4 log lines
     rec.close()
 
 
