@@ -14,8 +14,9 @@ Level ``sim`` flies ``swarm.run.sim.run_sim`` in this process (the recorder, and
 live view, on the lockstep's critical path: the worst case); level ``run`` launches
 ``swarm run`` (``run_distributed``: the live view in the recorder process, off the critical
 path). Measured: steps/s (steps over the flight's wall time) and the cost of each way against
-``off``, median over the reps. Wall-clock figures on this machine, with whatever else it is
-running (it is shared).
+``off``, median over the reps; at level sim also the CPU time of the process per step
+(less sensitive than wall time to the other work of a shared machine). Wall-clock figures on
+this machine, with whatever else it is running (it is shared).
 """
 
 from __future__ import annotations
@@ -113,14 +114,16 @@ def _way(way: str, port: int | None = None) -> Iterator[tuple[LiveView | None, W
 
 def sim_flight(scenario: cfg.Scenario, way: str, tmp: Path) -> dict[str, Any]:
     with _way(way) as (view, watcher):
-        started = time.perf_counter()
+        started, cpu_started = time.perf_counter(), time.process_time()
         run_sim(scenario, out=tmp / f"sim-{way}.mcap", live=view)
         wall_s = time.perf_counter() - started
+        cpu_s = time.process_time() - cpu_started
         sent = 0 if view is None else view.sent
     return {
         "way": way,
         "wall_s": wall_s,
         "steps_per_s": scenario.time.steps / wall_s,
+        "cpu_ms_per_step": 1e3 * cpu_s / scenario.time.steps,
         "sent": sent,
         "received": None if watcher is None else watcher.frames,
     }
@@ -165,8 +168,8 @@ def run_flight(scenario: cfg.Scenario, way: str, tmp: Path) -> dict[str, Any]:
     }
 
 
-def _median(rows: list[dict[str, Any]], way: str) -> float | None:
-    values = [r["steps_per_s"] for r in rows if r["way"] == way and r["steps_per_s"]]
+def _median(rows: list[dict[str, Any]], way: str, field: str = "steps_per_s") -> float | None:
+    values = [r[field] for r in rows if r["way"] == way and r.get(field)]
     return statistics.median(values) if values else None
 
 
@@ -184,14 +187,23 @@ def measure(
             row = flight(scenario, way, tmp)
             row["rep"] = rep
             rows.append(row)
-            print(f"  {level} N={agents} {controller} {way}: {row['steps_per_s']:.2f} steps/s",
-                  file=sys.stderr)  # fmt: skip
+            cpu = row.get("cpu_ms_per_step") or 0.0
+            print(f"  {level} N={agents} {controller} {way}: {row['steps_per_s']:.2f} steps/s,",
+                  f"{cpu:.1f} ms CPU/step", file=sys.stderr)  # fmt: skip
     base = _median(rows, "off")
+    base_cpu = _median(rows, "off", "cpu_ms_per_step")
     summary = {}
     for way in WAYS:
         median = _median(rows, way)
         cost = None if base is None or median is None else 1.0 - median / base
-        summary[way] = {"steps_per_s": median, "cost": cost}
+        cpu = _median(rows, way, "cpu_ms_per_step")
+        cpu_cost = None if base_cpu is None or cpu is None else cpu / base_cpu - 1.0
+        summary[way] = {
+            "steps_per_s": median,
+            "cost": cost,
+            "cpu_ms_per_step": cpu,
+            "cpu_cost": cpu_cost,
+        }
     return {
         "level": level,
         "agents": agents,
@@ -210,6 +222,13 @@ def _cell(way: dict[str, Any]) -> str:
     return f"{value:.2f}" if cost is None else f"{value:.2f} ({100 * cost:+.1f}%)"
 
 
+def _cpu_cell(way: dict[str, Any]) -> str:
+    value, cost = way["cpu_ms_per_step"], way["cpu_cost"]
+    if value is None:
+        return "-"
+    return f"{value:.1f}" if cost is None else f"{value:.1f} ({100 * cost:+.1f}%)"
+
+
 def _print(results: list[dict[str, Any]]) -> None:
     print("live view cost: lockstep steps/s without and with --live (median of the reps)")
     print(f"{'level':<5} {'N':>4} {'controller':<12} {'off':>9} {'served':>14} {'watched':>14}")
@@ -220,6 +239,17 @@ def _print(results: list[dict[str, Any]]) -> None:
             f"{served:>14} {watched:>14}"
         )
     print("(cost: 1 - steps/s / steps/s off; a negative cost is noise of a shared machine)")
+    cpu_rows = [r for r in results if r["ways"]["off"]["cpu_ms_per_step"] is not None]
+    if cpu_rows:
+        print("CPU of this process per step, ms (sim: world, agents, recorder, the live view's")
+        print("threads, and in `watched` the client's reading too), median of the reps")
+        print(f"{'level':<5} {'N':>4} {'controller':<12} {'off':>9} {'served':>14} {'watched':>14}")
+        for r in cpu_rows:
+            off, served, watched = (_cpu_cell(r["ways"][way]) for way in WAYS)
+            print(
+                f"{r['level']:<5} {r['agents']:>4} {r['controller']:<12} {off:>9} "
+                f"{served:>14} {watched:>14}"
+            )
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -144,3 +144,37 @@ def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
         ids = {e["id"] for e in update["entities"]}
         assert {f"uav/{i}" for i in range(1, 5)} <= ids and "reference" in ids
     assert out.exists()  # the recording is written as before
+
+
+def test_a_client_that_does_not_read_never_blocks_the_sender() -> None:
+    """The SDK's per-client queue drops for a client that stops reading: logging on the live
+    view only queues (swarm/recording/live.py), so the recorder never waits for a viewer."""
+    from swarm.recording.live import LiveView
+
+    scene = json.dumps({"deletions": [], "entities": []}).encode()
+    view = LiveView(port=0, backlog=16)
+    try:
+        address = view.address
+        with connect(address, subprotocols=[SUBPROTOCOL], open_timeout=30) as ws:  # type: ignore[list-item]
+            json.loads(ws.recv(timeout=30))  # serverInfo
+            channel = None
+            while channel is None:
+                message = json.loads(ws.recv(timeout=30))
+                if message["op"] == "advertise":
+                    channel = next(
+                        (c for c in message["channels"] if c["topic"] == foxglove.SCENE_TOPIC),
+                        None,
+                    )
+            ws.send(
+                json.dumps(
+                    {"op": "subscribe", "subscriptions": [{"id": 1, "channelId": channel["id"]}]}
+                )
+            )
+            assert view.wait_for_viewer(30.0)
+            # The client reads nothing more: thousands of messages far past its 16-deep queue.
+            for k in range(5000):
+                view.derived(foxglove.SCENE_TOPIC, scene, k * TS_NS)
+                view.time(k * TS_NS)
+            assert view.sent == 5000
+    finally:
+        view.close()
