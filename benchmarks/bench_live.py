@@ -112,10 +112,30 @@ def _way(way: str, port: int | None = None) -> Iterator[tuple[LiveView | None, W
             view.close()
 
 
+class TimedSink:
+    """The live view as the recorder sees it, with the wall time spent in its calls summed: what
+    the live view adds to the lockstep's critical path in ``swarm sim``."""
+
+    def __init__(self, view: LiveView) -> None:
+        self.view = view
+        self.spent_s = 0.0
+
+    def derived(self, topic: str, payload: bytes, log_time_ns: int) -> None:
+        began = time.perf_counter()
+        self.view.derived(topic, payload, log_time_ns)
+        self.spent_s += time.perf_counter() - began
+
+    def time(self, log_time_ns: int) -> None:
+        began = time.perf_counter()
+        self.view.time(log_time_ns)
+        self.spent_s += time.perf_counter() - began
+
+
 def sim_flight(scenario: cfg.Scenario, way: str, tmp: Path) -> dict[str, Any]:
     with _way(way) as (view, watcher):
+        sink = None if view is None else TimedSink(view)
         started, cpu_started = time.perf_counter(), time.process_time()
-        run_sim(scenario, out=tmp / f"sim-{way}.mcap", live=view)
+        run_sim(scenario, out=tmp / f"sim-{way}.mcap", live=sink)
         wall_s = time.perf_counter() - started
         cpu_s = time.process_time() - cpu_started
         sent = 0 if view is None else view.sent
@@ -124,6 +144,8 @@ def sim_flight(scenario: cfg.Scenario, way: str, tmp: Path) -> dict[str, Any]:
         "wall_s": wall_s,
         "steps_per_s": scenario.time.steps / wall_s,
         "cpu_ms_per_step": 1e3 * cpu_s / scenario.time.steps,
+        "sink_ms_per_step": None if sink is None else 1e3 * sink.spent_s / scenario.time.steps,
+        "sink_share": None if sink is None else sink.spent_s / wall_s,
         "sent": sent,
         "received": None if watcher is None else watcher.frames,
     }
@@ -203,6 +225,8 @@ def measure(
             "cost": cost,
             "cpu_ms_per_step": cpu,
             "cpu_cost": cpu_cost,
+            "sink_ms_per_step": _median(rows, way, "sink_ms_per_step"),
+            "sink_share": _median(rows, way, "sink_share"),
         }
     return {
         "level": level,
@@ -250,6 +274,14 @@ def _print(results: list[dict[str, Any]]) -> None:
                 f"{r['level']:<5} {r['agents']:>4} {r['controller']:<12} {off:>9} "
                 f"{served:>14} {watched:>14}"
             )
+        print("time in the live view's calls on the lockstep path, ms per step (share of the")
+        print("flight's wall time), median of the reps")
+        for r in cpu_rows:
+            cells = []
+            for way in WAYS[1:]:
+                spent, share = r["ways"][way]["sink_ms_per_step"], r["ways"][way]["sink_share"]
+                cells.append("-" if spent is None else f"{way} {spent:.3f} ({100 * share:.2f}%)")
+            print(f"{r['level']:<5} {r['agents']:>4} {r['controller']:<12} " + "  ".join(cells))
 
 
 def main(argv: list[str] | None = None) -> None:
