@@ -15,6 +15,7 @@ import typer
 from rich.table import Table
 
 from swarm.cli.console import err_console, fail, out_console, progress_bar
+from swarm.cli.live_view import DEFAULT_LIVE_PORT, LIVE_HOST, start_live_view
 from swarm.cli.options import (
     AgentsOpt,
     BurstOpt,
@@ -26,6 +27,10 @@ from swarm.cli.options import (
     JsonOpt,
     KillOpt,
     LatencyOpt,
+    LiveHostOpt,
+    LiveOpt,
+    LivePortOpt,
+    LiveWaitOpt,
     OutOpt,
     PresetOpt,
     RestartOpt,
@@ -68,6 +73,10 @@ def sim(
     fault: FaultOpt = None,
     preset: PresetOpt = None,
     set_: SetOpt = None,
+    live: LiveOpt = False,
+    live_host: LiveHostOpt = LIVE_HOST,
+    live_port: LivePortOpt = DEFAULT_LIVE_PORT,
+    live_wait_s: LiveWaitOpt = 0.0,
 ) -> None:
     """Run world, agents and recorder in one process (in-memory bus, lockstep)."""
     from swarm.run.sim import run_sim
@@ -83,16 +92,24 @@ def sim(
         sets=set_,
     )
     path = recording_path(scenario, resolved, out=out, force=force, mode="sim")
-    with progress_bar() as bar:
-        task = bar.add_task(
-            f"{resolved.name} ({resolved.controller.kind})", total=resolved.time.steps
-        )
-        try:
-            result = run_sim(
-                resolved, out=path, progress=lambda done, _total: bar.update(task, completed=done)
+    view = start_live_view(host=live_host, port=live_port, wait_s=live_wait_s) if live else None
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task(
+                f"{resolved.name} ({resolved.controller.kind})", total=resolved.time.steps
             )
-        except OSError as exc:
-            raise fail(f"cannot write {path}: {exc}", code=1) from None
+            try:
+                result = run_sim(
+                    resolved,
+                    out=path,
+                    progress=lambda done, _total: bar.update(task, completed=done),
+                    live=view,
+                )
+            except OSError as exc:
+                raise fail(f"cannot write {path}: {exc}", code=1) from None
+    finally:
+        if view is not None:
+            view.close()
     if as_json:
         sys.stdout.write(strict_json.dumps(result.summary) + "\n")
     else:
@@ -256,6 +273,10 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         preset: PresetOpt = None,
         set_: SetOpt = None,
         secure: SecureOpt = SECURE_BY_DEFAULT,
+        live: LiveOpt = False,
+        live_host: LiveHostOpt = LIVE_HOST,
+        live_port: LivePortOpt = DEFAULT_LIVE_PORT,
+        live_wait_s: LiveWaitOpt = 0.0,
     ) -> None:
         """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
         # First: a Ctrl-C from here on stops the run cleanly (exit 130), whatever it is doing; one
@@ -270,7 +291,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         if early_stop.is_set():
             stop.set()
 
-        from swarm.run.launcher import RunOptions, run_distributed
+        from swarm.run.launcher import RunOptions, free_port, run_distributed
 
         resolved = resolve_scenario(
             scenario,
@@ -297,6 +318,11 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         if startup_timeout <= 0:
             raise fail(f"--startup-timeout: must be > 0, got {startup_timeout}")
         path = recording_path(scenario, resolved, out=out, force=force, mode="run")
+        # The recorder process serves the live view; a port is picked here (as for zenoh's
+        # endpoint) so that the address can be printed before the processes start.
+        port = (live_port or free_port(live_host)) if live else None
+        if port is not None:
+            err_console.print(f"live view: ws://{live_host}:{port}", highlight=False)
 
         def on_event(event: Any) -> None:
             if event.kind in (
@@ -331,6 +357,9 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
                     run_id=run_id,
                     secure=secure,
                     external_agents=external,
+                    live_port=port,
+                    live_host=live_host,
+                    live_wait_s=live_wait_s,
                 ),
                 progress=lambda done, _total: bar.update(task, completed=done + 1),
                 on_event=on_event,

@@ -36,7 +36,7 @@ import msgspec
 from swarm.core import config as cfg
 from swarm.core.messages import Event
 from swarm.faults.process import faulted_agents
-from swarm.recording.writer import Recorder
+from swarm.recording.writer import Recorder, sim_step_ns
 from swarm.results.summary import ExitReport, RunSummary, StartupDetail, summarise
 from swarm.run import external
 from swarm.run.kernels import cold_kernels
@@ -169,6 +169,13 @@ class RunOptions:
     external_agents: tuple[int, ...] = ()
     """Agents whose process the launcher does not start: agents written elsewhere join over
     the protocol of docs/protocol.md (swarm/run/external.py)."""
+    live_port: int | None = None
+    """The recorder serves the live view on this port (``--live``, swarm/recording/live.py;
+    None: no live view); a real port, the caller picks one for 0 (:func:`free_port`)."""
+    live_host: str = "127.0.0.1"
+    live_wait_s: float = 0.0
+    """The recorder waits this long for a viewer before it joins the run (the world waits for
+    it: the startup timeouts grow by as much)."""
 
 
 @dataclass
@@ -298,16 +305,20 @@ def _specs(
                 "--speed",
                 repr(options.speed),
                 "--startup-timeout",
-                repr(options.startup_timeout_s),
+                repr(options.startup_timeout_s + options.live_wait_s),
                 "--step-timeout",
                 repr(options.step_timeout_s),
                 *tls,
             )
         ),
     )
+    live: tuple[str, ...] = ()
+    if options.live_port is not None:
+        live = ("--live", "--live-host", options.live_host, "--live-port", str(options.live_port))
+        live += ("--live-wait-s", repr(options.live_wait_s))
     recorder = ProcessSpec(
         "recorder",
-        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out), *tls)),
+        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out), *tls, *live)),
     )
     agents = []
     for group in groups:
@@ -330,6 +341,7 @@ def _write_empty_recording(scenario: cfg.Scenario, out: Path, run_id: str, statu
             config_json=cfg.to_json(scenario),
             metadata=run_metadata(scenario, mode="distributed"),
             log_time_ns=time.time_ns,
+            sim_step_ns=sim_step_ns(scenario),
         ).close(status=status)
 
 
@@ -414,7 +426,7 @@ def run_distributed(
         # recorder, then exits 4); the supervisor's own limit is the backstop, a little later,
         # so that its view through a second session cannot fail a start the world accepted.
         settings=SupervisorSettings(
-            startup_timeout_s=options.startup_timeout_s + STARTUP_BACKSTOP_S
+            startup_timeout_s=options.startup_timeout_s + options.live_wait_s + STARTUP_BACKSTOP_S
         ),
         compile_kernels=(
             ProcessSpec("compile-kernels", (sys.executable, "-m", "swarm.run.kernels"))
