@@ -13,18 +13,39 @@ matrix inverse: with q = C_VI^T e1,
 
     u = D s_ref_dot + (k1+k2) D e2 + D^2 q + k1 k2 q + C_VI^T ((k1+k2) dw + dw_dot)
 
-(products with D elementwise). :func:`backstepping_law` is the one definition of this law, a
+(products with D elementwise). The printed eq. 31, Algorithm I of the paper's section IV ("only
+equation (31) is used as an input"), is eq. 25 with the ideal reference e_1d = 0, e_2d = 0
+substituted, which drops the virtual control's k1 k2 J^-1 e1 and (k1 + k2) J^-1 dw
+(docs/model.md sections 6 and 12.18):
+
+    u = B21^-1 [ s_ref_dot + (k1 + k2) e2 + J^T e1 + J^-1 dw_dot ]
+      = D s_ref_dot + (k1+k2) D e2 + D^2 q + C_VI^T dw_dot
+
+``controller.backstepping.law`` picks it ("eq31") or eq. 25 ("eq25", the default and the
+stronger baseline). :func:`backstepping_law` is the one definition of both laws, a
 compiled scalar function; :func:`backstepping_input` maps it over a batch and the DMPC's rollout
 (agents/prediction.py) calls it (docs/decisions.md, "The backstepping law once").
 """
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
 from swarm.core.frames import FloatArray
+
+BacksteppingLaw = Literal["eq25", "eq31"]
+"""The two laws of Algorithm I (``controller.backstepping.law``, docs/model.md section 6)."""
+
+
+def is_eq31(law: BacksteppingLaw) -> bool:
+    """True for the printed eq. 31, False for eq. 25; a clear error for anything else."""
+    if law not in ("eq25", "eq31"):
+        raise ValueError(f"backstepping law: 'eq25' or 'eq31', got {law!r}")
+    return law == "eq31"
 
 
 @numba.njit(cache=True, nogil=True)
@@ -52,29 +73,34 @@ def backstepping_law(
     wind_difference_mps: FloatArray,
     wind_difference_rate_mps2: FloatArray,
     v_min_mps: float,
+    literal_eq31: bool,
     u_out: FloatArray,
 ) -> None:
-    """The law of eq. 25 (eq. 31 with the ideal reference) for one UAV, written into ``u_out``.
+    """The law of eq. 25, or the printed eq. 31 (``literal_eq31``), for one UAV, into ``u_out``.
 
     The one definition of the law: :func:`backstepping_input` maps it over a batch and the
     DMPC's compiled rollout (agents/prediction.py, ``rollout_kernel``) calls it at every
     predicted state (numba compiles the call into the caller). ``error``: e = x_ref - x (6,);
     the own state [v, chi, gamma] with v clamped to ``v_min_mps``; ``gain_sum`` = k1 + k2,
     ``gain_product`` = k1 k2; ``ref_state_rate`` s_ref_dot, ``wind_difference_mps`` dw,
-    ``wind_difference_rate_mps2`` dw_dot (3,); ``u_out`` (3,), m/s^2, unsaturated.
+    ``wind_difference_rate_mps2`` dw_dot (3,); ``literal_eq31``: False for eq. 25, True for
+    the printed eq. 31 (the module docstring); ``u_out`` (3,), m/s^2, unsaturated.
 
     With D = diag(1, v cg, v) (J = C_VI D, B21 = D^-1: the error model of eqs. 19-24,
-    agents/error_model.py), q = C_VI^T e1 and the wind term t = C_VI^T (a dw + dw_dot):
-    u = D (s_ref_dot + a e2) + (D^2 + b) q + t, a = k1 + k2, b = k1 k2 (the module docstring).
+    agents/error_model.py), q = C_VI^T e1 and the wind term t = C_VI^T (c dw + dw_dot):
+    u = D (s_ref_dot + a e2) + (D^2 + b) q + t, a = k1 + k2, with b = k1 k2 and c = a for
+    eq. 25 (the module docstring) and b = c = 0 for eq. 31 (docs/model.md section 6).
     """
     v = max(v_mps, v_min_mps)
     cc, sc = np.cos(chi_rad), np.sin(chi_rad)
     cg, sg = np.cos(gamma_rad), np.sin(gamma_rad)
-    a, b = gain_sum, gain_product
+    a = gain_sum
+    b = 0.0 if literal_eq31 else gain_product
+    c = 0.0 if literal_eq31 else gain_sum
     dw, dwd = wind_difference_mps, wind_difference_rate_mps2
     q0, q1, q2 = to_velocity_frame(cc, sc, cg, sg, error[0], error[1], error[2])
     t0, t1, t2 = to_velocity_frame(
-        cc, sc, cg, sg, a * dw[0] + dwd[0], a * dw[1] + dwd[1], a * dw[2] + dwd[2]
+        cc, sc, cg, sg, c * dw[0] + dwd[0], c * dw[1] + dwd[1], c * dw[2] + dwd[2]
     )
     rate = ref_state_rate
     d1 = v * cg
@@ -93,6 +119,7 @@ def _law_each_row(
     wind_difference: FloatArray,
     wind_difference_rate: FloatArray,
     v_min_mps: float,
+    literal_eq31: bool,
     u_out: FloatArray,
 ) -> None:
     """:func:`backstepping_law` for each row i of the (m, .) arguments into ``u_out`` (m, 3)."""
@@ -108,6 +135,7 @@ def _law_each_row(
             wind_difference[i],
             wind_difference_rate[i],
             v_min_mps,
+            literal_eq31,
             u_out[i],
         )
 
@@ -122,8 +150,10 @@ def backstepping_input(
     wind_difference_mps: FloatArray,
     wind_difference_rate_mps2: FloatArray,
     v_min_mps: float,
+    law: BacksteppingLaw = "eq25",
 ) -> FloatArray:
-    """Unsaturated input u (eq. 25 with the ideal reference of eq. 31), shape (..., 3), m/s^2.
+    """Unsaturated input u of eq. 25 (``law = "eq25"``) or the printed eq. 31 (``"eq31"``),
+    shape (..., 3), m/s^2.
 
     error: e = x_ref - x, (..., 6); own_state: [v, chi, gamma], (..., 3); k1, k2 broadcast
     against the leading dimensions; ref_state_rate: s_ref_dot (..., 3); wind_difference_mps:
@@ -165,6 +195,7 @@ def backstepping_input(
         rows(dw, 3),
         rows(dwd, 3),
         float(v_min_mps),
+        is_eq31(law),
         u,
     )
     return u.reshape((*shape, 3))

@@ -1,7 +1,8 @@
 """The three controllers behind one small interface.
 
-- ``backstepping``: Algorithm I, the law of eq. 31 with fixed gains (paper section IV: "only
-  equation (31) is used as an input").
+- ``backstepping``: Algorithm I, the backstepping law with fixed gains: eq. 25 (default) or the
+  printed eq. 31 (``law = "eq31"``; paper section IV: "only equation (31) is used as an
+  input"), docs/model.md section 6.
 - ``dmpc``: Algorithm II, eq. 12 minimised by ACO_R over the backstepping gains along the horizon
   (paper section III.C: "the continuous optimization of the coefficients in the Backstepping
   Control by the MPC"); receding horizon, the first input is applied.
@@ -14,6 +15,7 @@ import numpy as np
 
 from agents import gain_search
 from agents.aco import AcoSettings, draw
+from agents.backstepping import BacksteppingLaw
 from agents.gain_search import gain_sequences, search_gains
 from agents.interface import Controller, ControlResult
 from agents.prediction import (
@@ -52,8 +54,17 @@ class BacksteppingController:
 
     name = "backstepping"
 
-    def __init__(self, *, k1: float, k2: float, horizon: int, weights: CostWeights) -> None:
+    def __init__(
+        self,
+        *,
+        k1: float,
+        k2: float,
+        horizon: int,
+        weights: CostWeights,
+        law: BacksteppingLaw = "eq25",
+    ) -> None:
         self._k = np.array([k1, k2])
+        self._law = law
         self._horizon = horizon
         self._weights = weights
         warm_up()
@@ -62,7 +73,7 @@ class BacksteppingController:
         refs = predict(problem, self._horizon)
         k1 = np.full((1, self._horizon), self._k[0])
         k2 = np.full((1, self._horizon), self._k[1])
-        result = rollout(problem, refs, self._weights, k1, k2)
+        result = rollout(problem, refs, self._weights, k1, k2, law=self._law)
         plan = result.inputs_mps2[0]
         return ControlResult(
             u_mps2=plan[0].copy(),
@@ -167,7 +178,11 @@ def make_controller(config: ControllerConfig, *, rng: np.random.Generator) -> Co
     gains = (config.backstepping.k1, config.backstepping.k2)
     if config.kind == "backstepping":
         return BacksteppingController(
-            k1=gains[0], k2=gains[1], horizon=config.dmpc.horizon, weights=weights
+            k1=gains[0],
+            k2=gains[1],
+            horizon=config.dmpc.horizon,
+            weights=weights,
+            law=config.backstepping.law,
         )
     if config.kind == "dmpc":
         return DmpcController(config=config.dmpc, fixed_gains=gains, weights=weights, rng=rng)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from agents.backstepping import backstepping_law
+from agents.backstepping import BacksteppingLaw, backstepping_law, is_eq31
 from swarm.core.frames import FloatArray
 
 
@@ -210,14 +210,16 @@ def rollout(
     weights: CostWeights,
     k1: FloatArray,
     k2: FloatArray,
+    *,
+    law: BacksteppingLaw = "eq25",
 ) -> Rollout:
     """Predict the closed loop under the backstepping law with gains (k1, k2) per step.
 
     k1, k2: (m, N) gain sequences. Own motion: one step per Ts of the point-mass model (Euler
     for [v, chi, gamma], trapezoidal for position) with the plant's clamps. The law is
-    agents.backstepping.backstepping_law (eq. 25 with the ideal reference of eq. 31), J and
-    B21 re-evaluated at each predicted state. Returns the eq. 12 cost of each sequence and its
-    inputs (:func:`rollout_kernel`).
+    agents.backstepping.backstepping_law (eq. 25, or the printed eq. 31 with ``law = "eq31"``,
+    docs/model.md section 6), J and B21 re-evaluated at each predicted state. Returns the
+    eq. 12 cost of each sequence and its inputs (:func:`rollout_kernel`).
     """
     m, horizon = k1.shape
     cost = np.empty(m)
@@ -227,7 +229,7 @@ def rollout(
         np.ascontiguousarray(k1 * k2),
         cost,
         inputs,
-        *rollout_constants(problem, prediction, weights),
+        *rollout_constants(problem, prediction, weights, law=law),
     )
     return Rollout(cost=cost, inputs_mps2=inputs)
 
@@ -235,15 +237,21 @@ def rollout(
 RolloutConstants = tuple[
     FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
     FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
-    float, float, float, float, FloatArray, FloatArray,
+    float, float, float, float, FloatArray, FloatArray, bool,
 ]  # fmt: skip
 """The arguments of the rollout kernel that do not depend on the candidate gains."""
 
 
 def rollout_constants(
-    problem: TrackingProblem, prediction: Prediction, weights: CostWeights
+    problem: TrackingProblem,
+    prediction: Prediction,
+    weights: CostWeights,
+    *,
+    law: BacksteppingLaw = "eq25",
 ) -> RolloutConstants:
-    """Everything the kernel needs besides the gains, in its argument order."""
+    """Everything the kernel needs besides the gains, in its argument order; ``law`` is the
+    backstepping law along the prediction (eq. 25 for the DMPC's search, either for
+    Algorithm I)."""
     lim = problem.limits
     return (
         np.concatenate([problem.own_pos_m, problem.own_state]),
@@ -265,6 +273,7 @@ def rollout_constants(
         lim.gamma_max_rad,
         lim.a_max_mps2,
         lim.da_max_mps2,
+        is_eq31(law),
     )
 
 
@@ -293,16 +302,18 @@ def rollout_kernel(
     gamma_max: float,
     a_max: FloatArray,
     da_max: FloatArray,
+    literal_eq31: bool,
 ) -> None:
     """The rollout of :func:`rollout` for each ant, compiled (the ACO's hot loop).
 
     For each candidate i (row of ``gain_sum`` = k1 + k2 and ``gain_product`` = k1 k2, (m, N))
     writes its eq. 12 cost to ``cost_out[i]`` and its saturated inputs to ``inputs_out[i]``
     (N, 3); the other arguments are :func:`rollout_constants` in order. At each step l < N:
-    the error to the mean reference (eqs. 9-10, heading wrapped), the law of eq. 25
-    (agents.backstepping.backstepping_law), the rate window and amplitude box of U_i, and
-    one Euler/trapezoidal step of the point-mass model; the P (G at l = N), R and Q terms of
-    eq. 12 accumulate along. agents/gain_search.py calls it inside its compiled search.
+    the error to the mean reference (eqs. 9-10, heading wrapped), the law of eq. 25 or
+    eq. 31 (agents.backstepping.backstepping_law, ``literal_eq31``), the rate window and
+    amplitude box of U_i, and one Euler/trapezoidal step of the point-mass model; the P (G
+    at l = N), R and Q terms of eq. 12 accumulate along. agents/gain_search.py calls it
+    inside its compiled search.
 
     Scalar code on purpose: a few hundred flops per ant and step, where the same in numpy
     would be ~90 array operations dominated by call overhead.
@@ -339,7 +350,18 @@ def rollout_kernel(
                 break
             v, chi, gam = x[3], x[4], x[5]
             backstepping_law(
-                e, v, chi, gam, gain_sum[i, step], gain_product[i, step], rate, dw, dwd, v_min, u
+                e,
+                v,
+                chi,
+                gam,
+                gain_sum[i, step],
+                gain_product[i, step],
+                rate,
+                dw,
+                dwd,
+                v_min,
+                literal_eq31,
+                u,
             )
             for k in range(3):
                 # Rate window, then the amplitude box (the box wins when they do not meet),

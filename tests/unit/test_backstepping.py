@@ -106,3 +106,61 @@ def test_linearised_closed_loop_converges(k1: float, k2: float) -> None:
         u = law(e, s, k1, k2, np.zeros(3), dw, np.zeros(3))
         e = e + h * (A @ e + B @ u + H @ dw)
     assert np.linalg.norm(e[:3]) < 1e-2
+
+
+def _eq31(e: np.ndarray, s: np.ndarray, rate: np.ndarray, dw: np.ndarray, dw_dot: np.ndarray):
+    from agents.backstepping import backstepping_input
+
+    return backstepping_input(
+        e,
+        s,
+        k1=0.5,
+        k2=8.0,
+        ref_state_rate=rate,
+        wind_difference_mps=dw,
+        wind_difference_rate_mps2=dw_dot,
+        v_min_mps=V_MIN,
+        law="eq31",
+    )
+
+
+_E = np.array([1.0, 2.0, -1.0, 0.5, 0.1, -0.2])
+_RATE = np.array([0.0, 0.3, 0.0])
+_DW = np.array([0.4, -0.2, 0.1])
+_DW_DOT = np.array([0.1, 0.2, -0.3])
+
+
+@pytest.mark.parametrize(
+    ("chi", "expected"),
+    [
+        # chi = 0, gamma = 0: C_VI = I, q = e1, D = diag(1, 6, 6), k1 + k2 = 8.5, by hand:
+        # u = D (s_ref_dot + 8.5 e2) + D^2 e1 + dw_dot
+        #   = (4.25 + 1 + 0.1, 6 (0.3 + 0.85) + 72 + 0.2, 6 (-1.7) - 36 - 0.3)
+        (0.0, [5.35, 79.1, -46.5]),
+        # chi = pi/2: q = C_VI^T e1 = (e1_y, -e1_x, e1_z) = (2, -1, -1) and
+        # C_VI^T dw_dot = (0.2, -0.1, -0.3): (4.25 + 2 + 0.2, 6.9 - 36 - 0.1, -10.2 - 36 - 0.3)
+        (math.pi / 2, [6.45, -29.2, -46.5]),
+    ],
+)
+def test_eq31_against_a_hand_computed_value(chi: float, expected: list[float]) -> None:
+    """The printed eq. 31 (docs/model.md section 6): u = B21^-1 [s_ref_dot + (k1 + k2) e2 +
+    J^T e1 + J^-1 dw_dot], here at v = 6 m/s, gamma = 0."""
+    u = _eq31(_E, np.array([6.0, chi, 0.0]), _RATE, _DW, _DW_DOT)
+    np.testing.assert_allclose(u, expected, atol=1e-12)
+
+
+def test_eq31_is_eq25_without_the_virtual_control_terms() -> None:
+    """eq. 25 - eq. 31 = B21^-1 J^-1 (k1 k2 e1 + (k1 + k2) dw) = C_VI^T (4 e1 + 8.5 dw); eq. 31
+    does not depend on dw at all."""
+    s = np.array([6.0, 0.0, 0.0])
+    u25 = law(_E, s, 0.5, 8.0, _RATE, _DW, _DW_DOT)
+    u31 = _eq31(_E, s, _RATE, _DW, _DW_DOT)
+    np.testing.assert_allclose(u25 - u31, 4.0 * _E[:3] + 8.5 * _DW, atol=1e-12)
+    np.testing.assert_array_equal(_eq31(_E, s, _RATE, 5.0 * _DW, _DW_DOT), u31)
+
+
+def test_an_unknown_law_is_a_clear_error() -> None:
+    from agents.backstepping import is_eq31
+
+    with pytest.raises(ValueError, match="'eq25' or 'eq31', got 'eq13'"):
+        is_eq31("eq13")  # type: ignore[arg-type]

@@ -346,6 +346,12 @@ def test_validate_normalises_ints_to_floats() -> None:
         ('frame = "inertial"', 'frame = "body"', "formation.frame", "'heading', 'inertial'"),
         ('kind = "paper"', "", "wind.components[0].kind", "missing"),
         ("horizon = 5", "horizon = [5]", "controller.dmpc.horizon", "expected int, got array"),
+        (
+            "[controller.backstepping]",
+            '[controller.backstepping]\nlaw = "eq13"',
+            "controller.backstepping.law",
+            "expected one of 'eq25', 'eq31'",
+        ),
     ],
 )
 def test_schema_errors_name_the_field(old: str, new: str, field: str, fragment: str) -> None:

@@ -193,7 +193,15 @@ class EstimatorConfig(_Cfg, frozen=True, kw_only=True):
 
 
 class BacksteppingConfig(_Cfg, frozen=True, kw_only=True):
-    """Algorithm I gains (paper Theorem 1, eq. 31); also the ACO's warm start."""
+    """Algorithm I: its law and gains (paper Theorem 1, eqs. 25 and 31); the gains are also
+    the ACO's warm start."""
+
+    law: Literal["eq25", "eq31"] = "eq25"
+    """'eq25': the full law of eq. 25 with the virtual control's terms (the stronger baseline,
+    and the law the DMPC's prediction uses); 'eq31': the printed eq. 31, the paper's literal
+    Algorithm I ("only equation (31) is used as an input"), which drops the k1 k2 J^-1 e1 and
+    (k1 + k2) J^-1 dw terms (docs/model.md sections 6 and 12.18). ``swarm reproduce paper``
+    flies 'eq31' as Algorithm I."""
 
     k1: float = 0.5
     """Position-error gain, 1/s (> 0). Table 3's four cases are not in the text."""
