@@ -185,33 +185,82 @@ def sweep(
 
 
 def reproduce(
-    what: Annotated[str, typer.Argument(help="What to reproduce: paper (section IV).")] = "paper",
+    what: Annotated[
+        str,
+        typer.Argument(
+            help="What to reproduce: paper (section IV) or sensitivity (paper-8's input "
+            "limits x reference speed, docs/reproduce/sensitivity.md)."
+        ),
+    ] = "paper",
     out: Annotated[
         Path, typer.Option("--out", "-o", help="Directory for runs/, figures/ and report.md.")
     ] = Path("runs/reproduce"),
     steps: StepsOpt = None,
-    figures: Annotated[
-        bool, typer.Option("--figures/--no-figures", help="Plot every run (the paper's figures).")
-    ] = True,
+    seeds: Annotated[
+        int, typer.Option("--seeds", help="Seeds per run (paper): 0..K-1, at least 5 for claims.")
+    ] = 5,
+    jobs: Annotated[
+        int | None,
+        typer.Option("--jobs", "-j", help="Runs in parallel. Default: the number of CPUs."),
+    ] = None,
+    run_figures: Annotated[
+        bool,
+        typer.Option(
+            "--run-figures/--no-run-figures",
+            help="Also plot every run of the first seed (six figures each, figures/<run>/).",
+        ),
+    ] = False,
 ) -> None:
-    """Run the paper's section IV (gain cases, straight, turn, 8 UAVs; Algorithms I and II and
-    the QP), plot every run, and write report.md with each claim checked."""
+    """Run the paper's section IV over seeds (gain cases, straight, turn, 8 UAVs; Algorithm I
+    as printed (eq. 31) and with eq. 25, Algorithm II, the QP), in parallel, and write
+    report.md with every claim checked over the seeds, Fig. 4 and the I-vs-II overlays."""
+    import os
     import time
 
-    from swarm.present.reproduce import plan, run_all, write_report
+    from rich.markup import escape
 
-    if what != "paper":
-        raise fail(f"reproduce: only 'paper' is known, got {what!r}")
+    if what not in ("paper", "sensitivity"):
+        raise fail(f"reproduce: 'paper' or 'sensitivity', got {what!r}")
     if steps is not None and steps < 1:
         raise fail(f"--steps: must be >= 1, got {steps}")
+    if seeds < 1:
+        raise fail(f"--seeds: must be >= 1, got {seeds}")
+    workers = jobs if jobs is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise fail(f"--jobs: must be >= 1, got {workers}")
     started = time.perf_counter()
     with progress_bar() as bar:
-        task = bar.add_task("reproduce", total=len(plan(steps)))
+        task = bar.add_task(f"reproduce {what}", total=None)
 
-        def progress(label: str, done: int, _total: int) -> None:
-            bar.update(task, completed=done, description=label)
+        def progress(label: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, description=escape(label))
 
-        outcomes = run_all(out, steps=steps, figures=figures, progress=progress)
-    report = write_report(outcomes, out, wall_time_s=time.perf_counter() - started)
-    err_console.print(f"{len(outcomes)} runs; report: {report}", highlight=False)
+        try:
+            if what == "sensitivity":
+                from swarm.present.sensitivity import run_sensitivity
+
+                report = run_sensitivity(out, steps=steps, jobs=workers, progress=progress)
+            else:
+                from swarm.present.reproduce import run_all, write_report
+
+                outcomes = run_all(out, steps=steps, seeds=seeds, jobs=workers, progress=progress)
+                if run_figures:
+                    from swarm.present.plots import plot_recording
+
+                    first = min(o.seed for o in outcomes)
+                    for o in outcomes:
+                        if o.seed == first:
+                            plot_recording(o.mcap, out / "figures" / o.run.stem)
+                report = write_report(
+                    outcomes, out, wall_time_s=time.perf_counter() - started, jobs=workers
+                )
+        except KeyboardInterrupt:
+            err_console.print(
+                f"interrupted: finished runs are kept in {out / 'runs'}; run the same command "
+                "again to continue"
+            )
+            raise typer.Exit(130) from None
+        except RuntimeError as exc:
+            raise fail(escape(str(exc)), code=1) from None
+    err_console.print(f"report: {report} ({time.perf_counter() - started:.0f} s)", highlight=False)
     sys.stdout.write(f"{report}\n")

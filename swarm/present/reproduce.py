@@ -1,339 +1,324 @@
-"""``swarm reproduce paper``: the paper's section IV, run, measured, plotted and checked.
+"""``swarm reproduce paper``: the paper's section IV, run over seeds, measured, plotted and
+checked (docs/model.md section 10; the report: docs/reproduce/report.md).
 
-Experiments (docs/model.md, section 10), every one an in-process lockstep run (:func:`run_sim`; the
-distributed runtime gives the same trajectories) with seed 0:
-
-- A. parameter comparison: Algorithm I on the straight flight with four (k1, k2) cases. The
-  paper's Table 3 is not in its text; the cases span the gain plane around the chosen pair
-  (docs/model.md section 9), Case 3 being that pair.
-- B. straight flight, 4 UAVs (paper-straight): Algorithm I, Algorithm II and the QP baseline.
-- C. variable turning radius, 4 UAVs (paper-turn): the same three.
-- D. 8 UAVs, Table 4 (paper-8): the same three.
-
-Each run's recording goes to ``DIR/runs``, its figures to ``DIR/figures/<run>/``
-(:mod:`swarm.present.plots`), and ``DIR/report.md`` gives a table of metrics per experiment and
-algorithm and every claim of the paper stated, checked and marked holds / does not hold with
-the numbers. Nothing in the report is typed in by hand: each number comes from a recording.
+The runs are :func:`swarm.present.reproduce_plan.plan` (experiments A-D, each run for K seeds),
+flown in parallel in-process lockstep runs by the sweep runner (:func:`swarm.run.sweep.run_sweep`:
+a process pool, resumable, stopped cleanly on Ctrl-C), each recording measured
+(:mod:`swarm.present.reproduce_measure`), the claims checked over seeds
+(:mod:`swarm.present.reproduce_claims`) and the report's figures drawn
+(:mod:`swarm.present.reproduce_figures`). Nothing in the report is typed in by hand: each number
+comes from a recording. The report carries the fingerprint of its inputs and one row per run
+(the deterministic numbers), which tests/cli/test_reproduce_report.py compares with the
+current code (docs/decisions.md, "A report that cannot go stale").
 """
 
 from __future__ import annotations
 
-import dataclasses
 import datetime as _dt
-import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from swarm.core import config as cfg
-from swarm.core.frames import FloatArray
-from swarm.core.messages import Telemetry
-from swarm.core.metrics import Metrics
-from swarm.recording.damage import damage_warnings
-from swarm.recording.reader import RecordingReader
-from swarm.run.sim import run_sim
-
-GAIN_CASES: tuple[tuple[float, float], ...] = ((0.5, 2.0), (1.0, 4.0), (0.5, 8.0), (2.0, 10.0))
-"""(k1, k2) of cases 1-4 of experiment A (Case 3 is the project's Algorithm I pair)."""
-
-CONTROLLERS: tuple[str, ...] = ("backstepping", "dmpc", "qp")
-LABELS = {"backstepping": "Algorithm I", "dmpc": "Algorithm II", "qp": "QP baseline"}
-FLIGHTS: tuple[tuple[str, str, str], ...] = (
-    ("B", "paper-straight", "straight flight, 4 UAVs"),
-    ("C", "paper-turn", "variable turning radius, 4 UAVs"),
-    ("D", "paper-8", "8 UAVs (Table 4)"),
+from swarm.present.reproduce_claims import ALPHA, check_claims, mean_sd
+from swarm.present.reproduce_figures import report_figures
+from swarm.present.reproduce_measure import RunOutcome, convergence_time_s, measure
+from swarm.present.reproduce_plan import (
+    DEFAULT_SEEDS,
+    FLIGHTS,
+    GAIN_CASES,
+    PlannedRun,
+    fingerprint,
+    plan,
 )
 
+__all__ = [
+    "GAIN_CASES",
+    "RunOutcome",
+    "check_claims",
+    "convergence_time_s",
+    "plan",
+    "report_fingerprint",
+    "run_all",
+    "run_row",
+    "write_report",
+]
+
 Progress = Callable[[str, int, int], None]
-"""Called with (what is running, runs done, runs in all)."""
+"""Called with (what has finished, runs done, runs in all)."""
+
+CLAIMS_SOURCE = Path(__file__).with_name("reproduce_claims.py")
 
 
-@dataclass(frozen=True)
-class RunOutcome:
-    """One run of the reproduction: what was run and what it measured."""
-
-    experiment: str
-    label: str  # "Algorithm I", "Case 2 (k1 = 1, k2 = 4)", ...
-    scenario: cfg.Scenario
-    mcap: Path
-    metrics: Metrics
-    mean_cost: float  # mean over UAVs and steps of the predicted eq. 12 cost (telemetry)
-    position_convergence_s: float | None  # follower formation error settles (< 0.5 m)
-    state_convergence_s: float | None  # velocity/heading/pitch errors reach their final band
-    figures: list[Path] = field(default_factory=list)
+def report_fingerprint(runs: list[PlannedRun]) -> str:
+    """The fingerprint a report of ``runs`` carries (:func:`reproduce_plan.fingerprint`)."""
+    return fingerprint(runs, CLAIMS_SOURCE)
 
 
-@dataclass(frozen=True)
-class Claim:
-    text: str
-    holds: bool
-    evidence: str
+def fly(
+    runs: Sequence[PlannedRun],
+    out_dir: Path,
+    *,
+    jobs: int = 2,
+    progress: Progress | None = None,
+) -> list[RunOutcome]:
+    """Fly ``runs`` ``jobs`` at a time (recordings and records in ``out_dir/runs``; a run whose
+    record matches its configuration is not flown again) and measure each recording."""
+    from swarm.run import sweep as sw
 
-
-def _telemetry_arrays(path: Path, n_agents: int) -> tuple[FloatArray, FloatArray]:
-    """(steps, N, 6) errors and (steps, N) costs from a recording's telemetry."""
-    reader = RecordingReader(path)
-    telemetry = [m for _k, _t, m, _n in reader.entries() if isinstance(m, Telemetry)]
-    if reader.damage:  # a run just made here: its recording must be whole
-        raise ValueError(f"{path}: " + "; ".join(damage_warnings(reader.damage)))
-    steps = max((m.step for m in telemetry), default=-1) + 1
-    errors = np.zeros((steps, n_agents, 6))
-    costs = np.zeros((steps, n_agents))
-    for m in telemetry:
-        errors[m.step, m.agent - 1] = m.error
-        costs[m.step, m.agent - 1] = m.cost
-    return errors, costs
-
-
-def convergence_time_s(signal: FloatArray, ts_s: float, fraction: float = 0.1) -> float | None:
-    """When ``signal`` (steps,) enters and stays within ``fraction`` of its largest deviation
-    from its final value (the mean of its last 10 samples); None if it is still outside at the
-    end. A steady offset (the velocity error under wind) does not count as not converged."""
-    if signal.size == 0:
-        return None
-    final = float(signal[-10:].mean())
-    deviation = np.abs(signal - final)
-    band = fraction * float(deviation.max())
-    outside = np.flatnonzero(deviation > band)
-    if outside.size == 0:
-        return 0.0
-    if outside[-1] >= signal.size - 1:
-        return None
-    return float((outside[-1] + 1) * ts_s)
-
-
-def _measure(experiment: str, label: str, scenario: cfg.Scenario, out: Path) -> RunOutcome:
-    result = run_sim(scenario, out=out)
-    metrics = result.summary.metrics
-    if metrics is None:  # a run just made here has every step
-        raise ValueError(f"{out}: no truth recorded")
-    errors, costs = _telemetry_arrays(out, scenario.n_agents)
-    ts = scenario.time.ts_s
-    state_error = np.abs(errors[:, :, 3:]).max(axis=(1, 2))  # worst of v, chi, gamma errors
-    return RunOutcome(
-        experiment=experiment,
-        label=label,
-        scenario=scenario,
-        mcap=out,
-        metrics=metrics,
-        mean_cost=float(costs.mean()) if costs.size else math.nan,
-        position_convergence_s=metrics.settling_time_s,
-        state_convergence_s=convergence_time_s(state_error, ts),
-    )
-
-
-def plan(steps: int | None = None) -> list[tuple[str, str, cfg.Scenario]]:
-    """Every run of the reproduction: (experiment, label, scenario)."""
-    runs: list[tuple[str, str, cfg.Scenario]] = []
-    base = cfg.load_scenario("paper-straight")
-    for i, (k1, k2) in enumerate(GAIN_CASES, start=1):
-        s = cfg.set_fields(
-            cfg.apply_overrides(base, source="reproduce", steps=steps),
-            {
-                "controller.kind": "backstepping",
-                "controller.backstepping.k1": k1,
-                "controller.backstepping.k2": k2,
-            },
-            source="reproduce",
+    runs_dir = out_dir / "runs"
+    specs = tuple(
+        sw.RunSpec(
+            name=r.stem,
+            params=(),
+            seed=r.seed,
+            scenario=r.scenario,
+            config_sha256=sw.config_hash(r.scenario),
+            mcap=runs_dir / f"{r.stem}.mcap",
+            record=runs_dir / f"{r.stem}.json",
         )
-        runs.append(("A", f"Case {i} (k1 = {k1:g}, k2 = {k2:g})", s))
-    for experiment, name, _title in FLIGHTS:
-        for controller in CONTROLLERS:
-            s = cfg.apply_overrides(
-                cfg.load_scenario(name), source=name, steps=steps, controller=controller
-            )
-            runs.append((experiment, LABELS[controller], s))
-    return runs
+        for r in runs
+    )
+    sweep_plan = sw.SweepPlan(
+        source="reproduce",
+        base=runs[0].scenario,
+        axes=(),
+        seeds=tuple(sorted({r.seed for r in runs})),
+        out_dir=out_dir,
+        runs=specs,
+    )
+    finished = 0
 
+    def on_record(record: dict[str, object]) -> None:
+        nonlocal finished
+        finished += 1
+        if progress is not None:
+            progress(str(record["name"]), finished, len(specs))
 
-def _file_stem(experiment: str, label: str) -> str:
-    keep = "".join(c if c.isalnum() else "-" for c in label.lower())
-    return f"{experiment}-" + "-".join(p for p in keep.split("-") if p)
+    def on_start(skipped: int, total: int) -> None:
+        nonlocal finished
+        finished = skipped
+        if progress is not None:
+            progress("resumed" if skipped else "started", skipped, total)
+
+    outcome = sw.run_sweep(
+        sweep_plan,
+        jobs=jobs,
+        on_start=on_start,
+        on_record=on_record,
+    )
+    failed = [r for r in outcome.records if r.get("status") != "ok"]
+    if failed:
+        raise RuntimeError(
+            "runs failed: " + "; ".join(f"{r['name']}: {r.get('error')}" for r in failed)
+        )
+    return [
+        RunOutcome(run=r, mcap=s.mcap, measures=measure(s.mcap))
+        for r, s in zip(runs, specs, strict=True)
+    ]
 
 
 def run_all(
     out_dir: Path,
     *,
     steps: int | None = None,
-    figures: bool = True,
+    seeds: int = DEFAULT_SEEDS,
+    jobs: int = 2,
     progress: Progress | None = None,
 ) -> list[RunOutcome]:
-    """Run every experiment into ``out_dir`` (recordings, figures) and return the outcomes."""
-    runs = plan(steps)
-    outcomes: list[RunOutcome] = []
-    for done, (experiment, label, scenario) in enumerate(runs):
-        stem = _file_stem(experiment, label)
-        if progress is not None:
-            progress(f"{experiment}: {label}", done, len(runs))
-        outcome = _measure(experiment, label, scenario, out_dir / "runs" / f"{stem}.mcap")
-        if figures:
-            from swarm.present.plots import plot_recording
-
-            written = plot_recording(outcome.mcap, out_dir / "figures" / stem)
-            outcome = dataclasses.replace(outcome, figures=written)
-        outcomes.append(outcome)
-    if progress is not None:
-        progress("done", len(runs), len(runs))
-    return outcomes
-
-
-def _by(outcomes: Sequence[RunOutcome], experiment: str, label: str) -> RunOutcome:
-    return next(o for o in outcomes if o.experiment == experiment and o.label == label)
-
-
-def _settle(value: float | None) -> float:
-    return math.inf if value is None else value
+    """Every run of :func:`plan` into ``out_dir/runs``, measured."""
+    return fly(plan(steps, seeds), out_dir, jobs=jobs, progress=progress)
 
 
 def _fmt_s(value: float | None) -> str:
-    return "never" if value is None else f"{value:.1f} s"
+    return "never" if value is None else f"{value:.1f}"
 
 
-def _per_case(cases: Sequence[RunOutcome], value: Callable[[RunOutcome], str]) -> str:
-    """``Case 1 <value>, Case 2 <value>, ...``"""
-    return ", ".join(f"{o.label.split(' (')[0]} {value(o)}" for o in cases)
+RUN_COLUMNS: tuple[tuple[str, Callable[[RunOutcome], str]], ...] = (
+    ("followers' RMS m", lambda o: f"{o.measures.follower_rms_m:.3f}"),
+    ("last 5 s m", lambda o: f"{o.measures.follower_last5_m:.3f}"),
+    ("followers' IAE m s", lambda o: f"{o.measures.follower_iae_m_s:.2f}"),
+    ("settling s", lambda o: _fmt_s(o.measures.follower_settling_s)),
+    ("vel/angle conv. s", lambda o: _fmt_s(o.measures.state_convergence_s)),
+    ("control TV", lambda o: f"{o.measures.control_tv:.1f}"),
+    ("mean cost", lambda o: f"{o.measures.mean_cost:.2f}"),
+)
+"""The deterministic numbers of one run (no wall times): the report's per-run table."""
 
 
-def check_claims(outcomes: Sequence[RunOutcome]) -> list[Claim]:
-    """The paper's claims of section IV, each checked on the outcomes."""
-    claims: list[Claim] = []
-    cases = [o for o in outcomes if o.experiment == "A"]
-    if cases:
-        costs = [o.mean_cost for o in cases]
-        ratio = max(costs) / min(costs) if min(costs) > 0 else math.inf
-        claims.append(
-            Claim(
-                "A: the cost differs greatly between (k1, k2) cases (Fig. 4)",
-                ratio >= 2.0,
-                "mean predicted cost "
-                + _per_case(cases, lambda o: f"{o.mean_cost:.1f}")
-                + f": largest / smallest = {ratio:.1f}",
-            )
-        )
-        fastest_position = min(cases, key=lambda o: _settle(o.position_convergence_s))
-        fastest_state = min(cases, key=lambda o: _settle(o.state_convergence_s))
-        claims.append(
-            Claim(
-                "A: one pair makes the position errors converge fastest, another the velocity "
-                "and angle errors (a trade-off, Figs. 5-6)",
-                fastest_position.label != fastest_state.label,
-                "position settling "
-                + _per_case(cases, lambda o: _fmt_s(o.position_convergence_s))
-                + "; velocity/angle convergence "
-                + _per_case(cases, lambda o: _fmt_s(o.state_convergence_s)),
-            )
-        )  # fmt: skip
-        cheapest = min(cases, key=lambda o: o.mean_cost)
-        claims.append(
-            Claim(
-                "A: an appropriate pair converges quickly with a small cost",
-                cheapest is fastest_position,
-                f"the cheapest case ({cheapest.label}) settles in "
-                f"{_fmt_s(cheapest.position_convergence_s)}; the fastest is "
-                f"{fastest_position.label}",
-            )
-        )
+def run_row(o: RunOutcome) -> str:
+    """One run's row of the report's table of every run (compared by the staleness test)."""
+    return (
+        f"| {o.experiment} | {o.label} | {o.seed} | "
+        + " | ".join(fmt(o) for _, fmt in RUN_COLUMNS)
+        + " |"
+    )
+
+
+def _groups(outcomes: Sequence[RunOutcome]) -> list[tuple[str, str, list[RunOutcome]]]:
+    keys: list[tuple[str, str]] = []
+    for o in outcomes:
+        if (o.experiment, o.label) not in keys:
+            keys.append((o.experiment, o.label))
+    return [
+        (e, lab, [o for o in outcomes if (o.experiment, o.label) == (e, lab)]) for e, lab in keys
+    ]
+
+
+def _summary_row(experiment: str, label: str, runs: list[RunOutcome]) -> str:
+    def values(get: Callable[[RunOutcome], float]) -> np.ndarray:
+        return np.array([get(o) for o in runs], dtype=np.float64)
+
+    settle = [o.measures.follower_settling_s for o in runs]
+    done = np.array([s for s in settle if s is not None])
+    settle_text = (
+        f"{mean_sd(done, 1)} ({done.size}/{len(runs)})" if done.size else f"never (0/{len(runs)})"
+    )
+    cells = [
+        mean_sd(values(lambda o: o.measures.follower_rms_m)),
+        mean_sd(values(lambda o: o.measures.follower_last5_m)),
+        mean_sd(values(lambda o: o.measures.follower_iae_m_s), 1),
+        settle_text,
+        mean_sd(values(lambda o: o.measures.control_tv), 0),
+        mean_sd(values(lambda o: o.measures.mean_cost), 2),
+        f"{values(lambda o: o.measures.solve_max_ms).max():.2f}",
+    ]
+    return f"| {experiment} | {label} | " + " | ".join(cells) + " |"
+
+
+def _settling_lines(outcomes: Sequence[RunOutcome]) -> list[str]:
+    """Per experiment: the controllers whose followers settle in every seed, in some, in none."""
+    lines = []
     for experiment, _name, title in FLIGHTS:
-        try:
-            one, two = (
-                _by(outcomes, experiment, LABELS["backstepping"]),
-                _by(outcomes, experiment, LABELS["dmpc"]),
-            )
-        except StopIteration:
+        groups = [(lab, rs) for e, lab, rs in _groups(outcomes) if e == experiment]
+        if not groups:
             continue
-        m1, m2 = one.metrics, two.metrics
-        claims.append(
-            Claim(
-                f"{experiment} ({title}): Algorithm II converges faster than Algorithm I",
-                _settle(m2.settling_time_s) < _settle(m1.settling_time_s),
-                f"settling (all errors < 0.5 m) {_fmt_s(m2.settling_time_s)} (II) vs "
-                f"{_fmt_s(m1.settling_time_s)} (I)",
-            )
+        horizon_s = groups[0][1][0].run.scenario.time.steps * groups[0][1][0].run.scenario.time.ts_s
+        kinds: dict[str, list[str]] = {"every": [], "some": [], "no": []}
+        for label, runs in groups:
+            settled = sum(o.measures.follower_settling_s is not None for o in runs)
+            kinds["every" if settled == len(runs) else "some" if settled else "no"].append(label)
+        lines.append(
+            f"- {experiment} ({title}, {horizon_s:g} s): followers settle below 0.5 m in every "
+            f"seed: {', '.join(kinds['every']) or 'none'}; in some seeds: "
+            f"{', '.join(kinds['some']) or 'none'}; in no seed: {', '.join(kinds['no']) or 'none'}."
         )
-        claims.append(
-            Claim(
-                f"{experiment} ({title}): Algorithm II has the smaller error",
-                m2.iae_m_s < m1.iae_m_s,
-                f"IAE of the errors {m2.iae_m_s:.2f} (II) vs {m1.iae_m_s:.2f} m s (I); "
-                f"formation RMS {m2.formation_rms_m:.3f} vs {m1.formation_rms_m:.3f} m",
-            )
-        )
-        claims.append(
-            Claim(
-                f"{experiment} ({title}): Algorithm II's inputs jitter less",
-                m2.control_tv < m1.control_tv,
-                f"control total variation {m2.control_tv:.1f} (II) vs "
-                f"{m1.control_tv:.1f} m/s^2 (I)",
-            )
-        )
-        ts_ms = two.scenario.time.ts_s * 1e3
-        claims.append(
-            Claim(
-                f"{experiment} ({title}): Algorithm II's solution time per UAV-step stays "
-                f"below Ts = {ts_ms:g} ms",
-                m2.solve_ms.max < ts_ms,
-                f"estimation + solve p50 {m2.solve_ms.p50:.3f}, p99 "
-                f"{m2.solve_ms.p99:.3f}, max {m2.solve_ms.max:.3f} ms on this machine",
-            )
-        )
-    return claims
+    return lines
 
 
-_COLUMNS: tuple[tuple[str, Callable[[RunOutcome], str]], ...] = (
-    ("formation RMS m", lambda o: f"{o.metrics.formation_rms_m:.3f}"),
-    ("final m", lambda o: f"{o.metrics.formation_final_m:.3f}"),
-    ("leader RMS m", lambda o: f"{o.metrics.leader_tracking_rms_m:.3f}"),
-    ("settling s", lambda o: _fmt_s(o.metrics.settling_time_s).removesuffix(" s")),
-    ("IAE m s", lambda o: f"{o.metrics.iae_m_s:.2f}"),
-    ("control TV", lambda o: f"{o.metrics.control_tv:.1f}"),
-    ("effort", lambda o: f"{o.metrics.control_effort:.1f}"),
-    ("mean cost", lambda o: f"{o.mean_cost:.2f}"),
-    ("solve p50 / p99 ms", lambda o: f"{o.metrics.solve_ms.p50:.3f} / "
-                                      f"{o.metrics.solve_ms.p99:.3f}"),
-)  # fmt: skip
+def _deterministic_labels(outcomes: Sequence[RunOutcome]) -> tuple[list[str], list[str]]:
+    """Labels whose runs gave the same numbers for every seed, and the others."""
+    same: list[str] = []
+    differ: list[str] = []
+    for experiment, label, runs in _groups(outcomes):
+        rows = {run_row(o).split(" | ", 3)[3] for o in runs}
+        (same if len(rows) == 1 else differ).append(f"{experiment} {label}")
+    return same, differ
 
 
 def write_report(
-    outcomes: Sequence[RunOutcome], out_dir: Path, *, wall_time_s: float | None = None
+    outcomes: Sequence[RunOutcome],
+    out_dir: Path,
+    *,
+    wall_time_s: float | None = None,
+    jobs: int | None = None,
 ) -> Path:
-    """``out_dir/report.md``: metrics per experiment and algorithm, the claims checked."""
+    """``out_dir/report.md`` and its figures (``out_dir/figures``)."""
+    runs = [o.run for o in outcomes]
+    seeds = sorted({o.seed for o in outcomes})
+    figures = report_figures(outcomes, out_dir / "figures")
+    same, differ = _deterministic_labels(outcomes)
+    p_min = 0.5 ** len(seeds)
+    timing = (
+        f" in {wall_time_s:.0f} s ({jobs} runs in parallel, on a 2-core machine shared with other "
+        "work: solve times and the wall time depend on it)"
+        if wall_time_s is not None
+        else ""
+    )
     lines = [
         "# The paper's section IV, reproduced",
         "",
-        "Written by `swarm reproduce paper` on "
-        f"{_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}"
-        + (f" in {wall_time_s:.0f} s" if wall_time_s is not None else "")
-        + ". Every number below comes from the recordings in `runs/` (seed 0, lockstep; solve "
-        "times measured on the machine that ran it, everything else deterministic).",
+        f"<!-- fingerprint: {report_fingerprint(runs)} -->",
+        "Written by `python -m cli reproduce paper --out docs/reproduce` (`swarm reproduce paper`) "
+        f"on {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}{timing}: "
+        f"{len(outcomes)} in-process lockstep runs, seeds {seeds[0]}..{seeds[-1]} of every run. "
+        "Every number below comes from the recordings; only the solve times depend on the "
+        "machine. Fingerprint of the inputs (every run's resolved configuration and the claim "
+        f"definitions): `{report_fingerprint(runs)}`; tests/cli/test_reproduce_report.py fails "
+        "when it, or the numbers of a re-flown run, differ from this file.",
         "",
-        "Experiment A runs Algorithm I on the straight flight with four (k1, k2) cases (the "
-        "paper's Table 3 is not in its text; Case 3 is this project's pair). Settling: every "
-        "error below 0.5 m from then on. Velocity/angle convergence: the worst of the "
-        "velocity, heading and pitch errors stays within 10 % of its largest deviation from "
-        "its final value (under wind the velocity error keeps a steady offset).",
+        "## What is run",
         "",
-        "## Metrics",
+        "- **Algorithm I** is the paper's literal Algorithm I: only the printed eq. 31 as the "
+        'input (`controller.backstepping.law = "eq31"`). **Algorithm I, eq. 25** is the full '
+        "backstepping law of eq. 25 (the project's default for `backstepping`), the stronger "
+        "baseline. **Algorithm II** is the DMPC with ACO, whose prediction uses eq. 25. "
+        "docs/model.md section 6 gives both laws.",
+        "- A: Algorithm I on paper-straight with four (k1, k2) cases (Table 3 is not in the "
+        "paper's text; Case 3 is this project's pair). B: paper-straight, C: paper-turn, D: "
+        "paper-8, each with the four controllers.",
+        "- paper-8 flies at the paper's 6 m/s with input limits a_max = da_max = 10 m/s^2 per "
+        "axis, **which the paper does not print** (docs/model.md section 9; the sensitivity "
+        "study of a_max x da_max x speed: docs/reproduce/sensitivity.md). The 4-UAV "
+        "scenarios keep 5 m/s^2.",
+        "- What the seed changes: in these scenarios only the ACO's draws (no sensor noise, "
+        "the paper's deterministic wind). Runs with the same numbers in every seed: "
+        + (", ".join(same) if same else "none")
+        + "; runs that vary with the seed: "
+        + (", ".join(differ) if differ else "none")
+        + ".",
+        "- Errors are the followers' (UAVs 2..N): formation error |p_i - p_1 - d_i| as RMS over "
+        "the run and over the last 5 s, its IAE (the second metric), and settling (every "
+        "follower below 0.5 m from then on). Velocity/angle convergence: the worst velocity, "
+        "heading and pitch error enters and stays within 10 % of its largest deviation from its "
+        "final value.",
+        f"- Statistics: mean ± sample standard deviation over the {len(seeds)} seeds. "
+        '"II better than I": paired one-sided Wilcoxon signed-rank test over seeds, holds '
+        f"when II's mean is lower and p < {ALPHA}; settling: the sign test. With "
+        f"{len(seeds)} seeds the smallest achievable p is {p_min:.3f}, so a claim holds only if "
+        'II is better in (almost) every seed (docs/decisions.md, "Claims over seeds").',
         "",
-        "| experiment | run | "
-        + " | ".join(name for name, _ in _COLUMNS)
-        + " | vel/angle conv. s |",
-        "|---|---|" + "---|" * (len(_COLUMNS) + 1),
+        "## Metrics, mean ± sd over seeds",
+        "",
+        "| experiment | run | followers' RMS m | last 5 s m | followers' IAE m s | "
+        "settling s (seeds settled) | control TV | mean cost | largest solve ms |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for o in outcomes:
-        cells = [fmt(o) for _, fmt in _COLUMNS]
-        conv = _fmt_s(o.state_convergence_s).removesuffix(" s")
-        lines.append(f"| {o.experiment} | {o.label} | " + " | ".join(cells) + f" | {conv} |")
-    lines += ["", "## The paper's claims", "", "| claim | verdict | numbers |", "|---|---|---|"]
-    for c in check_claims(outcomes):
+    lines += [_summary_row(e, lab, rs) for e, lab, rs in _groups(outcomes)]
+    lines += ["", "## Which controllers settle", ""]
+    lines += _settling_lines(outcomes)
+    lines += [
+        "",
+        "Why the literal Algorithm I settles slowly or not at all: eq. 31 drops the virtual "
+        "control's k1 k2 J^-1 e1 (docs/model.md sections 6 and 12.18), so the along-track "
+        "position error is fed back with gain 1 instead of 1 + k1 k2, and that channel's modes "
+        "solve lambda^2 + (k1 + k2) lambda + 1 = 0: for k1 + k2 >> 2 one pole is near "
+        "-1 / (k1 + k2), a time constant of k1 + k2 seconds. Table 4 starts UAVs 2, 5 and 8 "
+        "ahead of their slots, an along-track error the follower must remove by slowing down.",
+    ]
+    lines += [
+        "",
+        "## The paper's claims",
+        "",
+        "| exp. | the paper says | test | numbers | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    for c in check_claims(outcomes, ts_s=outcomes[0].run.scenario.time.ts_s):
         verdict = "**holds**" if c.holds else "**does not hold**"
-        lines.append(f"| {c.text} | {verdict} | {c.evidence} |")
+        lines.append(f"| {c.experiment} | {c.wording} | {c.test} | {c.evidence} | {verdict} |")
     lines += ["", "## Figures", ""]
-    for o in outcomes:
-        if o.figures:
-            links = ", ".join(f"[{p.stem}]({p.relative_to(out_dir).as_posix()})" for p in o.figures)
-            lines.append(f"- {o.experiment}, {o.label}: {links}")
+    for path in figures:
+        rel = path.relative_to(out_dir).as_posix()
+        lines.append(f"![{path.stem}]({rel})")
+        lines.append("")
+    lines += [
+        "## Every run",
+        "",
+        "| experiment | run | seed | " + " | ".join(name for name, _ in RUN_COLUMNS) + " |",
+        "|---|---|---|" + "---|" * len(RUN_COLUMNS),
+    ]
+    lines += [run_row(o) for o in outcomes]
     path = out_dir / "report.md"
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path

@@ -19,13 +19,16 @@ from typer.testing import CliRunner
 from cli import app
 
 FAULTS = ("--dropout", "0.3", "--latency", "0.2")
+GOLDEN_PAPER_8 = str(Path(__file__).parents[1] / "golden" / "paper-8-v1.toml")
+"""paper-8 as recorded for these hashes (3 m/s, a_max = da_max = 5 m/s^2), frozen: the shipped
+paper-8 now flies at 6 m/s with other limits (docs/decisions.md, "paper-8 at 6 m/s")."""
 GOLDEN: dict[tuple[str, ...], tuple[int, str]] = {
     # command line after `swarm sim|run` (with --steps 60): (truth messages, sha256)
-    ("paper-8", "--controller", "dmpc", "--seed", "0"): (
+    (GOLDEN_PAPER_8, "--controller", "dmpc", "--seed", "0"): (
         61,
         "8953ea0786eee53766cd527fac759290ca96411b3365b50be0692d8454eb5e2a",
     ),
-    ("paper-8", "--controller", "dmpc", "--seed", "0", *FAULTS): (
+    (GOLDEN_PAPER_8, "--controller", "dmpc", "--seed", "0", *FAULTS): (
         61,
         "ab40baef6e7e8730a82b2de97f71fe207edfa84bb1b2d1f2fe5c91576edf1b53",
     ),
@@ -40,7 +43,11 @@ GOLDEN: dict[tuple[str, ...], tuple[int, str]] = {
 }
 
 
-@pytest.mark.parametrize("args", list(GOLDEN), ids=" ".join)
+def _ids(args: tuple[str, ...]) -> str:
+    return " ".join(Path(a).name if a == GOLDEN_PAPER_8 else a for a in args)
+
+
+@pytest.mark.parametrize("args", list(GOLDEN), ids=_ids)
 def test_sim_records_the_golden_trajectory(tmp_path: Path, args: tuple[str, ...]) -> None:
     out = tmp_path / "sim.mcap"
     result = CliRunner().invoke(app, ["sim", *args, "--steps", "60", "--out", str(out)])
@@ -53,7 +60,7 @@ def test_sim_records_the_golden_trajectory(tmp_path: Path, args: tuple[str, ...]
     # one process per agent (the default at N = 8), and two agents per process: how agents are
     # packed into processes changes nothing of the flight
     list(zip(list(GOLDEN)[:2], [(), ("--agents-per-process", "2")], strict=True)),
-    ids=lambda value: " ".join(value),
+    ids=_ids,
 )
 def test_run_records_the_golden_trajectory(
     tmp_path: Path, args: tuple[str, ...], packing: tuple[str, ...]

@@ -106,7 +106,22 @@ def test_builtins_share_the_settings_the_paper_leaves_out() -> None:
     for name in ["paper-turn", "paper-8"]:
         s = load_scenario(name)
         for part in ["time", "vehicle", "wind", "sensors", "estimator", "controller"]:
+            if (name, part) == ("paper-8", "vehicle"):
+                continue  # its own input limits: test_paper_8_flies_6_mps_with_wider_limits
             assert getattr(s, part) == getattr(ref, part), (name, part)
+
+
+def test_paper_8_flies_6_mps_with_wider_limits() -> None:
+    """The paper's 6 m/s; a_max = da_max = 10 m/s^2, not in the paper (docs/model.md section
+    9); every other vehicle value as the 4-UAV cases."""
+    s, ref = load_scenario("paper-8"), straight()
+    assert s.reference.speed_mps == ref.reference.speed_mps == 6.0
+    assert s.vehicle.a_max_mps2 == s.vehicle.da_max_mps2 == (10.0, 10.0, 10.0)
+    assert ref.vehicle.a_max_mps2 == ref.vehicle.da_max_mps2 == (5.0, 5.0, 5.0)
+    widened = msgspec.structs.replace(
+        s.vehicle, a_max_mps2=ref.vehicle.a_max_mps2, da_max_mps2=ref.vehicle.da_max_mps2
+    )
+    assert widened == ref.vehicle
 
 
 def test_default_scenario_is_paper_straight() -> None:
