@@ -57,7 +57,7 @@ def _build(config: ControllerConfig, setup: Setup) -> ProblemController:
 
 _DESCRIPTIONS: Final = {
     "dmpc": "Algorithm II: ACO_R over the backstepping gains along the horizon (eq. 12)",
-    "backstepping": "Algorithm I: the backstepping law of eq. 31 with fixed gains",
+    "backstepping": "Algorithm I: backstepping, fixed gains (eq. 25, or eq. 31 as printed)",
     "qp": "eq. 12 on the linearised condensed model, solved exactly (DAQP)",
     "none": "zero input without solving (the runtime's no-work floor)",
 }

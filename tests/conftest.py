@@ -23,6 +23,11 @@ from swarm.core.messages import Truth
 from swarm.recording.writer import read_recording
 from swarm.run.sim import run_sim
 
+PAPER_8_V1 = str(Path(__file__).parent / "golden" / "paper-8-v1.toml")
+"""paper-8 as it was before issue 14 (3 m/s, a_max = da_max = 5 m/s^2), frozen: the scenario
+of the golden hashes and of the paper-8 figures of docs/faults.md (docs/decisions.md,
+"paper-8 at 6 m/s")."""
+
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:

@@ -17,7 +17,7 @@ from typing import Any
 import msgspec
 import numpy as np
 import pytest
-from conftest import count_sequences, report_json, strict_json_loads
+from conftest import PAPER_8_V1, count_sequences, report_json, strict_json_loads
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
@@ -284,7 +284,8 @@ def test_plan_links_count_every_subscriber(tmp_path: Path) -> None:
 
 
 def test_constraint_violations_against_the_scenario_limits(tmp_path: Path) -> None:
-    path, _ = _sim(tmp_path, "paper-8", "-c", "backstepping", "--steps", "40")
+    # The frozen 3 m/s paper-8: v_max = 4 below is then still above the reference speed.
+    path, _ = _sim(tmp_path, PAPER_8_V1, "-c", "backstepping", "--steps", "40")
     # The same messages under tighter limits than the run had: every one is then violated
     # somewhere, and the counts can be checked against the arrays.
     s = _scenario(path)

@@ -140,14 +140,15 @@ def test_one_line_per_uav_on_every_axis(recordings: dict[str, Path]) -> None:
         assert "paper-8 | dmpc | seed 0 | 8 UAVs" in figs[name].get_suptitle()
     assert len(figs["position_error"].axes) == 4  # the norm and e1's x, y, z
     assert [_uav_lines(ax) for ax in figs["trajectory_3d"].axes] == [8, 8]
-    # the control input figure draws the bounds +-a_max on each axis
-    for ax in figs["control_input"].axes:
+    # the control input figure draws the bounds +-a_max on each axis (paper-8's own a_max)
+    a_max = cfg.load_scenario("paper-8").vehicle.a_max_mps2
+    for ax, bound in zip(figs["control_input"].axes, a_max, strict=True):
         levels = {
             round(float(line.get_ydata()[0]), 6)
             for line in ax.get_lines()
             if not (line.get_gid() or "").startswith("uav-")
         }
-        assert {5.0, -5.0} <= levels
+        assert {bound, -bound} <= levels
 
 
 def test_series_of_a_recording(recordings: dict[str, Path]) -> None:
@@ -165,7 +166,7 @@ def test_series_of_a_recording(recordings: dict[str, Path]) -> None:
         s.positions_m, s.reference_m, np.asarray(scenario.formation.offsets_m, dtype=np.float64)
     )
     np.testing.assert_array_equal(s.formation_error_m, expected)
-    assert np.abs(s.inputs_mps2).max() <= 5.0
+    assert np.abs(s.inputs_mps2).max() <= max(scenario.vehicle.a_max_mps2)
 
 
 def test_faults_are_extracted_and_marked(recordings: dict[str, Path]) -> None:

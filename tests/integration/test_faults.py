@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import truth_states
+from conftest import PAPER_8_V1, truth_states
 from typer.testing import CliRunner
 
 from cli import app
@@ -382,11 +382,11 @@ def _last5_rms_m(states: np.ndarray, scenario: cfg.Scenario) -> float:
 
 
 def test_late_measurements_are_read_with_the_pose_and_wind_of_their_time(tmp_path: Path) -> None:
-    """paper-8, Algorithm I, 0.2 s vision latency: the formation holds as well as without it.
-    Reading a late measurement with the current pose diverged (9.8 m); with the current wind it
-    cost 0.21 m (docs/faults.md)."""
-    base = cfg.apply_overrides(cfg.load_scenario("paper-8"), source="x", controller="backstepping")
-    late = _faulted("paper-8", steps=base.time.steps, latency_s=0.2)
+    """paper-8 (as docs/faults.md measured it: the frozen PAPER_8_V1), Algorithm I, 0.2 s
+    vision latency: the formation holds as well as without it. Reading a late measurement with
+    the current pose diverged (9.8 m); with the current wind it cost 0.21 m (docs/faults.md)."""
+    base = cfg.apply_overrides(cfg.load_scenario(PAPER_8_V1), source="x", controller="backstepping")
+    late = _faulted(PAPER_8_V1, steps=base.time.steps, latency_s=0.2)
     late = cfg.apply_overrides(late, source="x", controller="backstepping")
     clean = _last5_rms_m(run_sim(base, out=tmp_path / "c.mcap").states, base)
     faulted = _last5_rms_m(run_sim(late, out=tmp_path / "f.mcap").states, late)

@@ -13,13 +13,13 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import truth_hash
+from conftest import PAPER_8_V1, truth_hash
 from typer.testing import CliRunner
 
 from cli import app
 
 FAULTS = ("--dropout", "0.3", "--latency", "0.2")
-GOLDEN_PAPER_8 = str(Path(__file__).parents[1] / "golden" / "paper-8-v1.toml")
+GOLDEN_PAPER_8 = PAPER_8_V1
 """paper-8 as recorded for these hashes (3 m/s, a_max = da_max = 5 m/s^2), frozen: the shipped
 paper-8 now flies at 6 m/s with other limits (docs/decisions.md, "paper-8 at 6 m/s")."""
 GOLDEN: dict[tuple[str, ...], tuple[int, str]] = {
