@@ -134,6 +134,14 @@ def test_case_claims_can_fail() -> None:
     assert not great.holds and "ratio 1.27" in great.evidence
     assert trade_off.holds  # the state converges at 3.0 s in every case: Case 1 first
     assert not appropriate.holds
+    # No trade-off: the case whose followers settle first (Case 4) also converges first in
+    # velocity and angles.
+    one_best = [
+        _outcome("A", f"Case {i} (k1 = 1, k2 = {i})", 0, follower_settling_s=10.0 - i,
+                 state_convergence_s=5.0 - i)
+        for i in range(1, 5)
+    ]  # fmt: skip
+    assert not check_claims(one_best)[1].holds
 
 
 def test_cli_reproduce_writes_the_report(tmp_path: Path) -> None:
