@@ -83,12 +83,14 @@ def input_rollout_kernel(
     gamma_max: float,
     a_max: FloatArray,
     da_max: FloatArray,
+    literal_eq31: bool,
 ) -> None:
     """Eq. 12 cost (``cost_out`` (m,)) and saturated inputs (``inputs_out`` (m, N, 3)) of each
     candidate input sequence (rows of ``candidates`` (m, 3 N)); the other arguments are
     agents.prediction.rollout_constants in order (``rate``, ``dw``, ``dwd``: the law's
-    feed-forward, unused here). The same steps as agents.prediction.rollout_kernel with the
-    input taken from the candidate instead of the backstepping law."""
+    feed-forward, and ``literal_eq31``, the law's choice: unused here, no law is applied). The
+    same steps as agents.prediction.rollout_kernel with the input taken from the candidate
+    instead of the backstepping law."""
     m = candidates.shape[0]
     horizon = inputs_out.shape[1]
     n_refs = ref_each.shape[1]
