@@ -271,7 +271,11 @@ def record(
     _setup_logging()
     stop = StopFlag(grace_s=4.0)  # time to finalise the file
     stop.install()
-    view = start_live_view(host=live_host, port=live_port, wait_s=live_wait_s) if live else None
+    view = (
+        start_live_view(host=live_host, port=live_port, wait_s=live_wait_s, stop=stop.event)
+        if live
+        else None
+    )
     try:
         code = _record(resolved, out, run_id, connect, listen, tls, mode, stop, view)
     finally:

@@ -126,14 +126,15 @@ class LiveView:
 
     # -- waiting -----------------------------------------------------------------------------
 
-    def wait_for_viewer(self, timeout_s: float) -> bool:
-        """Block until a client has subscribed to a channel, at most ``timeout_s``; True if
-        one did (``--live-wait-s``: open Foxglove first, then the flight starts)."""
+    def wait_for_viewer(self, timeout_s: float, *, stop: threading.Event | None = None) -> bool:
+        """Block until a client has subscribed to a channel, at most ``timeout_s``, or until
+        ``stop`` is set (a signal: the process stops at once, not at the end of the wait);
+        True if a client did (``--live-wait-s``: open Foxglove first, then the flight starts)."""
         if timeout_s <= 0:
             return self._listener.subscribed.is_set()
         deadline = time.monotonic() + timeout_s
         while not self._listener.subscribed.wait(0.05):
-            if time.monotonic() >= deadline:
+            if time.monotonic() >= deadline or (stop is not None and stop.is_set()):
                 return False
         return True
 

@@ -178,3 +178,17 @@ def test_a_client_that_does_not_read_never_blocks_the_sender() -> None:
             assert view.sent == 5000
     finally:
         view.close()
+
+
+def test_the_wait_for_a_viewer_ends_when_the_process_is_told_to_stop() -> None:
+    """``--live-wait-s``: a signal (the process's stop flag) ends the wait at once, so a
+    recorder waiting for a viewer that never comes stops and finalises its file when told to."""
+    from swarm.recording.live import LiveView
+
+    stop = threading.Event()
+    threading.Timer(0.2, stop.set).start()
+    with LiveView(port=0) as view:
+        began = time.monotonic()
+        assert view.wait_for_viewer(120.0, stop=stop) is False
+        waited_s = time.monotonic() - began
+    assert stop.is_set() and waited_s < 60.0  # ended by the flag, far before the 120 s
