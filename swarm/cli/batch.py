@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.table import Table
@@ -31,6 +31,9 @@ from swarm.cli.options import (
 )
 from swarm.cli.scenario_input import resolve_scenario
 from swarm.core import config as cfg
+
+if TYPE_CHECKING:
+    from swarm.run.sweep import RunExecutor, SweepOutcome, SweepPlan
 
 _SWEEP_COLUMNS = (
     ("formation_rms_m", "RMS m", "{:.3f}"),
@@ -65,6 +68,38 @@ def _print_sweep_table(rows: list[dict[str, Any]], axes: Any, title: str) -> Non
     out_console.print(table)
 
 
+def _run_with_progress(
+    plan: SweepPlan, executor: RunExecutor, out: Path, *, name: str
+) -> SweepOutcome:
+    """Run the sweep with its progress bar; a failed run is printed as it arrives; Ctrl-C
+    keeps the finished runs and exits 130."""
+    from swarm.run.sweep import run_sweep
+
+    with progress_bar() as bar:
+        task = bar.add_task(f"sweep {name}", total=len(plan.runs))
+
+        def on_record(record: dict[str, Any]) -> None:
+            bar.advance(task)
+            if record["status"] == "failed":
+                err_console.print(
+                    f"[red]failed[/] {record['name']}: {record['error']}", highlight=False
+                )
+
+        try:
+            return run_sweep(
+                plan,
+                executor=executor,
+                on_start=lambda skipped, _total: bar.update(task, completed=skipped),
+                on_record=on_record,
+            )
+        except KeyboardInterrupt:
+            err_console.print(
+                f"interrupted: finished runs are kept in {out / 'runs'}; run the same command "
+                "again to continue"
+            )
+            raise typer.Exit(130) from None
+
+
 def sweep(
     scenario: ScenarioArg = None,
     grid: Annotated[
@@ -83,6 +118,16 @@ def sweep(
     jobs: Annotated[
         int | None,
         typer.Option("--jobs", "-j", help="Runs in parallel. Default: the number of CPUs."),
+    ] = None,
+    cluster: Annotated[
+        str | None,
+        typer.Option(
+            "--cluster",
+            metavar="ADDRESS",
+            help="Run on a Dask cluster instead of local processes: a scheduler's address "
+            "(tcp://host:port; the sweep directory on a filesystem every worker shares) or "
+            "local:K (a LocalCluster of K workers). Needs pip install 'uav-swarm-sil[cluster]'.",
+        ),
     ] = None,
     out: Annotated[
         Path,
@@ -103,19 +148,26 @@ def sweep(
     fault: FaultOpt = None,
     set_: SetOpt = None,
 ) -> None:
-    """Run a grid of settings x seeds (in-process lockstep runs in parallel), resumably;
-    write summary.csv/json and plots."""
+    """Run a grid of settings x seeds (in-process lockstep runs in parallel, here or on a Dask
+    cluster), resumably; write summary.csv/json and plots."""
+    import contextlib
     import os
 
     from rich.markup import escape
 
     from swarm.present.sweep_plots import make_plots
+    from swarm.run import cluster as cl
     from swarm.run import sweep as sw
 
     try:
         axes = sw.parse_grid(grid or [])
-    except sw.SweepError as exc:
+        address = None if cluster is None else cl.parse_cluster(cluster)
+        if address is not None:
+            cl.require_dask()
+    except (sw.SweepError, cl.ClusterError) as exc:
         raise fail(escape(str(exc))) from None
+    if address is not None and jobs is not None:
+        raise fail("--jobs and --cluster: the cluster's workers run the runs; give one of them")
     if controller is not None and any(a.name == "controller" for a in axes):
         raise fail("--controller: the controller is also swept (--grid controller=...)")
     base = resolve_scenario(
@@ -135,29 +187,15 @@ def sweep(
     except OSError as exc:
         raise fail(f"cannot write {out}: {exc}", code=1) from None
 
-    with progress_bar() as bar:
-        task = bar.add_task(f"sweep {base.name}", total=len(plan.runs))
+    with contextlib.ExitStack() as stack:
+        executor: sw.RunExecutor = sw.LocalPool(workers)
+        if address is not None:
+            try:
+                executor = stack.enter_context(cl.dask_executor(address))
+            except cl.ClusterUnreachableError as exc:
+                raise fail(escape(str(exc)), code=1) from None
+        outcome = _run_with_progress(plan, executor, out, name=base.name)
 
-        def on_record(record: dict[str, Any]) -> None:
-            bar.advance(task)
-            if record["status"] == "failed":
-                err_console.print(
-                    f"[red]failed[/] {record['name']}: {record['error']}", highlight=False
-                )
-
-        try:
-            outcome = sw.run_sweep(
-                plan,
-                jobs=workers,
-                on_start=lambda skipped, _total: bar.update(task, completed=skipped),
-                on_record=on_record,
-            )
-        except KeyboardInterrupt:
-            err_console.print(
-                f"interrupted: finished runs are kept in {out / 'runs'}; run the same command "
-                "again to continue"
-            )
-            raise typer.Exit(130) from None
     rows = [sw.summary_row(r, axes) for r in outcome.records]
     csv_path, json_path = sw.write_summary(out, rows)
     plots = make_plots(rows, axes, out, scenario=base.name)

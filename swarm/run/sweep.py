@@ -20,6 +20,7 @@ Seeds are not a grid axis: run s of a point has seed ``scenario.seed + s``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -29,13 +30,14 @@ import multiprocessing
 import os
 import re
 import signal
+import socket
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import msgspec
 import numpy as np
@@ -423,27 +425,57 @@ def _base_record(spec: RunSpec) -> Record:
     }
 
 
+def partial_path(spec: RunSpec) -> Path:
+    """Where one attempt of a run records before its recording is complete:
+    ``runs/.<name>.mcap.<host>-<pid>.part``, renamed to ``runs/<name>.mcap`` at the end. One
+    name per process, so two attempts of a run (a Dask worker thought lost that still runs,
+    docs/sweeps.md "A lost worker") never write one file, and ``<name>.mcap`` only ever holds a
+    whole recording."""
+    return spec.mcap.with_name(f".{spec.mcap.name}.{socket.gethostname()}-{os.getpid()}.part")
+
+
+def discard_partials(plan: SweepPlan) -> int:
+    """Remove what attempts that did not finish left behind (a killed worker's ``.part``
+    files, :func:`partial_path`); the number removed."""
+    removed = 0
+    for spec in plan.runs:
+        for part in spec.mcap.parent.glob(f".{spec.mcap.name}.*.part"):
+            part.unlink(missing_ok=True)
+            removed += 1
+    return removed
+
+
+def _discard(part: Path) -> None:
+    with contextlib.suppress(OSError):  # never there, or its directory is the failure itself
+        part.unlink(missing_ok=True)
+
+
 def execute_run(spec: RunSpec) -> Record:
     """Run one simulation, then write its record atomically (status ``ok`` or ``failed``).
 
+    The recording is made under :func:`partial_path` and renamed to ``spec.mcap`` once whole.
     Returns ``{"status": "interrupted"}`` (and writes nothing, removing the partial MCAP) when
     the sweep is stopped while it runs.
     """
     from swarm.run.sim import run_sim
 
     record = _base_record(spec)
+    part = partial_path(spec)
     try:
-        result = run_sim(spec.scenario, out=spec.mcap, progress=_check_stop)
-        metrics = result.summary.metrics
+        result = run_sim(spec.scenario, out=part, progress=_check_stop)
+        os.replace(part, spec.mcap)
+        summary = msgspec.structs.replace(result.summary, mcap=str(spec.mcap))
+        metrics = summary.metrics
         record |= {
             "status": "ok",
-            "summary": strict_json.to_builtins(result.summary),
+            "summary": strict_json.to_builtins(summary),
             "formation_rms_last5_m": None if metrics is None else metrics.formation_rms_last5_m,
         }
     except _StopRequestedError:
-        spec.mcap.unlink(missing_ok=True)
+        _discard(part)
         return record | {"status": "interrupted"}
     except Exception as exc:
+        _discard(part)
         record |= {
             "status": "failed",
             "error": f"{type(exc).__name__}: {exc}",
@@ -453,10 +485,23 @@ def execute_run(spec: RunSpec) -> Record:
     return record
 
 
-def _failed_record(spec: RunSpec, exc: BaseException) -> Record:
+def failed_record(spec: RunSpec, exc: BaseException) -> Record:
+    """The record of a run whose worker died (written atomically): status ``failed``."""
     record = _base_record(spec) | {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
     write_json_atomic(spec.record, record)
     return record
+
+
+class RunExecutor(Protocol):
+    """Where a sweep's pending runs execute: :class:`LocalPool` (``--jobs``) or a Dask
+    cluster (:class:`swarm.run.cluster.DaskExecutor`, ``--cluster``; docs/sweeps.md). Either
+    runs :func:`execute_run` once per run and returns each run's record, calling
+    ``on_record`` as each arrives; on KeyboardInterrupt it stops what it started and
+    re-raises."""
+
+    def run_all(
+        self, pending: Sequence[RunSpec], on_record: Callable[[Record], None] | None
+    ) -> dict[str, Record]: ...
 
 
 @dataclass(frozen=True)
@@ -471,15 +516,17 @@ class SweepOutcome:
 def run_sweep(
     plan: SweepPlan,
     *,
-    jobs: int,
+    jobs: int = 1,
+    executor: RunExecutor | None = None,
     on_start: Callable[[int, int], None] | None = None,
     on_record: Callable[[Record], None] | None = None,
 ) -> SweepOutcome:
-    """Run every planned run that has no matching record, ``jobs`` at a time.
+    """Run every planned run that has no matching record on ``executor`` (default: a
+    :class:`LocalPool` of ``jobs`` processes).
 
     ``on_start(skipped, total)`` is called once before the first run, ``on_record`` after each
-    run. On KeyboardInterrupt the workers are told to stop (each within one control period),
-    waited for, and the KeyboardInterrupt is re-raised; finished runs keep their records.
+    run. On KeyboardInterrupt the executor stops its runs and the KeyboardInterrupt is
+    re-raised; finished runs keep their records.
     """
     if jobs < 1:
         raise SweepError(f"--jobs: must be >= 1, got {jobs}")
@@ -494,41 +541,49 @@ def run_sweep(
         on_start(skipped, len(plan.runs))
     pending = [s for s in plan.runs if s.name not in done]
     if pending:
-        done |= _run_pending(pending, jobs=jobs, on_record=on_record)
+        runner = executor if executor is not None else LocalPool(jobs)
+        done |= runner.run_all(pending, on_record)
+        discard_partials(plan)
     records = tuple(done[s.name] for s in plan.runs)
     failed = sum(1 for r in records if r.get("status") != "ok")
     return SweepOutcome(records=records, skipped=skipped, failed=failed)
 
 
-def _run_pending(
-    pending: Sequence[RunSpec], *, jobs: int, on_record: Callable[[Record], None] | None
-) -> dict[str, Record]:
-    context = multiprocessing.get_context("spawn")  # no inherited threads or sessions
-    stop = context.Event()
-    results: dict[str, Record] = {}
-    with ProcessPoolExecutor(
-        max_workers=min(jobs, len(pending)),
-        mp_context=context,
-        initializer=_init_worker,
-        initargs=(stop,),
-    ) as pool:
-        futures: dict[Future[Record], RunSpec] = {}
-        try:
-            futures = {pool.submit(execute_run, spec): spec for spec in pending}
-            for future in as_completed(futures):
-                spec = futures[future]
-                try:
-                    record = future.result()
-                except Exception as exc:  # a worker that died (BrokenProcessPool, ...)
-                    record = _failed_record(spec, exc)
-                results[spec.name] = record
-                if on_record is not None:
-                    on_record(record)
-        except KeyboardInterrupt:
-            stop.set()
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
-    return results
+@dataclass(frozen=True)
+class LocalPool:
+    """``--jobs J``: a pool of ``jobs`` spawned processes on this machine."""
+
+    jobs: int
+
+    def run_all(
+        self, pending: Sequence[RunSpec], on_record: Callable[[Record], None] | None
+    ) -> dict[str, Record]:
+        context = multiprocessing.get_context("spawn")  # no inherited threads or sessions
+        stop = context.Event()
+        results: dict[str, Record] = {}
+        with ProcessPoolExecutor(
+            max_workers=min(self.jobs, len(pending)),
+            mp_context=context,
+            initializer=_init_worker,
+            initargs=(stop,),
+        ) as pool:
+            futures: dict[Future[Record], RunSpec] = {}
+            try:
+                futures = {pool.submit(execute_run, spec): spec for spec in pending}
+                for future in as_completed(futures):
+                    spec = futures[future]
+                    try:
+                        record = future.result()
+                    except Exception as exc:  # a worker that died (BrokenProcessPool, ...)
+                        record = failed_record(spec, exc)
+                    results[spec.name] = record
+                    if on_record is not None:
+                        on_record(record)
+            except KeyboardInterrupt:
+                stop.set()
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+        return results
 
 
 # --------------------------------------------------------------------------------------------

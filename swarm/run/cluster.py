@@ -1,0 +1,176 @@
+"""Sweeps on a Dask cluster: ``swarm sweep --cluster ADDRESS`` (docs/sweeps.md).
+
+``ADDRESS`` is a running scheduler (``tcp://host:port``, ``tls://...``) or ``local:K``: a
+LocalCluster of K worker processes on 127.0.0.1 (one thread each, no dashboard, kernel-picked
+ports), started here and closed on the way out, also on Ctrl-C or an error.
+
+One run is one Dask task (:func:`run_on_worker`): the whole run executes in one worker process
+(a sweep run is an in-process lockstep simulation, :func:`swarm.run.sim.run_sim`), writing its
+recording and record into the sweep's directory, which every worker must see under the same
+absolute path (a shared filesystem). The record comes back to the client, which draws the
+progress bar and writes ``summary.csv`` / ``summary.json`` and the plots exactly as for
+``--jobs`` (:func:`swarm.run.sweep.run_sweep`). A worker lost mid-sweep loses its running runs;
+the scheduler runs them again on another worker, and a run is recorded once: each attempt
+records under its own partial name and renames it (:func:`swarm.run.sweep.partial_path`), and
+an attempt that finds the run's record already written (its first attempt finished just before
+the worker died) returns that record (docs/sweeps.md, "A lost worker"; docs/decisions.md,
+"Sweeps on Dask").
+
+Dask is an extra (``pip install 'uav-swarm-sil[cluster]'``) and is imported only when a cluster
+is used, by this module alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import logging
+import re
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from swarm.run.sweep import Record, RunSpec, execute_run, failed_record, load_record
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+INSTALL_HINT = "pip install 'uav-swarm-sil[cluster]'"
+LOCAL_PREFIX = "local:"
+CONNECT_TIMEOUT_S = 30.0
+"""How long the client tries to reach a scheduler before giving up."""
+_SCHEME = re.compile(r"^[a-z][a-z0-9+.-]*://\S+$")
+
+
+class ClusterError(Exception):
+    """A ``--cluster`` that cannot be used: malformed, Dask missing (bad input: exit 2)."""
+
+
+class ClusterUnreachableError(Exception):
+    """The scheduler named by ``--cluster`` did not answer (exit 1)."""
+
+
+@dataclass(frozen=True)
+class ClusterAddress:
+    """A parsed ``--cluster``: a scheduler's address, or a LocalCluster of ``local_workers``."""
+
+    scheduler: str | None = None
+    local_workers: int | None = None
+
+    def __str__(self) -> str:
+        return self.scheduler or f"{LOCAL_PREFIX}{self.local_workers}"
+
+
+def parse_cluster(text: str) -> ClusterAddress:
+    """``local:K`` (K >= 1) or ``scheme://host:port``; ClusterError naming the forms else."""
+    value = text.strip()
+    if value.startswith(LOCAL_PREFIX):
+        count = value.removeprefix(LOCAL_PREFIX)
+        if not count.isdigit() or int(count) < 1:
+            raise ClusterError(
+                f"--cluster {text!r}: local:K needs a number of workers K >= 1 (local:2)"
+            )
+        return ClusterAddress(local_workers=int(count))
+    if not _SCHEME.match(value):
+        raise ClusterError(
+            f"--cluster {text!r}: expected a scheduler address (tcp://host:port) or local:K"
+        )
+    return ClusterAddress(scheduler=value)
+
+
+def require_dask() -> None:
+    """ClusterError with the install command when ``distributed`` is not installed."""
+    if importlib.util.find_spec("distributed") is None:
+        raise ClusterError(f"--cluster needs Dask, which is not installed: {INSTALL_HINT}")
+
+
+def run_on_worker(spec: RunSpec) -> Record:
+    """The task of one run, on a worker: the record a finished earlier attempt wrote, else
+    :func:`~swarm.run.sweep.execute_run` (which writes it)."""
+    stored = load_record(spec)
+    return stored if stored is not None else execute_run(spec)
+
+
+def absolute(spec: RunSpec) -> RunSpec:
+    """``spec`` with its files named from the root (the workers' working directories differ
+    from the client's; the shared filesystem has the same absolute paths everywhere)."""
+    return dataclasses.replace(spec, mcap=spec.mcap.absolute(), record=spec.record.absolute())
+
+
+class DaskExecutor:
+    """A :class:`~swarm.run.sweep.RunExecutor` on a connected Dask client."""
+
+    def __init__(self, client: Client) -> None:
+        self.client = client
+
+    def run_all(
+        self, pending: Sequence[RunSpec], on_record: Callable[[Record], None] | None
+    ) -> dict[str, Record]:
+        """Submit every run (a key unique to this sweep, so two sweeps on one scheduler never
+        share a task), then take the records as they come; a run whose task failed for want
+        of a worker (KilledWorker after the scheduler's allowed failures) is recorded as
+        failed, as a dead pool process is with ``--jobs``. Ctrl-C cancels what is queued."""
+        from distributed import as_completed
+
+        token = uuid.uuid4().hex[:12]
+        specs = [absolute(spec) for spec in pending]
+        futures = {
+            self.client.submit(
+                run_on_worker, spec, key=f"swarm-sweep-{spec.name}-{token}", pure=False
+            ): spec
+            for spec in specs
+        }
+        results: dict[str, Record] = {}
+        try:
+            for future in as_completed(futures):
+                spec = futures[future]
+                try:
+                    record: Record = future.result()
+                except Exception as exc:  # KilledWorker, a worker without the package, ...
+                    record = failed_record(spec, exc)
+                results[spec.name] = record
+                if on_record is not None:
+                    on_record(record)
+        except BaseException:
+            self.client.cancel(list(futures))
+            raise
+        return results
+
+
+@contextmanager
+def dask_executor(address: ClusterAddress) -> Iterator[DaskExecutor]:
+    """Connect to ``address`` (starting the LocalCluster of ``local:K``), yield the executor,
+    and close the client and any cluster started here on the way out, whatever the way."""
+    require_dask()
+    from distributed import Client, LocalCluster
+
+    cluster: LocalCluster | None = None
+    client: Client | None = None
+    try:
+        if address.local_workers is not None:
+            cluster = LocalCluster(
+                n_workers=address.local_workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                scheduler_port=0,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(address.scheduler, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError) as exc:
+                raise ClusterUnreachableError(
+                    f"--cluster {address}: no Dask scheduler answered within "
+                    f"{CONNECT_TIMEOUT_S:.0f} s ({type(exc).__name__}: {exc})"
+                ) from None
+        yield DaskExecutor(client)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
