@@ -1,0 +1,221 @@
+"""``swarm sweep --cluster`` on real Dask processes on loopback (docs/sweeps.md).
+
+A scheduler and two workers (``dask scheduler`` / ``dask worker --no-nanny``, ports the kernel
+picks) are started by the test; one worker is killed (SIGKILL) while it runs a run, right after
+the first record arrives, and the sweep still completes with every run's record and recording
+exactly once. ``--cluster local:K`` starts and stops its own LocalCluster, also when the sweep
+is interrupted. Every process started here is stopped by its PID.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import psutil
+import pytest
+from conftest import scenario as built_in_scenario
+from typer.testing import CliRunner
+
+from cli import app
+from swarm.run import cluster as cl
+from swarm.run import sweep as sw
+
+runner = CliRunner()
+SOURCE = "paper-straight"
+REPO = Path(__file__).resolve().parents[2]
+START_WAIT_S = 120.0
+"""Upper bound on a process's start on a loaded machine (a bound, not an assertion)."""
+
+
+def _stop(process: subprocess.Popen[bytes]) -> None:
+    """SIGINT, SIGTERM, then SIGKILL, to this process only (one the test started)."""
+    for sig, wait_s in ((signal.SIGINT, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        if process.poll() is not None:
+            return
+        process.send_signal(sig)
+        try:
+            process.wait(wait_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def _spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    path = os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
+    env = os.environ | {"PYTHONPATH": path}  # the workers import swarm from this repository
+    with open(log, "wb") as stream:
+        return subprocess.Popen(
+            [sys.executable, "-m", *args], cwd=REPO, env=env, stdout=stream, stderr=stream
+        )
+
+
+@pytest.fixture
+def scheduler_and_workers(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
+    """A scheduler on 127.0.0.1 (port 0) and two single-thread workers without a nanny (so the
+    worker PIDs are the processes started here); its address and the workers."""
+    info = tmp_path / "scheduler.json"
+    started: list[subprocess.Popen[bytes]] = []
+    try:
+        started.append(
+            _spawn(
+                [
+                    "distributed.cli.dask_scheduler",
+                    *("--host", "127.0.0.1", "--port", "0", "--no-dashboard"),
+                    *("--scheduler-file", str(info)),
+                ],
+                tmp_path / "scheduler.log",
+            )
+        )
+        deadline = time.monotonic() + START_WAIT_S
+        while not info.is_file() and started[0].poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert info.is_file(), (tmp_path / "scheduler.log").read_text()
+        address = json.loads(info.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        for i in range(2):
+            started.append(
+                _spawn(
+                    [
+                        "distributed.cli.dask_worker",
+                        address,
+                        *("--nthreads", "1", "--no-nanny", "--no-dashboard"),
+                        *("--host", "127.0.0.1", "--name", f"worker-{i}"),
+                    ],
+                    tmp_path / f"worker-{i}.log",
+                )
+            )
+        yield address, started[1:]
+    finally:
+        for process in reversed(started):
+            _stop(process)
+
+
+def _plan(out: Path) -> sw.SweepPlan:
+    axes = sw.parse_grid(["dropout=0,0.1,0.2"])
+    base = built_in_scenario(SOURCE, steps=30)
+    return sw.plan_sweep(base, axes, seeds=2, out_dir=out, source=SOURCE)
+
+
+def _each_once(plan: sw.SweepPlan) -> None:
+    """Every planned run: one ok record, one recording, and nothing else in runs/."""
+    names = sorted(s.name for s in plan.runs)
+    files = sorted(p.name for p in plan.runs_dir.iterdir())
+    assert files == sorted([*(f"{n}.json" for n in names), *(f"{n}.mcap" for n in names)])
+    for spec in plan.runs:
+        assert json.loads(spec.record.read_text())["status"] == "ok"
+
+
+def test_a_killed_worker_loses_only_its_running_runs(
+    tmp_path: Path, scheduler_and_workers: tuple[str, list[subprocess.Popen[bytes]]]
+) -> None:
+    address, workers = scheduler_and_workers
+    plan = _plan(tmp_path / "sweep")
+    assert len(plan.runs) == 6
+    killed: dict[str, Any] = {}
+    arrived: list[str] = []
+
+    with cl.dask_executor(cl.parse_cluster(address)) as executor:
+        client = executor.client
+        client.wait_for_workers(2, timeout=START_WAIT_S)
+        pid_of: dict[str, int] = client.run(os.getpid)  # worker address -> its PID
+        assert sorted(pid_of.values()) == sorted(w.pid for w in workers)
+
+        def on_record(record: dict[str, Any]) -> None:
+            arrived.append(record["name"])
+            if killed:
+                return
+            # The first result: kill a worker that is running a run (SIGKILL: it is lost,
+            # not shut down), by the PID this test started.
+            for worker, keys in client.processing().items():
+                if keys:
+                    os.kill(pid_of[worker], signal.SIGKILL)
+                    killed.update(worker=worker, keys=list(keys), pid=pid_of[worker])
+                    return
+            raise AssertionError("no worker was running a run after the first result")
+
+        outcome = sw.run_sweep(plan, executor=executor, on_record=on_record)
+
+    assert killed, "no worker was killed"
+    victim = next(w for w in workers if w.pid == killed["pid"])
+    assert victim.wait(30) == -signal.SIGKILL
+    assert (outcome.skipped, outcome.failed) == (0, 0)
+    assert sorted(arrived) == sorted(s.name for s in plan.runs)  # each run's record once
+    lost = [n for n in (s.name for s in plan.runs) if any(n in k for k in killed["keys"])]
+    assert lost, killed  # the killed worker was running a run; it was run again, elsewhere
+    _each_once(plan)
+
+    # The CLI, on the same scheduler (one worker left): a deleted record is run again, once.
+    plan.runs[0].record.unlink()
+    args = ["sweep", SOURCE, "--grid", "dropout=0,0.1,0.2", "--seeds", "2", "--steps", "30"]
+    result = runner.invoke(app, [*args, "--out", str(plan.out_dir), "--cluster", address, "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert (report["runs"], report["skipped"], report["failed"]) == (6, 5, 0)
+    rows = json.loads((plan.out_dir / "summary.json").read_text())
+    assert sorted(r["run"] for r in rows) == sorted(s.name for s in plan.runs)
+    _each_once(plan)
+
+
+def _children() -> set[int]:
+    """This process's descendants, but for multiprocessing's resource tracker (started by the
+    first spawned process of any pool, ``--jobs`` too; it lives as long as this process)."""
+    return {
+        p.pid
+        for p in psutil.Process().children(recursive=True)
+        if "multiprocessing.resource_tracker" not in " ".join(p.cmdline())
+    }
+
+
+def test_a_local_cluster_is_stopped_when_interrupted_and_when_done(tmp_path: Path) -> None:
+    plan = _plan(tmp_path / "sweep")
+    before = _children()
+
+    def interrupt(_record: dict[str, Any]) -> None:
+        raise KeyboardInterrupt
+
+    with (
+        pytest.raises(KeyboardInterrupt),
+        cl.dask_executor(cl.parse_cluster("local:2")) as executor,
+    ):
+        sw.run_sweep(plan, executor=executor, on_record=interrupt)
+    assert _children() <= before  # the LocalCluster's workers are gone
+    kept = [s for s in plan.runs if sw.load_record(s) is not None]
+    assert kept  # the first run's record is kept for the resume
+
+    args = ["sweep", SOURCE, "--grid", "dropout=0,0.1,0.2", "--seeds", "2", "--steps", "30"]
+    result = runner.invoke(
+        app, [*args, "--out", str(plan.out_dir), "--cluster", "local:2", "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert (report["runs"], report["failed"]) == (6, 0)
+    assert report["skipped"] >= len(kept)
+    assert _children() <= before
+    _each_once(plan)
+    rows = json.loads((plan.out_dir / "summary.json").read_text())
+    assert sorted(r["run"] for r in rows) == sorted(s.name for s in plan.runs)
+
+
+def test_an_unreachable_scheduler_is_exit_1_and_loses_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import socket
+
+    with socket.socket() as probe:  # a port the kernel picked, then closed: nobody listens
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    monkeypatch.setattr(cl, "CONNECT_TIMEOUT_S", 2.0)
+    out = tmp_path / "sweep"
+    args = ["sweep", SOURCE, "--grid", "dropout=0,0.1", "--steps", "5", "--out", str(out)]
+    result = runner.invoke(app, [*args, "--cluster", f"tcp://127.0.0.1:{port}"])
+    assert result.exit_code == 1, result.output
+    assert "no Dask scheduler answered" in " ".join(result.output.split())
+    assert not (out / "runs").exists()
