@@ -1,5 +1,6 @@
 """Run every benchmark in turn: world step, controller solve, ACO gap, distributed runtime,
-analysis, transport, the DMPC's robustness to faults, a flood on one key, and secure runs.
+analysis, transport, the DMPC's robustness to faults, a flood on one key, secure runs, and a
+sweep on a Dask LocalCluster against the local pool.
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
@@ -26,6 +27,7 @@ from benchmarks import (
     bench_runtime,
     bench_secure,
     bench_solve,
+    bench_sweep_cluster,
     bench_transport,
     bench_world,
 )
@@ -64,6 +66,7 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_faults", bench_faults.main, ["--quick"] if quick else []),
         ("bench_flood", bench_flood.main, ["--steps", "100", "--rate", "5000"] if quick else []),
         ("bench_secure", bench_secure.main, ["--quick"] if quick else []),
+        ("bench_sweep_cluster", bench_sweep_cluster.main, ["--quick"] if quick else []),
     ]
 
 

@@ -187,18 +187,20 @@ def sweep(
     except OSError as exc:
         raise fail(f"cannot write {out}: {exc}", code=1) from None
 
-    with contextlib.ExitStack() as stack:
+    with contextlib.ExitStack() as stack:  # a cluster started here is closed on the way out
         executor: sw.RunExecutor = sw.LocalPool(workers)
         if address is not None:
             try:
-                executor = stack.enter_context(cl.dask_executor(address))
+                dask_executor = stack.enter_context(cl.dask_executor(address))
             except cl.ClusterUnreachableError as exc:
                 raise fail(escape(str(exc)), code=1) from None
+            executor = dask_executor
         outcome = _run_with_progress(plan, executor, out, name=base.name)
-
-    rows = [sw.summary_row(r, axes) for r in outcome.records]
-    csv_path, json_path = sw.write_summary(out, rows)
-    plots = make_plots(rows, axes, out, scenario=base.name)
+        if address is not None:
+            dask_executor.close_in_background()  # while the summary and plots are written
+        rows = [sw.summary_row(r, axes) for r in outcome.records]
+        csv_path, json_path = sw.write_summary(out, rows)
+        plots = make_plots(rows, axes, out, scenario=base.name)
     if as_json:
         report = {
             "runs": len(plan.runs),

@@ -1,8 +1,8 @@
 """Sweeps on a Dask cluster: ``swarm sweep --cluster ADDRESS`` (docs/sweeps.md).
 
 ``ADDRESS`` is a running scheduler (``tcp://host:port``, ``tls://...``) or ``local:K``: a
-LocalCluster of K worker processes on 127.0.0.1 (one thread each, no dashboard, kernel-picked
-ports), started here and closed on the way out, also on Ctrl-C or an error.
+LocalCluster of K worker processes on 127.0.0.1 (one thread each, no dashboard, every port
+kernel-picked), started here and closed on the way out, also on Ctrl-C or an error.
 
 One run is one Dask task (:func:`run_on_worker`): the whole run executes in one worker process
 (a sweep run is an in-process lockstep simulation, :func:`swarm.run.sim.run_sim`), writing its
@@ -26,6 +26,8 @@ import dataclasses
 import importlib.util
 import logging
 import re
+import signal
+import threading
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -35,12 +37,16 @@ from typing import TYPE_CHECKING
 from swarm.run.sweep import Record, RunSpec, execute_run, failed_record, load_record
 
 if TYPE_CHECKING:
-    from distributed import Client
+    from distributed import Client, LocalCluster
 
 INSTALL_HINT = "pip install 'uav-swarm-sil[cluster]'"
 LOCAL_PREFIX = "local:"
 CONNECT_TIMEOUT_S = 30.0
 """How long the client tries to reach a scheduler before giving up."""
+LOCAL_WORKER_CONFIG: dict[str, object] = {"distributed.worker.profile.enabled": False}
+"""Dask settings of the ``local:K`` workers: no statistical profiler (a thread sampling the
+run's stack every 10 ms, for a dashboard that is off; docs/sweeps.md recommends the same for
+workers of one's own)."""
 _SCHEME = re.compile(r"^[a-z][a-z0-9+.-]*://\S+$")
 
 
@@ -100,10 +106,34 @@ def absolute(spec: RunSpec) -> RunSpec:
 
 
 class DaskExecutor:
-    """A :class:`~swarm.run.sweep.RunExecutor` on a connected Dask client."""
+    """A :class:`~swarm.run.sweep.RunExecutor` on a connected Dask client (and the LocalCluster
+    started for it, if any, which it closes)."""
 
-    def __init__(self, client: Client) -> None:
+    def __init__(self, client: Client, cluster: LocalCluster | None = None) -> None:
         self.client = client
+        self.cluster = cluster
+        self._closer: threading.Thread | None = None
+
+    def close_in_background(self) -> None:
+        """Start closing the client and the LocalCluster (its workers take seconds to stop) in
+        a thread, so the caller writes the summary and plots meanwhile; leaving
+        :func:`dask_executor` waits for it."""
+        if self._closer is None:
+            self._closer = threading.Thread(target=self._close, name="dask-close")
+            self._closer.start()
+
+    def finish(self) -> None:
+        """Close now, or wait for :meth:`close_in_background` to have closed."""
+        self.close_in_background()
+        assert self._closer is not None
+        self._closer.join()
+
+    def _close(self) -> None:
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
 
     def run_all(
         self, pending: Sequence[RunSpec], on_record: Callable[[Record], None] | None
@@ -140,25 +170,54 @@ class DaskExecutor:
 
 
 @contextmanager
+def _children_ignore_sigint() -> Iterator[None]:
+    """SIGINT ignored while processes are spawned (an ignored signal stays ignored across exec),
+    as the ``--jobs`` pool's workers ignore it (swarm/run/sweep.py): on Ctrl-C the client
+    cancels the runs and closes the cluster, and no worker prints a KeyboardInterrupt of its
+    own. Only from the main thread (the only one that may set a handler); a Ctrl-C during the
+    cluster's start is ignored too."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _local_cluster(workers: int) -> LocalCluster:
+    """``local:K``: K worker processes of one thread on 127.0.0.1, every port kernel-picked."""
+    from distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        scheduler_port=0,
+        dashboard_address=None,  # no dashboard; the scheduler's HTTP routes (health,
+        # metrics) on a port the kernel picks, not Dask's default 8787
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+        silence_logs=logging.ERROR,
+    )
+
+
+@contextmanager
 def dask_executor(address: ClusterAddress) -> Iterator[DaskExecutor]:
     """Connect to ``address`` (starting the LocalCluster of ``local:K``), yield the executor,
     and close the client and any cluster started here on the way out, whatever the way."""
     require_dask()
-    from distributed import Client, LocalCluster
+    import dask
+    from distributed import Client
 
     cluster: LocalCluster | None = None
-    client: Client | None = None
     try:
         if address.local_workers is not None:
-            cluster = LocalCluster(
-                n_workers=address.local_workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                scheduler_port=0,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
+            # The nannies hand the config to the workers; the workers inherit an ignored SIGINT
+            # (a terminal's Ctrl-C reaches the whole group: here, the client stops them).
+            with dask.config.set(LOCAL_WORKER_CONFIG), _children_ignore_sigint():
+                cluster = _local_cluster(address.local_workers)
             client = Client(cluster)
         else:
             try:
@@ -168,9 +227,12 @@ def dask_executor(address: ClusterAddress) -> Iterator[DaskExecutor]:
                     f"--cluster {address}: no Dask scheduler answered within "
                     f"{CONNECT_TIMEOUT_S:.0f} s ({type(exc).__name__}: {exc})"
                 ) from None
-        yield DaskExecutor(client)
-    finally:
-        if client is not None:
-            client.close()
+    except BaseException:
         if cluster is not None:
             cluster.close()
+        raise
+    executor = DaskExecutor(client, cluster)
+    try:
+        yield executor
+    finally:
+        executor.finish()

@@ -4,11 +4,13 @@ A sweep is planned in full before anything runs: every grid point and seed is re
 validated :class:`~swarm.core.config.Scenario` (a bad one raises
 :class:`~swarm.core.config.ScenarioError`
 naming the field and the grid point). Each run is an in-process lockstep simulation
-(:func:`swarm.run.sim.run_sim`) in a worker process; it writes ``runs/<name>.mcap`` and then, once
-the recording is complete, ``runs/<name>.json`` (atomically) with its summary, parameters, seed
-and the SHA-256 of its resolved configuration. A run whose record exists with the same hash is
-not run again, so an interrupted sweep continues where it stopped. At the end the records are
-gathered into ``summary.csv`` / ``summary.json`` and plotted in ``plots/``.
+(:func:`swarm.run.sim.run_sim`) in a worker process (a :class:`RunExecutor`: the local pool of
+``--jobs``, or a Dask cluster, swarm/run/cluster.py, docs/sweeps.md); it records under a partial
+name renamed to ``runs/<name>.mcap`` once whole, then writes ``runs/<name>.json`` (atomically)
+with its summary, parameters, seed and the SHA-256 of its resolved configuration. A run whose
+record exists with the same hash is not run again, so an interrupted sweep continues where it
+stopped. At the end the records are gathered into ``summary.csv`` / ``summary.json`` and
+plotted in ``plots/``.
 
 Grid names: a dotted scenario path (``faults.vision.loss_p``, ``controller.dmpc.ants``,
 ``wind.components[0].amplitude_mps``) or a shorthand: ``controller`` (``controller.kind``) and

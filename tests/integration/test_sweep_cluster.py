@@ -69,6 +69,8 @@ def scheduler_and_workers(tmp_path: Path) -> Iterator[tuple[str, list[subprocess
                 [
                     "distributed.cli.dask_scheduler",
                     *("--host", "127.0.0.1", "--port", "0", "--no-dashboard"),
+                    # its HTTP routes (health, metrics) too: not on the default port 8787
+                    *("--dashboard-address", "127.0.0.1:0"),
                     *("--scheduler-file", str(info)),
                 ],
                 tmp_path / "scheduler.log",
