@@ -3,7 +3,8 @@
 
 Run ``python -m benchmarks.bench_sweep_cluster`` (``--json`` for one JSON object, ``--quick``
 for 8 runs of 10 steps, one rep). The sweep is ``swarm sweep paper-straight --grid
-dropout=0,0.05,...,0.25 --seeds 8 --steps 100`` (48 runs of 10 s of flight), each as a
+dropout=0,0.05,...,0.25 --seeds 8 --steps 100`` (48 runs of 10 s of flight; ``--steps N``
+for longer runs), each as a
 ``python -m cli`` child process in a fresh directory, ``--reps`` times per mode in turn (jobs,
 cluster, jobs, cluster, ...: a drift in the machine's load hits both alike). The figure is the
 wall time of the whole command (imports, the pool's or the cluster's start and stop, the runs,
@@ -103,13 +104,14 @@ def _print(result: dict[str, Any]) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--reps", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=100, help="steps per run (default 100)")
     parser.add_argument("--quick", action="store_true", help="8 runs of 10 steps, 1 rep")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.quick:
         result = run(runs_per_seed=2, seeds=4, steps=10, reps=1)
     else:
-        result = run(runs_per_seed=6, seeds=8, steps=100, reps=args.reps)
+        result = run(runs_per_seed=6, seeds=8, steps=args.steps, reps=args.reps)
     if args.json:
         print(json.dumps(result))
     else:

@@ -43,10 +43,18 @@ INSTALL_HINT = "pip install 'uav-swarm-sil[cluster]'"
 LOCAL_PREFIX = "local:"
 CONNECT_TIMEOUT_S = 30.0
 """How long the client tries to reach a scheduler before giving up."""
-LOCAL_WORKER_CONFIG: dict[str, object] = {"distributed.worker.profile.enabled": False}
-"""Dask settings of the ``local:K`` workers: no statistical profiler (a thread sampling the
-run's stack every 10 ms, for a dashboard that is off; docs/sweeps.md recommends the same for
-workers of one's own)."""
+LOCAL_WORKER_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings of ``local:K`` (its scheduler and workers): no statistical profiler (a thread
+sampling the run's stack every 10 ms, for a dashboard that is off), and the event loop's
+health tick, the system monitor and the memory monitor at 1 s, 5 s, 1 s instead of 20 ms,
+500 ms, 100 ms. Each wake-up of a worker's event loop takes the GIL from the thread that runs
+the simulation; on a loaded machine (the OS preempting the holder) that costs the run time.
+docs/sweeps.md recommends the same for workers of one's own."""
 _SCHEME = re.compile(r"^[a-z][a-z0-9+.-]*://\S+$")
 
 
