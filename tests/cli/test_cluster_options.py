@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -83,12 +84,14 @@ def test_without_dask_the_cluster_option_names_the_extra(
         return None if name == "distributed" else real(name, *args, **kwargs)
 
     monkeypatch.setattr(importlib.util, "find_spec", find_spec)
+    for name in ("dask", "distributed"):  # an import of either now raises ImportError
+        monkeypatch.setitem(sys.modules, name, None)
     out = tmp_path / "sweep"
     result = runner.invoke(app, _sweep_args(out, "--cluster", "local:2"))
     assert result.exit_code == 2, result.output
     assert "pip install 'uav-swarm-sil[cluster]'" in _one_line(result.output)
     assert not out.exists()
-    # The local path does not need it.
+    # The local path does not import it.
     assert runner.invoke(app, _sweep_args(out, "--jobs", "1")).exit_code == 0
 
 
