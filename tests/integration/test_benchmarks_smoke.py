@@ -111,9 +111,10 @@ def test_the_runner_plans_every_benchmark() -> None:
     """``python -m benchmarks`` runs every ``bench_*`` module of benchmarks/, each once."""
     planned = [name for name, _main, _argv in run_all._plan(quick=True)]
     modules = sorted(p.stem for p in Path(run_all.__file__).parent.glob("bench_*.py"))
-    # bench_recorder_kill and bench_interrupts are trials (minutes of signals), run on their own.
-    trials = {"bench_recorder_kill", "bench_interrupts"}
-    assert sorted(planned) == [m for m in modules if m not in trials]
+    # Run on their own: bench_recorder_kill and bench_interrupts are trials (minutes of
+    # signals); bench_api_overhead needs a checkout of the code before the controller API.
+    alone = {"bench_recorder_kill", "bench_interrupts", "bench_api_overhead"}
+    assert sorted(planned) == [m for m in modules if m not in alone]
     assert len(set(planned)) == len(planned)
 
 
