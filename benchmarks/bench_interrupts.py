@@ -8,7 +8,7 @@ start - imports, the numba cache, the processes coming up - and the first second
 SIGINT or SIGTERM (alternately) to the launcher's PID only, and measures:
 
 - ``stop_s``: from the signal to the launcher's exit (the bound: 5 s, the launcher's own stop
-  budget, docs/architecture.md "Processes and their lifecycle");
+  budget, docs/architecture.md "Supervision");
 - ``exit_code``: 130 (the CLI's code for an interrupted run, whichever of the two signals);
 - ``traceback``: whether "Traceback" appears in the launcher's output;
 - ``readable`` and ``run_end``: the MCAP read back with

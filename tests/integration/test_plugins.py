@@ -152,8 +152,8 @@ def test_a_bad_plugin_fails_before_any_process_starts(
 def test_a_plugin_slower_than_the_period_is_measured_in_realtime(tmp_path: Path) -> None:
     """A file plugin in realtime whose agent 2 takes 0.15 s a period (the period: 0.05 s at
     speed 2): its solve times are in its telemetry, and the world's count of its late and
-    missing commands is in the summary and `swarm analyze` (docs/protocol.md, "Late and
-    missing commands"); the run is not degraded by it."""
+    missing commands is in the summary and `swarm analyze` (docs/protocol.md, "A late,
+    missing or bad command"); the run is not degraded by it."""
     out = tmp_path / "rt.mcap"
     run = _fly("run", out, "--controller", "tests/helpers/plugins.py:SLOW",
                "--time", "realtime", "--speed", "2")  # fmt: skip
