@@ -9,7 +9,9 @@ from __future__ import annotations
 import hashlib
 import json
 import struct
+import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,54 @@ def _run_directories_under_pytest(
     base = tmp_path_factory.mktemp("run-dirs")
     monkeypatch.setattr(tempfile, "tempdir", str(base))
     monkeypatch.setenv("TMPDIR", str(base))
+
+
+@pytest.fixture(scope="session")
+def golden_sim(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Callable[[tuple[str, ...]], tuple[int, str, Path]]:
+    """`swarm sim` (the typer app in process) of a golden flight (tests/helpers/golden.py,
+    GOLDEN), flown once per session at its first request: ``golden_sim(args)`` is its exit
+    code, its output and its recording. Read by tests/integration/test_golden.py (the truth
+    hashes) and tests/integration/test_foxglove_recordings.py (what Foxglove reads, on the
+    faulted paper-8 one)."""
+    from helpers.golden import STEPS, ids
+    from typer.testing import CliRunner
+
+    from cli import app
+
+    flown: dict[tuple[str, ...], tuple[int, str, Path]] = {}
+
+    def sim(args: tuple[str, ...]) -> tuple[int, str, Path]:
+        if args not in flown:
+            out = tmp_path_factory.mktemp("golden-sim") / f"{ids(args).replace(' ', '_')}.mcap"
+            argv = ["sim", *args, "--steps", str(STEPS), "--out", str(out)]
+            result = CliRunner().invoke(app, argv)
+            flown[args] = (result.exit_code, result.output, out)
+        return flown[args]
+
+    return sim
+
+
+@pytest.fixture(scope="session")
+def golden_run(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Callable[[tuple[str, ...]], tuple[subprocess.CompletedProcess[str], Path]]:
+    """The real `swarm run` of a golden flight (tests/helpers/golden.py, RUNS), flown once per
+    session at its first request: ``golden_run(args)`` is the finished process and its
+    recording. Read by tests/integration/test_golden.py (the truth hashes) and
+    tests/integration/test_foxglove_recordings.py (what Foxglove reads, on the faulted one)."""
+    from helpers.golden import fly_run, ids
+
+    flown: dict[tuple[str, ...], tuple[subprocess.CompletedProcess[str], Path]] = {}
+
+    def run(args: tuple[str, ...]) -> tuple[subprocess.CompletedProcess[str], Path]:
+        if args not in flown:
+            out = tmp_path_factory.mktemp("golden-run") / f"{ids(args).replace(' ', '_')}.mcap"
+            flown[args] = (fly_run(args, out), out)
+        return flown[args]
+
+    return run
 
 
 def scenario(

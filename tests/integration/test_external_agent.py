@@ -65,20 +65,27 @@ def _swarm_run(*args: str) -> subprocess.Popen[str]:
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("security", ["--no-secure", "--secure"])
-def test_the_example_agent_flies_the_plugin_trajectories(
-    tmp_path: Path, started: list[subprocess.Popen[Any]], security: str
-) -> None:
-    """Open, and secure: there the agent connects with the certificate the launcher issued it
-    (TLS, mutual authentication; the world's access control lets it send agent 2's keys)."""
-    reference = tmp_path / "plugin.mcap"
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`swarm sim` of the worked plugin (paper-straight, STEPS steps), flown once as a process:
+    the trajectories both cases of test_the_example_agent_flies_the_plugin_trajectories
+    compare with."""
+    out = tmp_path_factory.mktemp("plugin") / "plugin.mcap"
     sim = subprocess.run(
         [sys.executable, "-m", "cli", "sim", "paper-straight", "--steps", STEPS, *PLUGIN,
-         "--out", str(reference)],
+         "--out", str(out)],
         capture_output=True, text=True, cwd=ROOT, timeout=600, check=False,
     )  # fmt: skip
     assert sim.returncode == 0, sim.stderr[-2000:]
+    return out
 
+
+@pytest.mark.parametrize("security", ["--no-secure", "--secure"])
+def test_the_example_agent_flies_the_plugin_trajectories(
+    tmp_path: Path, started: list[subprocess.Popen[Any]], security: str, reference: Path
+) -> None:
+    """Open, and secure: there the agent connects with the certificate the launcher issued it
+    (TLS, mutual authentication; the world's access control lets it send agent 2's keys)."""
     out = tmp_path / "external.mcap"
     run = _swarm_run(*PLUGIN, security, "--external-agent", "2", "--out", str(out), "--json")
     started.append(run)

@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 from cli import app
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.core.messages import Event, Faults, Impairment, Sensors, encode
+from swarm.core.messages import Clock, Event, Faults, Impairment, Sensors, encode
 from swarm.core.metrics import formation_errors
 from swarm.faults.links import LinkTable
 from swarm.faults.options import FaultOptions, fault_fields
@@ -359,7 +359,11 @@ def test_an_agent_that_hears_nobody_for_a_while_flies_on_straight_then_rejoins(
 
 
 @pytest.mark.integration
-def test_faults_in_realtime_mode_are_applied_and_recorded(tmp_path: Path) -> None:
+def test_faults_in_realtime_mode_are_applied_and_recorded_and_the_run_is_paced(
+    tmp_path: Path,
+) -> None:
+    """Link faults in a realtime run are applied and recorded; and the run is paced by the
+    clock (one realtime start-up for both claims, tests/README.md "Suite time")."""
     s = _faulted("paper-straight", steps=30, **LINK_FAULTS)
     result = run_distributed(
         s,
@@ -371,6 +375,16 @@ def test_faults_in_realtime_mode_are_applied_and_recorded(tmp_path: Path) -> Non
     assert {i.link for i in impairments} == {"vision", "command"}
     assert {i.action for i in impairments} == {"lost", "delayed"}
     assert result.summary.messages.lost == 0
+    clocks = [
+        m
+        for k, _t, m in read_recording(tmp_path / "run.mcap").messages
+        if isinstance(m, Clock) and m.state == "running"
+    ]
+    walls = np.array([c.wall_s for c in sorted(clocks, key=lambda c: c.step)])
+    # Paced: step k is published no earlier than k * Ts / speed (the world sleeps to deadlines).
+    assert np.all(walls[1:] >= np.arange(1, len(walls)) * (s.time.ts_s / 4.0) - 1e-3)
+    assert result.summary.steps == 30
+    assert all(np.isfinite(v) for v in np.ravel(truth_states(tmp_path / "run.mcap")))
 
 
 def _last5_rms_m(states: np.ndarray, scenario: cfg.Scenario) -> float:

@@ -1,52 +1,45 @@
 """Recordings Foxglove reads completely (docs/foxglove.md): in a real ``swarm run`` and a
-``swarm sim`` recording, every channel's schema keeps Foxglove's JSON Schema rules
-(swarm/recording/foxglove_schema.py) and every message validates against its channel's schema;
-log_time is the simulated time k Ts from t = 0, so the recording spans the flight's simulated
-duration and plays back at its speed."""
+``swarm sim`` recording of the golden paper-8 flight with link faults (tests/helpers/golden.py),
+every channel's schema keeps Foxglove's JSON Schema rules (swarm/recording/foxglove_schema.py)
+and every message validates against its channel's schema; log_time is the simulated time k Ts
+from t = 0, so the recording spans the flight's simulated duration and plays back at its
+speed."""
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import jsonschema
 import pytest
+from helpers.golden import FAULTED_PAPER_8
+from helpers.golden import STEPS as GOLDEN_STEPS
 from mcap.reader import make_reader
-from typer.testing import CliRunner
 
-from cli import app
 from swarm.recording.foxglove_schema import violations
 
-ROOT = Path(__file__).resolve().parents[2]
-STEPS = 30
+STEPS = GOLDEN_STEPS
 TS_NS = 100_000_000
-"""paper-straight's Ts, ns."""
-FLIGHT = ("paper-straight", "--steps", str(STEPS), "--dropout", "0.2", "--seed", "2")
-"""Short, with link faults: Faults channels and their impairments are in the file too."""
+"""paper-8's Ts, ns."""
 PER_CHANNEL = 25
 """Messages validated per channel (the first ones and the last: shapes do not change)."""
 
 
 @pytest.fixture(scope="module")
-def recordings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    folder = tmp_path_factory.mktemp("fox-rules")
-    sim = folder / "sim.mcap"
-    result = CliRunner().invoke(app, ["sim", *FLIGHT, "--out", str(sim)])
-    assert result.exit_code == 0, result.output
-    run = folder / "run.mcap"
-    done = subprocess.run(
-        [sys.executable, "-m", "cli", "run", *FLIGHT, "--out", str(run), "--no-secure"],
-        cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+def recordings(
+    golden_sim: Callable[[tuple[str, ...]], tuple[int, str, Path]],
+    golden_run: Callable[[tuple[str, ...]], tuple[subprocess.CompletedProcess[str], Path]],
+) -> dict[str, Path]:
+    """The golden paper-8 flight with link faults (Faults channels and their impairments are
+    in the file too), flown once per session for the golden test too (tests/conftest.py's
+    ``golden_sim``: `swarm sim` in process; ``golden_run``: the real `swarm run`)."""
+    exit_code, output, sim = golden_sim(FAULTED_PAPER_8)
+    assert exit_code == 0, output
+    done, run = golden_run(FAULTED_PAPER_8)
     assert done.returncode == 0, done.stderr[-3000:]
     return {"sim": sim, "run": run}
 

@@ -15,7 +15,9 @@ from typing import Any
 
 import pytest
 from conftest import truth_hash
+from typer.testing import CliRunner
 
+from cli import app
 from swarm.core.messages import Event, Telemetry
 from swarm.recording.writer import read_recording
 
@@ -49,12 +51,31 @@ def _fly(mode: str, out: Path, *args: str, env: dict[str, str] | None = None) ->
 
 # Fault-free: the entry-point plugin's test below; here the file path, loaded by every agent
 # process, under faults.
+def _sim_in_process(out: Path, *args: str) -> dict[str, Any]:
+    """`swarm sim ARGS --json` through the typer app in process, from the repository root: the
+    reference a `swarm run` is compared with (sim's side is not about processes; a process
+    paid a start-up for it, tests/README.md "Suite time"); its summary, exit code and stderr."""
+    argv = ["sim", "paper-straight", "--steps", STEPS, *args, "--out", str(out), "--json"]
+    done = CliRunner().invoke(app, argv)
+    assert done.exit_code in (0, 3), done.output
+    summary: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    summary["returncode"] = done.exit_code
+    summary["stderr"] = done.stderr
+    return summary
+
+
+@pytest.fixture
+def at_root(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The test's working directory is the repository root (relative plugin paths)."""
+    monkeypatch.chdir(ROOT)
+
+
 @pytest.mark.parametrize("faults", [FAULTS], ids=["faults"])
 def test_a_file_plugin_flies_the_same_in_sim_and_run(
-    tmp_path: Path, faults: tuple[str, ...]
+    tmp_path: Path, faults: tuple[str, ...], at_root: None
 ) -> None:
     kind = ("--controller", "examples/formation_pd.py:PLUGIN", "--seed", "2", *faults)
-    sim = _fly("sim", tmp_path / "sim.mcap", *kind)
+    sim = _sim_in_process(tmp_path / "sim.mcap", *kind)
     run = _fly("run", tmp_path / "run.mcap", *kind)
     assert sim["returncode"] == run["returncode"] == 0
     assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
@@ -94,9 +115,9 @@ def test_an_entry_point_plugin_flies_the_same_in_sim_and_run(tmp_path: Path) -> 
     assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
 
 
-def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path) -> None:
+def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path, at_root: None) -> None:
     args = ("--controller", "tests.helpers.plugins:RAISES", "--set", "controller.params.at_step=10")
-    sim = _fly("sim", tmp_path / "sim.mcap", *args)
+    sim = _sim_in_process(tmp_path / "sim.mcap", *args)
     run = _fly("run", tmp_path / "run.mcap", *args)
     for summary in (sim, run):
         assert summary["returncode"] == 3
@@ -110,8 +131,10 @@ def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path) -> No
             }
         ]
     assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
-    shown = _swarm("sim", "paper-straight", "--steps", STEPS, *args, "--out", str(tmp_path / "h"))
-    assert shown.returncode == 3
+    shown = CliRunner().invoke(
+        app, ["sim", "paper-straight", "--steps", STEPS, *args, "--out", str(tmp_path / "h")]
+    )
+    assert shown.exit_code == 3, shown.output
     assert "degraded: agent 2: controller failed from step 10 (20 periods held the last " in (
         " ".join(shown.stderr.split())
     )
@@ -142,9 +165,13 @@ def test_a_non_finite_input_by_entry_point_is_refused_the_same_way(tmp_path: Pat
 def test_a_bad_plugin_fails_before_any_process_starts(
     tmp_path: Path, kind: str, message: str
 ) -> None:
+    """Through the typer app in process (the claim is the command's check, made before the
+    launcher starts anything; a process per case paid a start-up for nothing, tests/README.md
+    "Suite time"): exit 2, the reason and the scenario named, no recording."""
     out = tmp_path / "run.mcap"
-    done = _swarm("run", "paper-straight", "--controller", kind, "--out", str(out))
-    assert done.returncode == 2, done.stdout + done.stderr
+    argv = ["run", "paper-straight", "--controller", kind, "--out", str(out)]
+    done = CliRunner().invoke(app, argv)
+    assert done.exit_code == 2, done.output
     assert message in done.stderr and "paper-straight:" in done.stderr
     assert not out.exists()
 

@@ -7,7 +7,6 @@ an endpoint on a port the kernel picked, so concurrent runs cannot collide) and 
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import signal
@@ -19,12 +18,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 from conftest import scenario, truth_states
 
 from swarm.core import keys
-from swarm.core.messages import Clock, Command, encode
+from swarm.core.messages import Command, encode
 from swarm.recording.writer import read_recording
 from swarm.run.launcher import Child, RunOptions, run_distributed
 from swarm.run.sim import run_sim
@@ -184,22 +182,9 @@ def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
     assert truth_states(tmp_path / "runa.mcap") == truth_states(tmp_path / "runb.mcap")
 
 
-def test_realtime_run_is_paced_by_the_clock(tmp_path: Path) -> None:
-    s = scenario("paper-straight", steps=20)
-    result = run_distributed(
-        s, out=tmp_path / "rt.mcap", options=RunOptions(time_mode="realtime", speed=2.0)
-    )
-    assert result.exit_code == 0, result.summary.exit
-    clocks = [
-        m
-        for k, _t, m in read_recording(tmp_path / "rt.mcap").messages
-        if isinstance(m, Clock) and m.state == "running"
-    ]
-    walls = np.array([c.wall_s for c in sorted(clocks, key=lambda c: c.step)])
-    # Paced: step k is published no earlier than k * Ts / speed (the world sleeps to deadlines).
-    assert np.all(walls[1:] >= np.arange(1, len(walls)) * 0.05 - 1e-3)
-    assert result.summary.steps == 20
-    assert all(math.isfinite(v) for v in np.ravel(truth_states(tmp_path / "rt.mcap")))
+# A realtime run paced by the clock: tests/integration/test_faults.py,
+# test_faults_in_realtime_mode_are_applied_and_recorded_and_the_run_is_paced (one realtime
+# start-up for both claims).
 
 
 def _pids_of_run(run_id: str) -> list[int]:

@@ -1,7 +1,9 @@
 """Secure runs on real processes and real zenoh over loopback (docs/security.md): a secure
 lockstep run records the plain run's truth bit for bit, a process without a certificate cannot
 join, and one with agent 2's certificate cannot publish on agent 1's or the world's keys, nor
-hear them - the flight and the metrics stay those of the unattacked run."""
+hear them - the flight and the metrics stay those of the unattacked run. One secure run, attacked
+while it flies (the ``attacked`` fixture), carries both claims: the attacks are refused, so it is
+the secure run that must equal the plain one (tests/README.md, "Suite time")."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import subprocess
 import sys
 import threading
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import msgspec
@@ -74,21 +77,6 @@ def test_the_injector_knows_zenoh_and_the_standard_library_only() -> None:
     assert imported - {"zenoh", "__future__"} <= sys.stdlib_module_names, imported
 
 
-def test_a_secure_lockstep_run_equals_the_plain_run_bit_for_bit(
-    tmp_path: Path, plain: tuple[Path, RunResult]
-) -> None:
-    spawned: list[Child] = []
-    result = _run(tmp_path / "secure.mcap", secure=True, on_spawned=spawned.extend)
-    assert result.exit_code == 0, result.summary.exit
-    world = next(c for c in spawned if c.role == "world")
-    assert any(a.startswith("tls/127.0.0.1:") for a in world.argv)
-    certs = Path(world.argv[world.argv.index("--tls") + 1])
-    assert not certs.exists()  # the run's CA and keys went with it
-    assert truth_hash(tmp_path / "secure.mcap") == truth_hash(plain[0])
-    assert _flight_metrics(result) == _flight_metrics(plain[1])
-    assert result.summary.messages.recorded == plain[1].summary.messages.recorded
-
-
 class Injector:
     """A rogue process (tests/helpers/rogue_injector.py) and what it printed, read as it
     comes by a thread of its own (so that waiting for one line loses none of the others)."""
@@ -136,9 +124,25 @@ class Injector:
         return result
 
 
-def test_attacks_change_nothing_in_a_secure_run(
-    tmp_path: Path, plain: tuple[Path, RunResult]
-) -> None:
+@dataclass
+class Attacked:
+    """The secure run under attack and what its injectors printed."""
+
+    out: Path
+    result: RunResult
+    world: Child
+    outcomes: list[dict[str, object]]
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory: pytest.TempPathFactory) -> Attacked:
+    """One secure lockstep run (paper-straight, STEPS steps) attacked while it flies by three
+    injectors: one without a certificate, one with agent 2's that puts a forged command on
+    agent 1's key, a clock and a truth, and one with agent 2's that listens to the world's
+    truth and agents 1's and 2's sensors. Read by
+    test_a_secure_lockstep_run_equals_the_plain_run_bit_for_bit (the attacks are refused, so
+    it is also the unattacked secure run) and test_attacks_change_nothing_in_a_secure_run."""
+    out = tmp_path_factory.mktemp("attacked") / "attacked.mcap"
     run_id = "attacked"
     forged_clock = encode(Clock(publisher="world", step=0, seq=0, t_s=0.0, state="done")).hex()
     forged_command = encode(
@@ -146,8 +150,10 @@ def test_attacks_change_nothing_in_a_secure_run(
     ).hex()
     forged_truth = "7b7d"  # '{}'
     injectors: list[Injector] = []
+    spawned: list[Child] = []
 
     def attack(children: list[Child]) -> None:
+        spawned.extend(children)
         world = next(c for c in children if c.role == "world")
         endpoint = world.argv[world.argv.index("--listen") + 1]
         certs = Path(world.argv[world.argv.index("--tls") + 1])
@@ -158,20 +164,38 @@ def test_attacks_change_nothing_in_a_secure_run(
         ]
         listen = [keys.truth(run_id), keys.sensors(run_id, 1), keys.sensors(run_id, 2)]
         injectors.append(Injector(endpoint, certs, "agent-2", puts, []))
-        # apart: a session hears its own puts without the router (zenoh's local delivery)
         injectors.append(Injector(endpoint, certs, "agent-2", [], listen))
         for injector in injectors:
             injector.connected.wait(timeout=60)
-        # Once the world listens (those two got in), one without a certificate: refused, not
-        # merely too early.
         injectors.insert(0, Injector(endpoint, certs, None, puts, listen))
 
     try:
-        result = _run(tmp_path / "attacked.mcap", secure=True, on_spawned=attack, run_id=run_id)
+        result = _run(out, secure=True, on_spawned=attack, run_id=run_id)
     finally:
-        # the one without a certificate ends by itself when zenoh gives up connecting
         outcomes = [p.result(wait_s=30.0 if i == 0 else 0.0) for i, p in enumerate(injectors)]
-    anonymous, agent2, eavesdropper = outcomes
+    world = next(c for c in spawned if c.role == "world")
+    return Attacked(out=out, result=result, world=world, outcomes=outcomes)
+
+
+def test_a_secure_lockstep_run_equals_the_plain_run_bit_for_bit(
+    attacked: Attacked, plain: tuple[Path, RunResult]
+) -> None:
+    result = attacked.result
+    assert result.exit_code == 0, result.summary.exit
+    world = attacked.world
+    assert any(a.startswith("tls/127.0.0.1:") for a in world.argv)
+    certs = Path(world.argv[world.argv.index("--tls") + 1])
+    assert not certs.exists()  # the run's CA and keys went with it
+    assert truth_hash(attacked.out) == truth_hash(plain[0])
+    assert _flight_metrics(result) == _flight_metrics(plain[1])
+    assert result.summary.messages.recorded == plain[1].summary.messages.recorded
+
+
+def test_attacks_change_nothing_in_a_secure_run(
+    attacked: Attacked, plain: tuple[Path, RunResult]
+) -> None:
+    result, run_id = attacked.result, "attacked"
+    anonymous, agent2, eavesdropper = attacked.outcomes
     assert anonymous["connected"] is False, anonymous
     assert "Unable to connect" in str(anonymous["error"]), anonymous  # refused, not stopped
     assert agent2["connected"] is True, agent2
@@ -183,14 +207,10 @@ def test_attacks_change_nothing_in_a_secure_run(
     assert heard[keys.sensors(run_id, 1)] == 0
     assert heard[keys.sensors(run_id, 2)] > 0  # it is in the run: it hears what agent 2 may
     assert result.exit_code == 0, result.summary.exit
-    attacked, unattacked = _counts(tmp_path / "attacked.mcap"), _counts(plain[0])
+    counted, unattacked = _counts(attacked.out), _counts(plain[0])
     for key in ("agent/1/cmd", "world/clock", "world/truth"):
-        assert attacked[key] == unattacked[key], key  # nothing forged arrived
-    truths = [
-        m
-        for _k, _t, m in read_recording(tmp_path / "attacked.mcap").messages
-        if isinstance(m, Truth)
-    ]
+        assert counted[key] == unattacked[key], key  # nothing forged arrived
+    truths = [m for _k, _t, m in read_recording(attacked.out).messages if isinstance(m, Truth)]
     assert len(truths) == STEPS + 1
-    assert truth_hash(tmp_path / "attacked.mcap") == truth_hash(plain[0])
+    assert truth_hash(attacked.out) == truth_hash(plain[0])
     assert _flight_metrics(result) == _flight_metrics(plain[1])
