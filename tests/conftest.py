@@ -101,6 +101,32 @@ def golden_run(
     return run
 
 
+@pytest.fixture(scope="session")
+def unstarted_run(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """A real `swarm run paper-straight --steps 20 --external-agent 2 --startup-timeout 2` (a
+    process; COLUMNS=400, so no line of its output is wrapped) that cannot start: agent 2 is an
+    external agent nobody starts. The finished process and its recording. Read by
+    tests/integration/test_runtime.py (what a run that does not start says and keeps) and
+    tests/integration/test_external_agent.py (the missing external agent is named)."""
+    import os
+    import sys
+
+    out = tmp_path_factory.mktemp("unstarted") / "nostart.mcap"
+    argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20"]
+    argv += ["--external-agent", "2", "--startup-timeout", "2", "--out", str(out)]
+    done = subprocess.run(
+        argv,
+        capture_output=True,
+        timeout=120,
+        text=True,
+        check=False,
+        env={**os.environ, "COLUMNS": "400"},
+    )
+    return done, out
+
+
 def scenario(
     name: str, *, steps: int, controller: str = "dmpc", agents: int | None = None
 ) -> cfg.Scenario:

@@ -139,13 +139,12 @@ def test_the_example_agent_flies_the_plugin_trajectories(
 
 
 def test_a_missing_external_agent_fails_the_start_naming_it(
-    tmp_path: Path, started: list[subprocess.Popen[Any]]
+    unstarted_run: tuple[subprocess.CompletedProcess[str], Path],
 ) -> None:
-    out = tmp_path / "missing.mcap"
-    run = _swarm_run("--external-agent", "3", "--startup-timeout", "3", "--out", str(out))
-    started.append(run)
-    stdout, stderr = run.communicate(timeout=600)
-    assert run.returncode == 4, stdout + stderr
-    said = " ".join(stderr.split())
-    assert "external-agent-3" in said and "never declared its liveliness token" in said
+    """`swarm run --external-agent 2` with nobody starting agent 2: tests/conftest.py's
+    ``unstarted_run`` (one start-up, read by test_runtime.py's startup-failure test too)."""
+    done, out = unstarted_run
+    assert done.returncode == 4, done.stdout + done.stderr
+    said = " ".join(done.stderr.split())
+    assert "external-agent-2" in said and "never declared its liveliness token" in said
     assert out.exists()  # a finalised recording that says how the run ended

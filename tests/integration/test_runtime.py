@@ -307,19 +307,16 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     print(f"{moment}: {len(children)} children, stopped {stopped_s:.2f} s after SIGINT")
 
 
-def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(tmp_path: Path) -> None:
+def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(
+    unstarted_run: tuple[subprocess.CompletedProcess[str], Path],
+) -> None:
     """Startup failure of a real `swarm run`: exit 4, no metrics table, the missing processes
-    with their likely cause, the log directory (kept, and there), a finalised recording."""
-    out = tmp_path / "nostart.mcap"
-    argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20", "-o", str(out)]
-    # Agent 2 never comes: an external agent nobody starts (a timeout of 0.01 s alone is a race
-    # that a quick machine can win: every process may be up within it).
-    done = subprocess.run(
-        [*argv, "--external-agent", "2", "--startup-timeout", "2"],
-        capture_output=True,
-        timeout=120,
-        text=True,
-    )
+    with their likely cause, the log directory (kept, and there), a finalised recording.
+
+    Agent 2 never comes: an external agent nobody starts (a timeout of 0.01 s alone is a race
+    that a quick machine can win: every process may be up within it). The run is
+    tests/conftest.py's ``unstarted_run``, read by test_external_agent.py too."""
+    done, out = unstarted_run
     output = done.stdout + done.stderr
     assert done.returncode == 4, output
     assert "Traceback" not in output
