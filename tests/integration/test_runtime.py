@@ -68,7 +68,9 @@ def test_lockstep_run_records_exactly_the_trajectory_of_sim(
 
 
 def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path: Path) -> None:
-    s = scenario("paper-straight", steps=400)
+    # 150 steps (15 s of flight): the kill at step 20 and 130 steps after it; the lockstep
+    # waits at step 21 until the world has noticed the loss, so more steps prove no more.
+    s = scenario("paper-straight", steps=150)
     spawned: list[Child] = []
     killed = threading.Event()
 
@@ -90,7 +92,7 @@ def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path
     assert result.summary.degraded is True
     assert result.summary.lost_agents == [3]
     assert result.summary.events.get("agent_lost") == 1
-    assert result.summary.steps == 400  # the world went on without it
+    assert result.summary.steps == 150  # the world went on without it
     rec = read_recording(tmp_path / "kill.mcap")
     assert rec.metadata["run_end"]["status"] == "ok"
     lost = next(m for _k, _t, m in rec.messages if getattr(m, "kind", "") == "agent_lost")
