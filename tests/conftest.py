@@ -9,7 +9,9 @@ from __future__ import annotations
 import hashlib
 import json
 import struct
+import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,80 @@ def _run_directories_under_pytest(
     base = tmp_path_factory.mktemp("run-dirs")
     monkeypatch.setattr(tempfile, "tempdir", str(base))
     monkeypatch.setenv("TMPDIR", str(base))
+
+
+@pytest.fixture(scope="session")
+def golden_sim(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Callable[[tuple[str, ...]], tuple[int, str, Path]]:
+    """`swarm sim` (the typer app in process) of a golden flight (tests/helpers/golden.py,
+    GOLDEN), flown once per session at its first request: ``golden_sim(args)`` is its exit
+    code, its output and its recording. Read by tests/integration/test_golden.py (the truth
+    hashes) and tests/integration/test_foxglove_recordings.py (what Foxglove reads, on the
+    faulted paper-8 one)."""
+    from helpers.golden import STEPS, ids
+    from typer.testing import CliRunner
+
+    from cli import app
+
+    flown: dict[tuple[str, ...], tuple[int, str, Path]] = {}
+
+    def sim(args: tuple[str, ...]) -> tuple[int, str, Path]:
+        if args not in flown:
+            out = tmp_path_factory.mktemp("golden-sim") / f"{ids(args).replace(' ', '_')}.mcap"
+            argv = ["sim", *args, "--steps", str(STEPS), "--out", str(out)]
+            result = CliRunner().invoke(app, argv)
+            flown[args] = (result.exit_code, result.output, out)
+        return flown[args]
+
+    return sim
+
+
+@pytest.fixture(scope="session")
+def golden_run(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Callable[[tuple[str, ...]], tuple[subprocess.CompletedProcess[str], Path]]:
+    """The real `swarm run` of a golden flight (tests/helpers/golden.py, RUNS), flown once per
+    session at its first request: ``golden_run(args)`` is the finished process and its
+    recording. Read by tests/integration/test_golden.py (the truth hashes) and
+    tests/integration/test_foxglove_recordings.py (what Foxglove reads, on the faulted one)."""
+    from helpers.golden import fly_run, ids
+
+    flown: dict[tuple[str, ...], tuple[subprocess.CompletedProcess[str], Path]] = {}
+
+    def run(args: tuple[str, ...]) -> tuple[subprocess.CompletedProcess[str], Path]:
+        if args not in flown:
+            out = tmp_path_factory.mktemp("golden-run") / f"{ids(args).replace(' ', '_')}.mcap"
+            flown[args] = (fly_run(args, out), out)
+        return flown[args]
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def unstarted_run(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """A real `swarm run paper-straight --steps 20 --external-agent 2 --startup-timeout 2` (a
+    process; COLUMNS=400, so no line of its output is wrapped) that cannot start: agent 2 is an
+    external agent nobody starts. The finished process and its recording. Read by
+    tests/integration/test_runtime.py (what a run that does not start says and keeps) and
+    tests/integration/test_external_agent.py (the missing external agent is named)."""
+    import os
+    import sys
+
+    out = tmp_path_factory.mktemp("unstarted") / "nostart.mcap"
+    argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20"]
+    argv += ["--external-agent", "2", "--startup-timeout", "2", "--out", str(out)]
+    done = subprocess.run(
+        argv,
+        capture_output=True,
+        timeout=120,
+        text=True,
+        check=False,
+        env={**os.environ, "COLUMNS": "400"},
+    )
+    return done, out
 
 
 def scenario(

@@ -7,7 +7,6 @@ an endpoint on a port the kernel picked, so concurrent runs cannot collide) and 
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import signal
@@ -19,12 +18,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 from conftest import scenario, truth_states
 
 from swarm.core import keys
-from swarm.core.messages import Clock, Command, encode
+from swarm.core.messages import Command, encode
 from swarm.recording.writer import read_recording
 from swarm.run.launcher import Child, RunOptions, run_distributed
 from swarm.run.sim import run_sim
@@ -70,7 +68,9 @@ def test_lockstep_run_records_exactly_the_trajectory_of_sim(
 
 
 def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path: Path) -> None:
-    s = scenario("paper-straight", steps=400)
+    # 150 steps (15 s of flight): the kill at step 20 and 130 steps after it; the lockstep
+    # waits at step 21 until the world has noticed the loss, so more steps prove no more.
+    s = scenario("paper-straight", steps=150)
     spawned: list[Child] = []
     killed = threading.Event()
 
@@ -92,7 +92,7 @@ def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path
     assert result.summary.degraded is True
     assert result.summary.lost_agents == [3]
     assert result.summary.events.get("agent_lost") == 1
-    assert result.summary.steps == 400  # the world went on without it
+    assert result.summary.steps == 150  # the world went on without it
     rec = read_recording(tmp_path / "kill.mcap")
     assert rec.metadata["run_end"]["status"] == "ok"
     lost = next(m for _k, _t, m in rec.messages if getattr(m, "kind", "") == "agent_lost")
@@ -184,22 +184,9 @@ def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
     assert truth_states(tmp_path / "runa.mcap") == truth_states(tmp_path / "runb.mcap")
 
 
-def test_realtime_run_is_paced_by_the_clock(tmp_path: Path) -> None:
-    s = scenario("paper-straight", steps=20)
-    result = run_distributed(
-        s, out=tmp_path / "rt.mcap", options=RunOptions(time_mode="realtime", speed=2.0)
-    )
-    assert result.exit_code == 0, result.summary.exit
-    clocks = [
-        m
-        for k, _t, m in read_recording(tmp_path / "rt.mcap").messages
-        if isinstance(m, Clock) and m.state == "running"
-    ]
-    walls = np.array([c.wall_s for c in sorted(clocks, key=lambda c: c.step)])
-    # Paced: step k is published no earlier than k * Ts / speed (the world sleeps to deadlines).
-    assert np.all(walls[1:] >= np.arange(1, len(walls)) * 0.05 - 1e-3)
-    assert result.summary.steps == 20
-    assert all(math.isfinite(v) for v in np.ravel(truth_states(tmp_path / "rt.mcap")))
+# A realtime run paced by the clock: tests/integration/test_faults.py,
+# test_faults_in_realtime_mode_are_applied_and_recorded_and_the_run_is_paced (one realtime
+# start-up for both claims).
 
 
 def _pids_of_run(run_id: str) -> list[int]:
@@ -322,19 +309,16 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     print(f"{moment}: {len(children)} children, stopped {stopped_s:.2f} s after SIGINT")
 
 
-def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(tmp_path: Path) -> None:
+def test_a_run_that_does_not_start_says_why_and_keeps_its_logs(
+    unstarted_run: tuple[subprocess.CompletedProcess[str], Path],
+) -> None:
     """Startup failure of a real `swarm run`: exit 4, no metrics table, the missing processes
-    with their likely cause, the log directory (kept, and there), a finalised recording."""
-    out = tmp_path / "nostart.mcap"
-    argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20", "-o", str(out)]
-    # Agent 2 never comes: an external agent nobody starts (a timeout of 0.01 s alone is a race
-    # that a quick machine can win: every process may be up within it).
-    done = subprocess.run(
-        [*argv, "--external-agent", "2", "--startup-timeout", "2"],
-        capture_output=True,
-        timeout=120,
-        text=True,
-    )
+    with their likely cause, the log directory (kept, and there), a finalised recording.
+
+    Agent 2 never comes: an external agent nobody starts (a timeout of 0.01 s alone is a race
+    that a quick machine can win: every process may be up within it). The run is
+    tests/conftest.py's ``unstarted_run``, read by test_external_agent.py too."""
+    done, out = unstarted_run
     output = done.stdout + done.stderr
     assert done.returncode == 4, output
     assert "Traceback" not in output
