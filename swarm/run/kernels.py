@@ -12,10 +12,13 @@ import logging
 import sys
 from types import ModuleType
 
+import numpy as np
 from numba.core.registry import CPUDispatcher
 
 import agents.aco
+import agents.backstepping
 import agents.gain_search
+import agents.input_search
 import agents.prediction
 import swarm.core.dynamics
 
@@ -24,8 +27,10 @@ _log = logging.getLogger(__name__)
 KERNEL_MODULES: tuple[ModuleType, ...] = (
     swarm.core.dynamics,
     agents.aco,
+    agents.backstepping,
     agents.prediction,
     agents.gain_search,
+    agents.input_search,
 )
 """The modules holding ``numba.njit(cache=True)`` functions."""
 
@@ -62,7 +67,21 @@ def compile_kernels() -> None:
     """Compile every kernel with the argument types of a run and write numba's cache."""
     agents.prediction.warm_up()
     agents.gain_search.warm_up()
+    agents.input_search.warm_up()
     swarm.core.dynamics.warm_up()
+    # The backstepping controller's own entry (Algorithm I, and the DMPC's fallback), with the
+    # argument types an agent passes: one UAV's rows.
+    one = np.zeros((1, 3))
+    agents.backstepping.backstepping_input(
+        np.zeros((1, 6)),
+        np.array([[6.0, 0.0, 0.0]]),
+        k1=0.5,
+        k2=8.0,
+        ref_state_rate=one,
+        wind_difference_mps=one,
+        wind_difference_rate_mps2=one,
+        v_min_mps=3.0,
+    )
 
 
 if __name__ == "__main__":
