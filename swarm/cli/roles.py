@@ -205,8 +205,8 @@ def agent(
         ),
     ] = "lockstep",
 ) -> None:
-    """An agent process: estimator and controller of one UAV (or several, each its own zenoh
-    participant). With --tls its certificate is agent-N (one --id) or agents-A-B (A the first
+    """An agent process: estimator and controller of one UAV (or several over one zenoh
+    session). With --tls its certificate is agent-N (one --id) or agents-A-B (A the first
     --id, B the last)."""
     from swarm.run.runtime import StopFlag, run_agents
     from swarm.security.roles import agent_role

@@ -237,7 +237,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
             int | None,
             typer.Option(
                 "--agents-per-process",
-                help="Agents per process, each still its own zenoh participant. Default: one per "
+                help="Agents per process (one zenoh session per process). Default: one per "
                 "process up to 8 agents, then packed into at most 8 processes.",
                 show_default=False,
             ),

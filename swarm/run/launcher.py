@@ -156,7 +156,7 @@ class RunOptions:
     time_mode: str = "lockstep"
     speed: float = 1.0
     agents_per_process: int | None = None
-    """Agents per agent process (each still its own zenoh participant); None: automatic."""
+    """Agents per agent process (over one zenoh session per process); None: automatic."""
     startup_timeout_s: float = 30.0
     step_timeout_s: float = 10.0
     run_id: str | None = None

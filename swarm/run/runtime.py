@@ -341,17 +341,22 @@ def run_agents(
     incarnation: int = 0,
     lockstep: bool = True,
 ) -> int:
-    """One process hosting one or more agents, each its own zenoh participant and thread
-    (``incarnation`` > 0: a restart after a crash, see :class:`agents.node.AgentNode`;
-    ``lockstep``: the world's time mode, see its ``wait_for_plans``)."""
+    """One process hosting one or more agents over one zenoh session, each agent its own
+    subscriptions and liveliness token (``incarnation`` > 0: a restart after a crash, see
+    :class:`agents.node.AgentNode`; ``lockstep``: the world's time mode, see its
+    ``wait_for_plans``).
+
+    One session per process rather than one per agent: the world's router then forwards to one
+    link per process, and the process runs one session's tasks instead of one per agent
+    (measured side by side: docs/benchmarks.md, "Side by side"; docs/decisions.md, "One zenoh
+    session per agent process")."""
     done = threading.Event()
-    buses: list[Bus] = []
     nodes: list[AgentNode] = []
+    bus: Bus = ZenohBus(options)
     try:
+        _world_watcher(bus, run_id, done)
         for agent in agents:
-            bus: Bus = ZenohBus(options)
-            buses.append(bus)
-            # Inline: each agent works in its own session's callback thread.
+            # Inline: each agent works in its own subscriptions' callback threads.
             node = AgentNode(
                 bus,
                 run_id=run_id,
@@ -362,16 +367,13 @@ def run_agents(
                 wait_for_plans=lockstep,
             )
             nodes.append(node)
-            if len(buses) == 1:
-                _world_watcher(bus, run_id, done)
             bus.declare_alive(keys.alive(run_id, agent))
         while not (done.is_set() or stop.is_set):
             done.wait(0.1)
     finally:
         for node in nodes:
             node.close()
-        for each in buses:
-            each.close()
+        bus.close()
     return EXIT_INTERRUPTED if stop.is_set and not done.is_set() else EXIT_OK
 
 
