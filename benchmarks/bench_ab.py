@@ -158,6 +158,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="one small run per tree")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--save", type=Path, help="also write the --json object to this file")
     args = parser.parse_args(argv)
     if args.reference is not None and not (args.reference / "swarm" / "run").is_dir():
         parser.error(f"--reference {args.reference}: not a tree of this project")
@@ -183,8 +184,11 @@ def main(argv: list[str] | None = None) -> None:
         {"config": c, "controller": ctrl, "tree": tree, "summary": summarise(r), "runs": r}
         for (c, ctrl, tree), r in rows.items()
     ]
+    result = {"reference": str(args.reference), "table": table}
+    if args.save is not None:
+        args.save.write_text(json.dumps(result, allow_nan=False))
     if args.json:
-        print(json.dumps({"reference": str(args.reference), "table": table}, allow_nan=False))
+        print(json.dumps(result, allow_nan=False))
         return
     print_table(table)
 

@@ -237,8 +237,8 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
             int | None,
             typer.Option(
                 "--agents-per-process",
-                help="Agents per process (one zenoh session per process). Default: one per "
-                "process up to 8 agents, then packed into at most 8 processes.",
+                help="Agents per process (one zenoh session per process). Default: as many "
+                "processes as cores, one more per 16 agents, at most 8 processes.",
                 show_default=False,
             ),
         ] = None,
@@ -278,7 +278,7 @@ def run_command(early_stop: threading.Event) -> Callable[..., None]:
         live_port: LivePortOpt = DEFAULT_LIVE_PORT,
         live_wait_s: LiveWaitOpt = 0.0,
     ) -> None:
-        """Run the swarm as processes over zenoh: recorder, world and one process per agent."""
+        """Run the swarm as processes over zenoh: recorder, world and the agents' processes."""
         # First: a Ctrl-C from here on stops the run cleanly (exit 130), whatever it is doing; one
         # that came while the CLI was still importing counts too.
         stop = threading.Event()

@@ -139,16 +139,32 @@ class PopenControl:
 
 
 MAX_AGENT_PROCESSES = 8
+AGENTS_PER_EXTRA_PROCESS = 16
+"""Above one process per core, one more agent process per this many agents (up to 8)."""
 
 
-def default_agents_per_process(n_agents: int) -> int:
-    """One process per agent up to 8 agents, then packed so that there are at most 8.
+def available_cores() -> int:
+    """CPUs this process may run on (its children inherit the set)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
-    Each Python agent process costs ~0.7 s of CPU to start and its share of scheduling on every
-    step. At N = 64 on this 2-core machine: 64 processes start in 33 s and run 18 steps/s, 16
-    processes 8.7 s and 25 steps/s, 8 processes 3.6 s and 29 steps/s (docs/benchmarks.md).
+
+def default_agents_per_process(n_agents: int, cores: int | None = None) -> int:
+    """Agents per process when the run does not say: as many agent processes as cores, one
+    more per 16 agents beyond that, at most 8 processes.
+
+    Measured side by side on this 2-core machine (docs/benchmarks.md, "Agents per process from
+    a measurement"): at N = 8, 2 processes of 4 agents cost 22 % less CPU per step than 8 of one
+    and start in half the time; at N = 64, 4 or 8 processes are alike and 2 are slower (32
+    agents share one interpreter's lock); at N = 256, 8 processes of 32 started fastest. Each
+    agent process costs ~0.8 s of CPU to start and its wake-ups on every step.
     """
-    return max(1, -(-n_agents // MAX_AGENT_PROCESSES))
+    cores = available_cores() if cores is None else cores
+    wanted = max(cores, -(-n_agents // AGENTS_PER_EXTRA_PROCESS))
+    processes = max(1, min(n_agents, MAX_AGENT_PROCESSES, wanted))
+    return -(-n_agents // processes)
 
 
 @dataclass(frozen=True)

@@ -57,9 +57,15 @@ def test_sim_records_the_golden_trajectory(tmp_path: Path, args: tuple[str, ...]
 
 @pytest.mark.parametrize(
     ("args", "packing"),
-    # one process per agent (the default at N = 8), and two agents per process: how agents are
-    # packed into processes changes nothing of the flight
-    list(zip(list(GOLDEN)[:2], [(), ("--agents-per-process", "2")], strict=True)),
+    # one process per agent, and two agents per process: how agents are packed into processes
+    # changes nothing of the flight
+    list(
+        zip(
+            list(GOLDEN)[:2],
+            [("--agents-per-process", "1"), ("--agents-per-process", "2")],
+            strict=True,
+        )
+    ),
     ids=_ids,
 )
 def test_run_records_the_golden_trajectory(
