@@ -1,6 +1,8 @@
 """Run every benchmark in turn: world step, controller solve, ACO gap, the DMPC over gains or
 inputs, distributed runtime, analysis, transport, the DMPC's robustness to faults, a flood on
-one key, secure runs, and the live view's cost.
+one key, secure runs, the live view's cost, and issue 16's: the per-thread profile, ``swarm sim``
+at N = 1000 and the side-by-side runs (against the tree named by ``SWARM_BENCH_REFERENCE``, if
+set; this tree alone otherwise).
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
@@ -14,12 +16,14 @@ import argparse
 import contextlib
 import io
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
 from benchmarks import (
+    bench_ab,
     bench_aco_gap,
     bench_analysis,
     bench_dmpc_search,
@@ -28,9 +32,11 @@ from benchmarks import (
     bench_live,
     bench_runtime,
     bench_secure,
+    bench_sim_large,
     bench_solve,
     bench_transport,
     bench_world,
+    thread_profile,
 )
 
 Main = Callable[[list[str] | None], None]
@@ -69,7 +75,24 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_flood", bench_flood.main, ["--steps", "100", "--rate", "5000"] if quick else []),
         ("bench_secure", bench_secure.main, ["--quick"] if quick else []),
         ("bench_live", bench_live.main, ["--quick", "--levels", "sim"] if quick else []),
+        (
+            "bench_profile",
+            thread_profile.main,
+            ["--agents", "2", "--steps", "20"] if quick else ["--agents", "8"],
+        ),
+        (
+            "bench_sim_large",
+            bench_sim_large.main,
+            ["--agents", "20", "--steps", "3"] if quick else ["--agents", "1000"],
+        ),
+        ("bench_ab", bench_ab.main, [*_reference(), *(["--quick"] if quick else [])]),
     ]
+
+
+def _reference() -> list[str]:
+    """``--reference TREE`` from ``SWARM_BENCH_REFERENCE`` (docs/benchmarks.md, "Side by side")."""
+    tree = os.environ.get("SWARM_BENCH_REFERENCE")
+    return ["--reference", tree] if tree else []
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -33,7 +33,7 @@ THIS_TREE = Path(__file__).resolve().parent.parent
 PROBE = Path(__file__).resolve().parent / "ab_probe.py"
 CONFIGS = ("8:1", "64:8", "256:8")
 QUICK_CONFIGS = ("4:1",)
-STEPS = {8: 500, 64: 300, 256: 100}
+STEPS = {8: 300, 64: 150, 256: 60}
 """Steps per run by size (larger runs are slower per step; each run stays under a minute)."""
 QUICK_STEPS = 10
 RUN_TIMEOUT_S = 900.0

@@ -31,12 +31,13 @@ from typing import Any
 
 import numpy as np
 
+from swarm.run.launcher import default_agents_per_process
+
 CORES_PER_HOST = 2
 LAN_HOP_MS = 0.1
 """Assumed one-way latency of one hop between hosts (switched Ethernet), not measured here."""
 PREDICT_N = (1_000, 10_000)
 PREDICT_HOSTS = (1, 4, 16, 64)
-AGENTS_PER_PROCESS = 8
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,7 @@ def _per_process(label: str, agents: int) -> int:
     """From bench_ab's label ``N=64 x8/proc`` (or ``default``: the launcher's rule)."""
     if "x" in label and "/proc" in label:
         return int(label.split("x")[1].split("/")[0])
-    return 1 if agents <= 8 else -(-agents // 8)
+    return default_agents_per_process(agents, cores=CORES_PER_HOST)
 
 
 def fit(runs: list[Measured]) -> Fit:
@@ -125,17 +126,26 @@ def fit(runs: list[Measured]) -> Fit:
     )
 
 
-def step_ms(f: Fit, n: int, hosts: int, cores: int = CORES_PER_HOST) -> tuple[float, str]:
-    """The model's lockstep step, ms, and what bounds it: the world's own serial part, the
-    world's host (world + recorder + its agents), or an agents' host."""
-    p = -(-n // AGENTS_PER_PROCESS)
-    agents_per_host = f.agents(n, p) / hosts
-    hop_ms = 0.0 if hosts == 1 else 2 * LAN_HOP_MS
-    bounds = {
-        "world's step (serial)": f.world(n) + hop_ms,
-        "world's host CPU": (f.world(n) + f.recorder(n) + f.l0 + agents_per_host) / cores,
-        "an agents' host CPU": agents_per_host / cores,
-    }
+def step_ms(
+    f: Fit, n: int, hosts: int, cores: int = CORES_PER_HOST, processes: int | None = None
+) -> tuple[float, str]:
+    """The model's lockstep step, ms, and what bounds it. One host: all processes share its
+    cores, and the world's own part is serial. Over H > 1 hosts: the world on one host and the
+    recorder on another, each one Python process (serial: its own CPU per step bounds the
+    step), the agents and their host's router on the H hosts' cores, and two hops between hosts
+    per step on the world's path. ``processes``: agent processes (default: the launcher's)."""
+    p = processes or -(-n // default_agents_per_process(n, cores=cores))
+    if hosts == 1:
+        bounds = {
+            "world's step (serial)": f.world(n),
+            "the host's CPU": (f.world(n) + f.recorder(n) + f.l0 + f.agents(n, p)) / cores,
+        }
+    else:
+        bounds = {
+            "world's step (serial)": f.world(n) + 2 * LAN_HOP_MS,
+            "recorder's write rate (serial)": f.recorder(n),
+            "an agents' host CPU": f.agents(n, p) / hosts / cores,
+        }
     limit = max(bounds, key=lambda k: bounds[k])
     return bounds[limit], limit
 
@@ -143,7 +153,7 @@ def step_ms(f: Fit, n: int, hosts: int, cores: int = CORES_PER_HOST) -> tuple[fl
 def report(runs: list[Measured], f: Fit) -> dict[str, Any]:
     validation = []
     for r in runs:
-        model, limit = step_ms(f, r.agents, 1)
+        model, limit = step_ms(f, r.agents, 1, processes=r.processes)
         validation.append(
             {
                 "agents": r.agents,
@@ -179,8 +189,8 @@ def print_report(out: dict[str, Any]) -> None:
             f"  ({v['limit']})"
         )
     print(
-        f"predicted lockstep steps/s, {CORES_PER_HOST} cores per host, {AGENTS_PER_PROCESS} agents"
-        f" per process, one router per host, {LAN_HOP_MS} ms per hop between hosts (assumed)"
+        f"predicted lockstep steps/s, {CORES_PER_HOST} cores per host, the launcher's default"
+        f" packing, one router per host, {LAN_HOP_MS} ms per hop between hosts (assumed)"
     )
     for p in out["predictions"]:
         print(f"  N={p['agents']:6d} H={p['hosts']:3d}: {p['steps_per_s']:8.2f}  ({p['limit']})")
@@ -192,8 +202,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     runs = load_runs(args.runs)
-    if len({(r.agents, r.processes) for r in runs}) < 3:
-        parser.error("need runs of at least 3 (N, processes) configurations to fit the model")
+    if len({(r.agents, r.processes) for r in runs}) < 3 or len({r.agents for r in runs}) < 2:
+        parser.error("need runs of at least 3 (N, processes) configurations and 2 sizes N")
     out = report(runs, fit(runs))
     if args.json:
         print(json.dumps(out))

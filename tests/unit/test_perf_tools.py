@@ -80,9 +80,9 @@ def test_the_fit_recovers_the_costs_it_was_made_from() -> None:
         assert getattr(got, name) == pytest.approx(getattr(truth, name), abs=1e-9)
     # One host: the CPU of all processes over 2 cores; at large N the world's serial part
     # bounds any number of hosts.
-    one, limit = step_ms(truth, 8, 1)
-    assert one == pytest.approx((truth.world(8) + truth.recorder(8) + 0.2 + truth.agents(8, 1)) / 2)
-    assert limit == "world's host CPU"
+    one, limit = step_ms(truth, 8, 1)  # 2 agent processes on 2 cores
+    assert one == pytest.approx((truth.world(8) + truth.recorder(8) + 0.2 + truth.agents(8, 2)) / 2)
+    assert limit == "the host's CPU"
     assert step_ms(truth, 10_000, 1000)[1] == "world's step (serial)"
 
 
