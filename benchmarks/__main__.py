@@ -30,13 +30,13 @@ from benchmarks import (
     bench_faults,
     bench_flood,
     bench_live,
+    bench_profile,
     bench_runtime,
     bench_secure,
     bench_sim_large,
     bench_solve,
     bench_transport,
     bench_world,
-    thread_profile,
 )
 
 Main = Callable[[list[str] | None], None]
@@ -77,7 +77,7 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_live", bench_live.main, ["--quick", "--levels", "sim"] if quick else []),
         (
             "bench_profile",
-            thread_profile.main,
+            bench_profile.main,
             ["--agents", "2", "--steps", "20"] if quick else ["--agents", "8"],
         ),
         (

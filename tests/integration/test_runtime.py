@@ -83,7 +83,7 @@ def test_agent_killed_mid_run_is_reported_and_the_run_finishes_degraded(tmp_path
     result = run_distributed(
         s,
         out=tmp_path / "kill.mcap",
-        options=RunOptions(),
+        options=RunOptions(agents_per_process=1),  # agent 3 in a process of its own
         progress=progress,
         on_spawned=spawned.extend,
     )
@@ -219,6 +219,7 @@ def _pids_of_run(run_id: str) -> list[int]:
 def _long_run(out: Path, run_id: str, *, stdout: int) -> subprocess.Popen[bytes]:
     """`swarm run` of a run too long to finish during the test, as a user would start it."""
     argv = [sys.executable, "-m", "cli", "run", "--steps", "100000", "-o", str(out)]
+    argv += ["--agents-per-process", "1"]  # a process per agent: the tests count them
     argv += ["--run-id", run_id] + (["--json"] if stdout == subprocess.PIPE else [])
     return subprocess.Popen(argv, stdout=stdout, stderr=subprocess.DEVNULL)
 
@@ -288,7 +289,7 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     out = tmp_path / "sigint.mcap"
     run_id = f"sigint{os.getpid()}{moment[0]}"
     argv = [sys.executable, "-m", "cli", "run", "paper-8", "--steps", "100000", "-o", str(out)]
-    argv += ["--run-id", run_id, "--json"]
+    argv += ["--run-id", run_id, "--json", "--agents-per-process", "1"]  # 8 agent processes
     launcher = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         if moment == "first child":

@@ -37,7 +37,10 @@ def _run(
     return run_distributed(
         scenario("paper-straight", steps=STEPS),
         out=out,
-        options=RunOptions(secure=secure, startup_timeout_s=120, run_id=run_id),
+        # one process per agent: the injectors present agent-2's own certificate
+        options=RunOptions(
+            secure=secure, startup_timeout_s=120, run_id=run_id, agents_per_process=1
+        ),
         on_spawned=on_spawned,  # type: ignore[arg-type]
     )
 

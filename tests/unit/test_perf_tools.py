@@ -1,6 +1,6 @@
 """The tools of issue 16's measurements: the side-by-side benchmark's configuration parsing and
 medians, the per-thread /proc reader, and the cost model's fit (benchmarks/bench_ab.py,
-benchmarks/thread_profile.py, benchmarks/scaling_model.py)."""
+benchmarks/bench_profile.py, benchmarks/scaling_model.py)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import threading
 import pytest
 
 from benchmarks.bench_ab import Config, parse_config, summarise
+from benchmarks.bench_profile import thread_samples
 from benchmarks.scaling_model import Fit, Measured, fit, step_ms
-from benchmarks.thread_profile import thread_samples
 
 
 def test_a_configuration_is_n_and_agents_per_process() -> None:

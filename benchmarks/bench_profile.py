@@ -1,7 +1,7 @@
 """Where a ``swarm run``'s CPU goes, per process and per thread, and what one message and one
 wake-up cost (issue 16's profile; docs/benchmarks.md, "The profile").
 
-``python -m benchmarks.thread_profile --agents 8 --per-process 1`` runs one lockstep run and,
+``python -m benchmarks.bench_profile --agents 8 --per-process 1`` runs one lockstep run and,
 at 20 % and 90 % of its steps (the steady state, as :class:`benchmarks.process_watch.CpuWatch`),
 reads from /proc every thread of every child: CPU time (``stat`` utime + stime), voluntary
 context switches (a thread that blocked and was woken: a wake-up) and involuntary ones (a thread
