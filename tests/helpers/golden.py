@@ -40,9 +40,9 @@ GOLDEN: dict[tuple[str, ...], tuple[int, str]] = {
 FAULTED_PAPER_8 = (PAPER_8_V1, "--controller", "dmpc", "--seed", "0", *FAULTS)
 """The golden flight with link faults (every agent's Faults channel is in its recording)."""
 RUNS: dict[tuple[str, ...], tuple[str, ...]] = {
-    # golden flight: the packing of its `swarm run`. One process per agent (the default at
-    # N = 8), and two agents per process: how agents are packed changes nothing of the flight.
-    (PAPER_8_V1, "--controller", "dmpc", "--seed", "0"): (),
+    # golden flight: the packing of its `swarm run`. One process per agent, and two agents per
+    # process: how agents are packed changes nothing of the flight.
+    (PAPER_8_V1, "--controller", "dmpc", "--seed", "0"): ("--agents-per-process", "1"),
     FAULTED_PAPER_8: ("--agents-per-process", "2"),
 }
 """The golden flights flown by `swarm run` too, with their packing."""
