@@ -71,7 +71,7 @@ class Trial:
         )
 
 
-def _pids_of_run(run_id: str) -> list[int]:
+def pids_of_run(run_id: str) -> list[int]:
     """PIDs whose command line carries this run's id (the processes the launcher started)."""
     pids = []
     for entry in Path("/proc").iterdir():
@@ -116,7 +116,7 @@ def trial(index: int, time_mode: str, sig: signal.Signals, delay_s: float, work:
         if launcher.poll() is None:
             launcher.kill()
             launcher.wait()
-    left = [pid for pid in _pids_of_run(run_id) if pid != launcher.pid]
+    left = [pid for pid in pids_of_run(run_id) if pid != launcher.pid]
     for pid in left:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)

@@ -94,7 +94,6 @@ class WorldNode:
         self.live: set[int] = set(range(1, self.n_agents + 1))
         """Agents whose commands the world waits for (the runtime removes crashed ones)."""
         self.rejected = 0
-        self.missing_commands = 0
         self.late_by_agent = dict.fromkeys(range(1, self.n_agents + 1), 0)
         """Per agent, commands applied after the step they were made for (realtime)."""
         self.missing_by_agent = dict.fromkeys(range(1, self.n_agents + 1), 0)
@@ -214,6 +213,12 @@ class WorldNode:
             pending = list(self._book.take_unpublished())
         for key, reason, count in pending:
             self._rejection_event(key, reason, count, f"{count} rejected ({reason})")
+
+    @property
+    def missing_commands(self) -> int:
+        """Steps x agents integrated without a live agent's command, over the run."""
+        with self._cond:
+            return sum(self.missing_by_agent.values())
 
     def _publish_command_timing(self) -> None:
         """Per agent with any, the commands applied late and the steps without a command
@@ -346,7 +351,6 @@ class WorldNode:
                 if agent not in self._answered and agent in self.live:
                     missing.append(agent)
                     self.missing_by_agent[agent] += 1
-            self.missing_commands += len(missing)
             step, t_s = self.model.step, self.model.t_s
             self.model.advance(u)
             for accepted in self._accepted.values():

@@ -10,7 +10,6 @@ import json
 import os
 import queue
 import re
-import signal
 import subprocess
 import sys
 import threading
@@ -21,6 +20,7 @@ from typing import IO, Any
 import numpy as np
 import pytest
 from conftest import truth_messages
+from helpers.processes import stop_process
 
 from swarm.core.messages import Command, Event
 from swarm.recording.writer import read_recording
@@ -29,18 +29,6 @@ ROOT = Path(__file__).resolve().parents[2]
 STEPS = "40"
 PLUGIN = ("--controller", "examples/formation_pd.py:PLUGIN")
 HINT = re.compile(r"start it: .*examples/external_agent\.py --details (\S+\.json)\n")
-
-
-def _stop(process: subprocess.Popen[Any]) -> None:
-    """SIGINT, SIGTERM, then SIGKILL, to this process only (one the test started)."""
-    for sig, wait_s in ((signal.SIGINT, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-        if process.poll() is not None:
-            return
-        process.send_signal(sig)
-        try:
-            process.wait(timeout=wait_s)
-        except subprocess.TimeoutExpired:
-            continue
 
 
 def _lines(stream: IO[str], into: queue.SimpleQueue[str]) -> None:
@@ -54,7 +42,7 @@ def started() -> Iterator[list[subprocess.Popen[Any]]]:
     processes: list[subprocess.Popen[Any]] = []
     yield processes
     for process in reversed(processes):
-        _stop(process)
+        stop_process(process)
 
 
 def _swarm_run(*args: str) -> subprocess.Popen[str]:

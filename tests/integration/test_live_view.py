@@ -10,7 +10,6 @@ import json
 import os
 import queue
 import re
-import signal
 import struct
 import subprocess
 import sys
@@ -19,6 +18,7 @@ import time
 from pathlib import Path
 from typing import IO, Any
 
+from helpers.processes import stop_process
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
@@ -31,18 +31,6 @@ MESSAGE_DATA, TIME = 0x01, 0x02
 """Binary opcodes of the server's messages (Foxglove WebSocket protocol)."""
 TS_NS = 100_000_000
 """paper-straight's Ts, ns."""
-
-
-def _stop(process: subprocess.Popen[Any]) -> None:
-    """SIGINT, SIGTERM, then SIGKILL, to this process only (the one the test started)."""
-    for sig, wait_s in ((signal.SIGINT, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-        if process.poll() is not None:
-            return
-        process.send_signal(sig)
-        try:
-            process.wait(timeout=wait_s)
-        except subprocess.TimeoutExpired:
-            continue
 
 
 def _lines(stream: IO[str], into: queue.SimpleQueue[str]) -> None:
@@ -133,7 +121,7 @@ def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
                 pass  # the flight ended: the server stopped
         assert process.wait(timeout=120) == 0
     finally:
-        _stop(process)
+        stop_process(process)
     assert len(times) >= 2 and len(scenes) >= 2, (len(times), len(scenes))
     # The server's time is the simulated time k Ts: it advances with the flight, never back.
     assert times == sorted(times) and times[-1] > times[0]

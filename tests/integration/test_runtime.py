@@ -21,6 +21,7 @@ from typing import Any
 import pytest
 from conftest import scenario, truth_states
 
+from benchmarks.bench_interrupts import pids_of_run
 from swarm.core import keys
 from swarm.core.messages import Command, encode
 from swarm.recording.writer import read_recording
@@ -189,20 +190,6 @@ def test_two_runs_at_once_do_not_cross_talk(tmp_path: Path) -> None:
 # start-up for both claims).
 
 
-def _pids_of_run(run_id: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if run_id.encode() in cmdline:
-            pids.append(int(entry.name))
-    return pids
-
-
 def _long_run(out: Path, run_id: str, *, stdout: int) -> subprocess.Popen[bytes]:
     """`swarm run` of a run too long to finish during the test, as a user would start it."""
     argv = [sys.executable, "-m", "cli", "run", "--steps", "100000", "-o", str(out)]
@@ -224,13 +211,13 @@ def test_a_killed_launcher_leaves_no_orphans(tmp_path: Path) -> None:
     launcher = _long_run(out, run_id, stdout=subprocess.DEVNULL)
     try:
         _wait_until_recording(out)
-        assert len(_pids_of_run(run_id)) >= 6
+        assert len(pids_of_run(run_id)) >= 6
         launcher.kill()  # SIGKILL: no chance to clean up; the children must notice by themselves
         launcher.wait(timeout=5)
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and _pids_of_run(run_id):
+        while time.monotonic() < deadline and pids_of_run(run_id):
             time.sleep(0.1)
-        assert _pids_of_run(run_id) == []
+        assert pids_of_run(run_id) == []
     finally:
         if launcher.poll() is None:
             launcher.kill()
@@ -280,12 +267,12 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     launcher = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         if moment == "first child":
-            _wait_for(lambda: any(p != launcher.pid for p in _pids_of_run(run_id)))
+            _wait_for(lambda: any(p != launcher.pid for p in pids_of_run(run_id)))
         elif moment == "1.8 s":
             time.sleep(1.8)
         else:
             _wait_until_recording(out)
-        children = [p for p in _pids_of_run(run_id) if p != launcher.pid]
+        children = [p for p in pids_of_run(run_id) if p != launcher.pid]
         launcher.send_signal(signal.SIGINT)
         sent = time.monotonic()
         stdout, stderr = launcher.communicate(timeout=30)  # a hang, not a speed, fails here
@@ -300,7 +287,7 @@ def test_sigint_at_any_moment_stops_the_run_cleanly(tmp_path: Path, moment: str)
     output = (stdout + stderr).decode(errors="replace")
     assert launcher.returncode == 130, output
     assert "Traceback" not in output
-    assert left == [] and _pids_of_run(run_id) == []
+    assert left == [] and pids_of_run(run_id) == []
     if moment == "running":  # every process was up: the world, the recorder, 8 agents
         assert len(children) >= 10, children
     assert json.loads(stdout)["status"] == "interrupted"  # --json: the summary, strict JSON

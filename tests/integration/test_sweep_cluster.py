@@ -22,6 +22,7 @@ from typing import Any
 import psutil
 import pytest
 from conftest import scenario as built_in_scenario
+from helpers.processes import stop_process
 from typer.testing import CliRunner
 
 from cli import app
@@ -33,19 +34,6 @@ SOURCE = "paper-straight"
 REPO = Path(__file__).resolve().parents[2]
 START_WAIT_S = 120.0
 """Upper bound on a process's start on a loaded machine (a bound, not an assertion)."""
-
-
-def _stop(process: subprocess.Popen[bytes]) -> None:
-    """SIGINT, SIGTERM, then SIGKILL, to this process only (one the test started)."""
-    for sig, wait_s in ((signal.SIGINT, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-        if process.poll() is not None:
-            return
-        process.send_signal(sig)
-        try:
-            process.wait(wait_s)
-            return
-        except subprocess.TimeoutExpired:
-            continue
 
 
 def _spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -97,7 +85,7 @@ def scheduler_and_workers(tmp_path: Path) -> Iterator[tuple[str, list[subprocess
         yield address, started[1:]
     finally:
         for process in reversed(started):
-            _stop(process)
+            stop_process(process)
 
 
 def _plan(out: Path) -> sw.SweepPlan:
