@@ -1,7 +1,8 @@
 """How the DMPC degrades under the issue's faults, and why: paper-8, 30 % vision loss + 0.2 s.
 
-Run ``python -m benchmarks.bench_faults`` (``--seeds K``, default 12; ``--jobs J``; ``--quick``
-for two seeds and three configurations; ``--json``). Every figure of docs/faults.md, sections
+Run ``python -m benchmarks.bench_faults`` (``--seeds K``, default 12; ``--jobs J``; ``--steps S``,
+default the scenario's 150; ``--quick`` for two seeds, three configurations and 80 steps, a smoke
+run; ``--json``). Every figure of docs/faults.md, sections
 "A delay-aware DMPC" and "Plans as a record", is printed here:
 
 1. For each DMPC configuration, the last-5-s formation RMS (``formation_rms_last5_m``, as
@@ -68,37 +69,48 @@ PLANS_FAULTED_TOO = {"paper + record, plans late": {"faults.plan.loss_p": 0.3,
 QUICK_CONFIGS = ("paper (w=0, difference, N=5)", "w=1, polynomial, N=10", "paper + plan record")
 DELAY_STEPS = 3
 """Steps over which the leader's input is held or extrapolated in part 2."""
+LAST_STEPS = 50
+"""Parts 2 and 3 look at the last 5 s of the flight (50 steps of Ts = 0.1 s), as the last-5-s
+RMS of part 1 does."""
+QUICK_STEPS = 80
+"""``--quick``'s flights: long enough for a last 5 s after the first 3 s of settling."""
 
 
-def _scenario(fields: dict[str, object]) -> Any:
+def _scenario(fields: dict[str, object], steps: int | None = None) -> Any:
+    """paper-8 with the DMPC and ``fields``; ``steps`` of flight (None: the scenario's)."""
     from swarm.core import config as cfg
 
+    length = {} if steps is None else {"time.steps": steps}
     return cfg.set_fields(
-        cfg.load_scenario(SCENARIO), {"controller.kind": "dmpc", **fields}, source="bench"
+        cfg.load_scenario(SCENARIO),
+        {"controller.kind": "dmpc", **length, **fields},
+        source="bench",
     )
 
 
-def _last5(job: tuple[dict[str, object], str]) -> float:
+def _last5(job: tuple[dict[str, object], int | None, str]) -> float:
     """formation_rms_last5_m of one run (in a worker process)."""
     from swarm.run.sim import run_sim
 
-    fields, out = job
-    metrics = run_sim(_scenario(fields), out=Path(out)).summary.metrics
+    fields, steps, out = job
+    metrics = run_sim(_scenario(fields, steps), out=Path(out)).summary.metrics
     Path(out).unlink()
     if metrics is None:
         raise RuntimeError(f"{out}: no truth recorded")
     return metrics.formation_rms_last5_m
 
 
-def robustness(configs: list[str], seeds: int, jobs: int, tmp: Path) -> list[dict[str, Any]]:
+def robustness(
+    configs: list[str], seeds: int, jobs: int, tmp: Path, steps: int | None = None
+) -> list[dict[str, Any]]:
     """Part 1: one row per configuration."""
-    jobs_list: list[tuple[dict[str, object], str]] = []
+    jobs_list: list[tuple[dict[str, object], int | None, str]] = []
     for name in configs:
         for seed in range(seeds):
             for faulted in (False, True):
                 faults = {**FAULTS, **PLANS_FAULTED_TOO.get(name, {})} if faulted else {}
                 fields = {**CONFIGS[name], "seed": seed, **faults}
-                jobs_list.append((fields, str(tmp / f"run{len(jobs_list)}.mcap")))
+                jobs_list.append((fields, steps, str(tmp / f"run{len(jobs_list)}.mcap")))
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         values = list(pool.map(_last5, jobs_list))
     rows = []
@@ -126,7 +138,7 @@ def _stats(values: list[float]) -> dict[str, Any]:
     }
 
 
-def causes(tmp: Path) -> list[dict[str, Any]]:
+def causes(tmp: Path, steps: int | None = None) -> list[dict[str, Any]]:
     """Part 2, on seed 0 without faults, for the paper's DMPC and with w = 1."""
     from swarm.core.messages import Telemetry, Truth
     from swarm.recording.writer import read_recording
@@ -135,7 +147,7 @@ def causes(tmp: Path) -> list[dict[str, Any]]:
     rows = []
     for name in ("paper (w=0, difference, N=5)", "w=1"):
         out = tmp / "causes.mcap"
-        run_sim(_scenario({**CONFIGS[name], "seed": 0}), out=out)
+        run_sim(_scenario({**CONFIGS[name], "seed": 0}, steps), out=out)
         messages = [m for _, _, m in read_recording(out).messages]
         gains: dict[int, list[list[float]]] = {}
         for m in messages:
@@ -144,7 +156,9 @@ def causes(tmp: Path) -> list[dict[str, Any]]:
         gain_step = float(
             np.mean([np.abs(np.diff(np.asarray(g), axis=0)).mean() for g in gains.values()])
         )
-        u = np.array([m.inputs_mps2[0] for m in messages if isinstance(m, Truth)])[100:]
+        u = np.array([m.inputs_mps2[0] for m in messages if isinstance(m, Truth)])[
+            _last_5s_start(steps) :
+        ]
         d = DELAY_STEPS
         held = u[d:] - u[:-d]  # u(k - d) held as the estimate of u(k)
         trend = u[d + 1 :] - (u[1:-d] + d * (u[1:-d] - u[: -d - 1]))  # extrapolated linearly
@@ -161,30 +175,35 @@ def causes(tmp: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def plan_consistency(tmp: Path) -> list[dict[str, Any]]:
+def plan_consistency(tmp: Path, steps: int | None = None) -> list[dict[str, Any]]:
     """Part 3: for the leader and a follower of each row, the plan's one-step prediction error."""
     from swarm.core.messages import Plan
     from swarm.recording.writer import read_recording
     from swarm.run.sim import run_sim
 
     out = tmp / "plans.mcap"
-    run_sim(_scenario({**CONFIGS["paper + plan record"], "seed": 0}), out=out)
+    run_sim(_scenario({**CONFIGS["paper + plan record"], "seed": 0}, steps), out=out)
     plans = {
         (m.agent, m.step): np.asarray(m.inputs_mps2)
         for _, _, m in read_recording(out).messages
         if isinstance(m, Plan)
     }
     out.unlink()
-    steps = range(100, max(step for _, step in plans))  # the last 5 s
+    window = range(_last_5s_start(steps), max(step for _, step in plans))  # the last 5 s
     rows = []
     for agent in (1, 3, 6):
-        ahead = [plans[agent, k][1] - plans[agent, k + 1][0] for k in steps]
-        change = [plans[agent, k + 1][0] - plans[agent, k][0] for k in steps]
+        ahead = [plans[agent, k][1] - plans[agent, k + 1][0] for k in window]
+        change = [plans[agent, k + 1][0] - plans[agent, k][0] for k in window]
         rows.append(
             {"agent": agent, "plan_ahead_error_mps2": _rms(np.array(ahead)),
              "applied_change_mps2": _rms(np.array(change))}
         )  # fmt: skip
     return rows
+
+
+def _last_5s_start(steps: int | None) -> int:
+    """The first step of the flight's last 5 s (step 100 of paper-8's 150)."""
+    return (steps if steps is not None else _scenario({}).time.steps) - LAST_STEPS
 
 
 def _rms(x: np.ndarray) -> list[float]:
@@ -243,21 +262,27 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--seeds", type=int, default=12, help="seeds 0..K-1 (default 12)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--quick", action="store_true", help="2 seeds, 3 configurations")
+    parser.add_argument("--steps", type=int, default=None, help="steps of each flight")
+    parser.add_argument(
+        "--quick", action="store_true", help=f"2 seeds, 3 configurations, {QUICK_STEPS} steps"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     configs = list(QUICK_CONFIGS) if args.quick else list(CONFIGS)
+    steps = args.steps if args.steps is not None or not args.quick else QUICK_STEPS
+    if steps is not None and steps <= LAST_STEPS:
+        parser.error(f"--steps must be above {LAST_STEPS} (the last 5 s are measured)")
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench-faults-") as tmp:
-        robust = robustness(configs, seeds, max(args.jobs, 1), Path(tmp))
-        why = causes(Path(tmp))
-        plans = plan_consistency(Path(tmp))
+        robust = robustness(configs, seeds, max(args.jobs, 1), Path(tmp), steps)
+        why = causes(Path(tmp), steps)
+        plans = plan_consistency(Path(tmp), steps)
     wall = time.perf_counter() - started
     if args.json:
         json.dump(
-            {"benchmark": "faults", "seeds": seeds, "robustness": robust, "causes": why,
-             "plans": plans, "wall_s": wall},
+            {"benchmark": "faults", "seeds": seeds, "steps": steps, "robustness": robust,
+             "causes": why, "plans": plans, "wall_s": wall},
             sys.stdout,
         )  # fmt: skip
         sys.stdout.write("\n")

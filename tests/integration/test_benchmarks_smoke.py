@@ -173,7 +173,7 @@ def test_bench_transport_quick(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def _check_faults_quick(out: dict[str, Any]) -> None:
-    assert out["seeds"] == 2
+    assert (out["seeds"], out["steps"]) == (2, bench_faults.QUICK_STEPS)
     assert [r["config"] for r in out["robustness"]] == list(bench_faults.QUICK_CONFIGS)
     for row in out["robustness"]:
         assert len(row["fault_free_m"]["values"]) == len(row["faulted_m"]["values"]) == 2

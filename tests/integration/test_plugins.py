@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,36 +24,13 @@ STEPS = "30"
 FAULTS = ("--dropout", "0.3", "--latency", "0.2")
 
 
-def _swarm(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    """`swarm ARGS` as a process, from the repository root (relative file paths)."""
-    return subprocess.run(
-        [sys.executable, "-m", "cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-        cwd=ROOT,
-        env=env,
-    )
-
-
-def _fly(mode: str, out: Path, *args: str, env: dict[str, str] | None = None) -> dict[str, Any]:
-    done = _swarm(mode, "paper-straight", "--steps", STEPS, *args, "--out", str(out), "--json",
-                  env=env)  # fmt: skip
-    assert done.returncode in (0, 3), done.stdout[-2000:] + done.stderr[-3000:]
-    summary: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
-    summary["returncode"] = done.returncode
-    summary["stderr"] = done.stderr
-    return summary
-
-
-# Fault-free: the entry-point plugin's test below; here the file path, loaded by every agent
-# process, under faults.
-def _sim_in_process(out: Path, *args: str) -> dict[str, Any]:
-    """`swarm sim ARGS --json` through the typer app in process, from the repository root: the
-    reference a `swarm run` is compared with (sim's side is not about processes; a process
-    paid a start-up for it, tests/README.md "Suite time"); its summary, exit code and stderr."""
-    argv = ["sim", "paper-straight", "--steps", STEPS, *args, "--out", str(out), "--json"]
+def _fly(mode: str, out: Path, *args: str) -> dict[str, Any]:
+    """`swarm MODE paper-straight ARGS --json` through the typer app in process, from the
+    repository root (relative plugin paths): its summary, exit code and stderr. A `swarm run`
+    started so still starts its world, recorder and agents as real processes talking over
+    zenoh; only the launcher's own start-up is saved (its processes are not what these tests
+    are about, tests/README.md "Suite time")."""
+    argv = [mode, "paper-straight", "--steps", STEPS, *args, "--out", str(out), "--json"]
     done = CliRunner().invoke(app, argv)
     assert done.exit_code in (0, 3), done.output
     summary: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
@@ -64,7 +39,7 @@ def _sim_in_process(out: Path, *args: str) -> dict[str, Any]:
     return summary
 
 
-@pytest.fixture
+@pytest.fixture(autouse=True)
 def at_root(monkeypatch: pytest.MonkeyPatch) -> None:
     """The test's working directory is the repository root (relative plugin paths)."""
     monkeypatch.chdir(ROOT)
@@ -72,10 +47,12 @@ def at_root(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @pytest.mark.parametrize("faults", [FAULTS], ids=["faults"])
 def test_a_file_plugin_flies_the_same_in_sim_and_run(
-    tmp_path: Path, faults: tuple[str, ...], at_root: None
+    tmp_path: Path, faults: tuple[str, ...]
 ) -> None:
+    # Fault-free: the entry-point plugin's test below; here the file path, loaded by every
+    # agent process, under faults.
     kind = ("--controller", "examples/formation_pd.py:PLUGIN", "--seed", "2", *faults)
-    sim = _sim_in_process(tmp_path / "sim.mcap", *kind)
+    sim = _fly("sim", tmp_path / "sim.mcap", *kind)
     run = _fly("run", tmp_path / "run.mcap", *kind)
     assert sim["returncode"] == run["returncode"] == 0
     assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
@@ -86,38 +63,43 @@ def test_a_file_plugin_flies_the_same_in_sim_and_run(
     assert stepped and all(set(m.values) == {"position_error_m"} for m in stepped)
 
 
-def _entry_point_env(tmp_path: Path, name: str, value: str) -> dict[str, str]:
-    """The environment of a process that sees an installed distribution registering ``name``
-    under ``uav_swarm_sil.controllers`` (what `pip install` leaves in site-packages)."""
+def _install_entry_point(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str, value: str
+) -> None:
+    """This process and every process it starts see an installed distribution registering
+    ``name`` under ``uav_swarm_sil.controllers`` (what `pip install` leaves in
+    site-packages): on sys.path here, on PYTHONPATH for the children."""
     site = tmp_path / "site"
     info = site / "swarm_test_plugin-0.1.dist-info"
     info.mkdir(parents=True)
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: swarm-test-plugin\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text(f"[uav_swarm_sil.controllers]\n{name} = {value}\n")
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(site), str(ROOT), env.get("PYTHONPATH", "")])
-    return env
+    monkeypatch.syspath_prepend(str(site))
+    paths = [str(site), str(ROOT), os.environ.get("PYTHONPATH", "")]
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(paths))
 
 
-def test_an_entry_point_plugin_flies_the_same_in_sim_and_run(tmp_path: Path) -> None:
-    env = _entry_point_env(tmp_path, "pd-test", "examples.formation_pd:PLUGIN")
-    listed = _swarm("controllers", "--json", env=env)
-    assert listed.returncode == 0, listed.stderr
+def test_an_entry_point_plugin_flies_the_same_in_sim_and_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _install_entry_point(tmp_path, monkeypatch, "pd-test", "examples.formation_pd:PLUGIN")
+    listed = CliRunner().invoke(app, ["controllers", "--json"])
+    assert listed.exit_code == 0, listed.output
     rows = {r["name"]: r for r in json.loads(listed.stdout)}
     assert (
         rows["pd-test"]["origin"] == "entry point examples.formation_pd:PLUGIN (swarm-test-plugin)"
     )
     assert [p["name"] for p in rows["pd-test"]["parameters"]] == ["kp_per_s2", "kd_per_s"]
     args = ("--controller", "pd-test", "--set", "controller.params.kd_per_s=1.5")
-    sim = _fly("sim", tmp_path / "sim.mcap", *args, env=env)
-    run = _fly("run", tmp_path / "run.mcap", *args, env=env)
+    sim = _fly("sim", tmp_path / "sim.mcap", *args)
+    run = _fly("run", tmp_path / "run.mcap", *args)
     assert sim["returncode"] == run["returncode"] == 0
     assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
 
 
-def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path, at_root: None) -> None:
+def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path) -> None:
     args = ("--controller", "tests.helpers.plugins:RAISES", "--set", "controller.params.at_step=10")
-    sim = _sim_in_process(tmp_path / "sim.mcap", *args)
+    sim = _fly("sim", tmp_path / "sim.mcap", *args)
     run = _fly("run", tmp_path / "run.mcap", *args)
     for summary in (sim, run):
         assert summary["returncode"] == 3
@@ -131,7 +113,7 @@ def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path, at_ro
             }
         ]
     assert truth_hash(tmp_path / "sim.mcap") == truth_hash(tmp_path / "run.mcap")
-    shown = CliRunner().invoke(
+    shown = CliRunner().invoke(  # what the user is told without --json
         app, ["sim", "paper-straight", "--steps", STEPS, *args, "--out", str(tmp_path / "h")]
     )
     assert shown.exit_code == 3, shown.output
@@ -145,9 +127,11 @@ def test_a_controller_that_raises_mid_run_degrades_the_run(tmp_path: Path, at_ro
     assert "Traceback" in events[0].detail and "plugins.py" in events[0].detail
 
 
-def test_a_non_finite_input_by_entry_point_is_refused_the_same_way(tmp_path: Path) -> None:
-    env = _entry_point_env(tmp_path, "nan-test", "tests.helpers.plugins:NAN")
-    run = _fly("run", tmp_path / "run.mcap", "--controller", "nan-test", env=env)
+def test_a_non_finite_input_by_entry_point_is_refused_the_same_way(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _install_entry_point(tmp_path, monkeypatch, "nan-test", "tests.helpers.plugins:NAN")
+    run = _fly("run", tmp_path / "run.mcap", "--controller", "nan-test")
     assert run["returncode"] == 3
     assert run["controller_errors"][0]["agent"] == 2
     assert "non-finite input u_mps2" in run["controller_errors"][0]["error"]
@@ -193,7 +177,7 @@ def test_a_plugin_slower_than_the_period_is_measured_in_realtime(tmp_path: Path)
     assert 2 in timing, run["commands"]
     # one period in three gets a command at most: the rest of its steps are late or missing
     assert timing[2]["late"] + timing[2]["missing"] >= int(STEPS) // 2, timing
-    analysed = json.loads(_swarm("analyze", str(out), "--json").stdout)
+    analysed = json.loads(CliRunner().invoke(app, ["analyze", str(out), "--json"]).stdout)
     by_uav = {a["uav"]: a for a in analysed["per_agent"]}
     assert (by_uav[2]["commands_late"], by_uav[2]["commands_missing"]) == (
         timing[2]["late"],
