@@ -295,8 +295,8 @@ def _record(
     stop: StopFlag,
     view: LiveView | None,
 ) -> int:
+    from swarm.run.metadata import run_metadata
     from swarm.run.runtime import run_recorder
-    from swarm.run.sim import run_metadata
 
     return run_recorder(
         resolved,

@@ -12,7 +12,6 @@ import math
 
 import msgspec
 import numpy as np
-from scipy.spatial import cKDTree
 
 from swarm.core.frames import FloatArray
 
@@ -60,6 +59,8 @@ def closest_pair(positions_m: FloatArray) -> ClosestPair | None:
     and the pair; None for one UAV. positions_m (K+1, N, 3)."""
     if positions_m.shape[1] < 2:
         return None
+    from scipy.spatial import cKDTree  # here: scipy costs every process of a run ~0.4 s
+
     best: ClosestPair | None = None
     for k, frame in enumerate(positions_m):
         d, idx = cKDTree(frame).query(frame, k=2)

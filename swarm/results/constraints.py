@@ -12,7 +12,6 @@ from collections.abc import Sequence
 from typing import Final
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
@@ -71,6 +70,8 @@ def separation(positions: FloatArray, steps: Sequence[int], threshold_m: float) 
         return Separation(
             limit=threshold_m, count=0, steps=0, worst=None, worst_step=None, worst_pair=None
         )
+    from scipy.spatial import cKDTree  # here: scipy costs every process of a run ~0.4 s
+
     best = math.inf
     count = violating = 0
     worst_step: int | None = None

@@ -40,8 +40,8 @@ from swarm.recording.writer import Recorder, sim_step_ns
 from swarm.results.summary import ExitReport, RunSummary, StartupDetail, summarise
 from swarm.run import external
 from swarm.run.kernels import cold_kernels
+from swarm.run.metadata import run_metadata
 from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
-from swarm.run.sim import run_metadata
 from swarm.run.supervisor import (
     EXIT_CODES,
     STOP_BUDGET_S,

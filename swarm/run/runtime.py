@@ -22,18 +22,22 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
-from agents.node import AgentNode
 from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.admission import WORLD_PUBLISHER
 from swarm.core.messages import Clock, Event, MessageError, decode
 from swarm.faults.process import ProcessAction, process_schedule
-from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS
-from swarm.recording.writer import LiveSink, Recorder, sim_step_ns
 from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
-from world.node import WorldNode
+
+if TYPE_CHECKING:
+    from swarm.recording.writer import LiveSink
+
+# Each role imports its own node in its ``run_*`` function: a process imports only what its
+# role runs (the recorder no numba, the world no agent; docs/decisions.md, "What a process
+# imports at startup").
 
 _log = logging.getLogger(__name__)
 
@@ -163,6 +167,8 @@ def _world_steps(
     recorder_up: threading.Event,
     recorder_gone: threading.Event,
 ) -> int:
+    from world.node import WorldNode
+
     realtime = settings.time_mode == "realtime"
     world = WorldNode(bus, run_id=run_id, scenario=scenario, late_commands=realtime)
     n = scenario.n_agents
@@ -350,6 +356,8 @@ def run_agents(
     link per process, and the process runs one session's tasks instead of one per agent
     (measured side by side: docs/benchmarks.md, "Side by side"; docs/decisions.md, "One zenoh
     session per agent process")."""
+    from agents.node import AgentNode
+
     done = threading.Event()
     nodes: list[AgentNode] = []
     bus: Bus = ZenohBus(options)
@@ -408,6 +416,9 @@ def run_recorder(
     # recorder (it may lag and catch up; BLOCK keeps every message). A lower priority lets it
     # run in the gaps of each step, when a core would otherwise idle, instead of preempting
     # them. Before the session opens: zenoh's threads inherit the calling thread's nice value.
+    from swarm.recording.chunk_policy import DEFAULT_CHUNK_LIMITS
+    from swarm.recording.writer import Recorder, sim_step_ns
+
     _lower_priority(RECORDER_NICE)
     out.parent.mkdir(parents=True, exist_ok=True)
     done = threading.Event()

@@ -10,11 +10,9 @@ deterministic for a seed except the measured solve and wall times.
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +28,7 @@ from swarm.recording.writer import LiveSink, Recorder, sim_step_ns
 from swarm.results.failures import controller_failures
 from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.collector import RunCollector
+from swarm.run.metadata import run_metadata
 from swarm.transport.bus import InMemoryBus
 from world.node import WorldNode
 
@@ -42,28 +41,6 @@ class SimResult:
     summary: RunSummary
     states: FloatArray
     """(K+1, N, 6) true states, for tests and analysis."""
-
-
-def _package_version() -> str:
-    try:
-        return version("uav-swarm-sil")
-    except PackageNotFoundError:
-        return "unknown"
-
-
-def run_metadata(scenario: cfg.Scenario, *, mode: str) -> dict[str, str]:
-    """The ``run`` metadata record of a recording."""
-    return {
-        "scenario": scenario.name,
-        "controller": scenario.controller.kind,
-        "agents": str(scenario.n_agents),
-        "steps": str(scenario.time.steps),
-        "seed": str(scenario.seed),
-        "ts_s": repr(scenario.time.ts_s),
-        "mode": mode,
-        "version": _package_version(),
-        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-    }
 
 
 def _emulate(
