@@ -19,13 +19,14 @@ from agents.decision_check import checked_decision
 from agents.estimation import NeighbourEstimate, state_rate_from_input
 from agents.input_record import InputRecord, propagate
 from agents.loading import agent_rng as agent_rng  # re-exported: its home before the API
-from agents.loading import build_controller, build_estimator
+from agents.loading import build_controller, build_estimator, formation_offsets
 from agents.problem import reference_points
-from swarm.core.config import Scenario, sensing_targets
+from swarm.core.config import Scenario
 from swarm.core.dynamics import PlantLimits, saturate_input
-from swarm.core.frames import FloatArray, circular_mean, direction, wrap_angle
+from swarm.core.frames import FloatArray, axis_mean, circular_mean, direction, wrap_angle
 from swarm.core.messages import Plan, Sensors
 from swarm.core.vision import reconstruct_position
+from swarm.faults.topology import targets_of
 
 POSE_HISTORY = 100
 """Own poses kept for late measurements: 10 s at Ts = 0.1 s."""
@@ -66,9 +67,10 @@ class AgentLogic:
         self.agent = agent
         self._index = agent - 1
         self._scenario = scenario
-        self.targets: tuple[int, ...] = tuple(t + 1 for t in sensing_targets(scenario)[self._index])
-        """1-based ids of the UAVs this agent observes."""
-        self._offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
+        self.targets: tuple[int, ...] = targets_of(scenario.formation.sensing, agent)
+        """1-based ids of the UAVs this agent observes (one pass over the edges: O(N), not the
+        whole graph's table per agent)."""
+        self._offsets = formation_offsets(scenario)
         self._limits = input_limits(scenario.vehicle)
         self._plant = PlantLimits.from_config(scenario.vehicle)
         """The plant's U_i and state clamps (the fallback's command, the record's model)."""
@@ -320,8 +322,8 @@ class AgentLogic:
     @staticmethod
     def _mean_error(observation: Observation) -> FloatArray:
         ref_pos, ref_s = reference_points(observation)
-        e_pos = ref_pos.mean(axis=0) - observation.own.pos_m
-        mean_s = np.concatenate([[ref_s[:, 0].mean()], circular_mean(ref_s[:, 1:], axis=0)])
+        e_pos = axis_mean(ref_pos) - observation.own.pos_m
+        mean_s = np.concatenate([[axis_mean(ref_s[:, 0])], circular_mean(ref_s[:, 1:], axis=0)])
         e_s = mean_s - observation.own.state
         e_s[1] = float(wrap_angle(e_s[1]))
         return np.concatenate([e_pos, e_s])

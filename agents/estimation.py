@@ -17,6 +17,7 @@ stale neighbour forward by its age.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,7 +43,7 @@ def air_state(air_velocity_mps: FloatArray) -> FloatArray:
     horizontal = float(np.hypot(va[0], va[1]))
     return np.array(
         [
-            float(np.linalg.norm(va)),
+            math.sqrt(float(va.dot(va))),  # np.linalg.norm of a vector, without its overhead
             float(np.arctan2(va[1], va[0])),
             float(np.arctan2(va[2], horizontal)),
         ]

@@ -12,6 +12,7 @@ rollouts themselves (docs/decisions.md).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numba
@@ -115,6 +116,15 @@ def _search_kernel(
     return archive[0].copy(), archive_cost[0]
 
 
+@functools.lru_cache(maxsize=16)
+def _cumulative_weights(archive: int, q: float) -> FloatArray:
+    """The cumulative rank weights of an archive (the same for every solve of a controller:
+    computed once, read-only)."""
+    cumulative = np.cumsum(rank_weights(archive, q))
+    cumulative.setflags(write=False)
+    return cumulative
+
+
 def search_gains(
     problem: TrackingProblem,
     prediction: Prediction,
@@ -144,7 +154,7 @@ def search_gains(
         initial,
         draws.selection,
         draws.normal,
-        np.cumsum(rank_weights(settings.archive, settings.q)),
+        _cumulative_weights(settings.archive, settings.q),
         settings.archive,
         settings.xi,
         lower,

@@ -42,6 +42,7 @@ from agents.builtin_controllers import BUILTINS
 from agents.builtin_estimators import ESTIMATOR_BUILTINS
 from agents.controllers import input_limits
 from swarm.core import config as cfg
+from swarm.core.frames import FloatArray
 
 ENTRY_POINT_GROUP: Final = "uav_swarm_sil.controllers"
 """The entry-point group a pip-installed controller registers under."""
@@ -285,6 +286,26 @@ def agent_rng(seed: int, agent: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, agent)))
 
 
+_OFFSETS: dict[int, tuple[object, FloatArray]] = {}
+"""The formation's offsets as an array, by the identity of the scenario's list (kept with it, so
+that the identity cannot be reused): every agent of a process reads the same (N, 3) array
+instead of converting N tuples itself (O(N^2) for a process of N agents, issue 16)."""
+
+
+def formation_offsets(scenario: cfg.Scenario) -> FloatArray:
+    """``formation.offsets_m`` as a read-only (N, 3) array, converted once per process."""
+    source = scenario.formation.offsets_m
+    cached = _OFFSETS.get(id(source))
+    if cached is not None and cached[0] is source:
+        return cached[1]
+    offsets = np.asarray(source, dtype=np.float64)
+    offsets.setflags(write=False)
+    if len(_OFFSETS) >= 8:  # a few scenarios per process at most (tests, sweeps): keep it small
+        _OFFSETS.clear()
+    _OFFSETS[id(source)] = (source, offsets)
+    return offsets
+
+
 def build_controller(scenario: cfg.Scenario, agent: int) -> tuple[Controller, str]:
     """Agent ``agent``'s controller, built and reset, and its name (docs/controllers.md
     "Lifecycle"); the scenario is one :func:`check_controller` accepted."""
@@ -298,7 +319,7 @@ def build_controller(scenario: cfg.Scenario, agent: int) -> tuple[Controller, st
         agent=agent,
         n_agents=scenario.n_agents,
         ts_s=scenario.time.ts_s,
-        offsets_m=np.asarray(scenario.formation.offsets_m, dtype=np.float64),
+        offsets_m=formation_offsets(scenario).copy(),  # the plugin's own, writable
         limits=input_limits(scenario.vehicle),
         rng=agent_rng(scenario.seed, agent),
     )

@@ -26,7 +26,7 @@ import numba
 import numpy as np
 
 from agents.backstepping import BacksteppingLaw, backstepping_law, is_eq31
-from swarm.core.frames import FloatArray
+from swarm.core.frames import FloatArray, axis_mean
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class TrackingProblem:
     @property
     def wind_difference_mps(self) -> FloatArray:
         """dw = w_ref - w, averaged over the references (docs/model.md, section 5)."""
-        result: FloatArray = self.ref_wind_mps.mean(axis=0) - self.own_wind_mps
+        result: FloatArray = axis_mean(self.ref_wind_mps) - self.own_wind_mps
         return result
 
 
@@ -120,7 +120,7 @@ def predict(problem: TrackingProblem, horizon: int) -> Prediction:
     return Prediction(
         ref_each=each,
         ref_mean=mean,
-        rate_mean=problem.ref_state_rate.mean(axis=0),
+        rate_mean=axis_mean(problem.ref_state_rate),
         u_ref_each=problem.reference_inputs(horizon),
         wind_difference=problem.wind_difference_mps,
         wind_difference_rate=np.ascontiguousarray(problem.wind_difference_rate_mps2),

@@ -70,7 +70,7 @@ class ExitWatch:
 _TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
-def _process_cpu_s(pid: int) -> float | None:
+def process_cpu_s(pid: int) -> float | None:
     """CPU time (user + system, every thread) of a running process, s; None without /proc."""
     try:
         with open(f"/proc/{pid}/stat") as f:
@@ -102,7 +102,7 @@ class CpuWatch:
             times = os.times()
             self._marks[step] = (
                 time.perf_counter(),
-                {c.role: _process_cpu_s(c.pid) for c in self._children},
+                {c.role: process_cpu_s(c.pid) for c in self._children},
                 times.user + times.system,
             )
 

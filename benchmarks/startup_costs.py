@@ -25,13 +25,16 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from benchmarks.process_watch import _process_cpu_s
+import benchmarks.process_watch as watch
 from benchmarks.runtime_layouts import cores, scenario_for
 from swarm.run.launcher import Child, RunOptions, run_distributed
 
 
 def measure(agents: int, steps: int, controller: str) -> dict[str, Any]:
     """One run: its startup and each role's CPU at the first step."""
+    # The tree under test's reader of /proc (a reference tree from before its rename has it
+    # under its private name).
+    process_cpu_s = getattr(watch, "process_cpu_s", None) or getattr(watch, "_process_cpu_s", None)
     scenario = scenario_for(agents, steps=steps, controller=controller)
     children: list[Child] = []
     at_first: dict[str, float | None] = {}
@@ -39,7 +42,7 @@ def measure(agents: int, steps: int, controller: str) -> dict[str, Any]:
 
     def progress(step: int, _total: int) -> None:
         if not at_first:
-            at_first.update({c.role: _process_cpu_s(c.pid) for c in children})
+            at_first.update({c.role: process_cpu_s(c.pid) for c in children})
             at_first["launcher"] = sum(os.times()[:2]) - own0
 
     with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:

@@ -43,11 +43,21 @@ def direction(chi_rad: ArrayLike, gamma_rad: ArrayLike) -> FloatArray:
     chi = np.asarray(chi_rad, dtype=np.float64)
     gamma = np.asarray(gamma_rad, dtype=np.float64)
     cg = np.cos(gamma)
-    return np.stack([cg * np.cos(chi), cg * np.sin(chi), np.sin(gamma) + 0.0 * chi], axis=-1)
+    parts = [cg * np.cos(chi), cg * np.sin(chi), np.sin(gamma) + 0.0 * chi]
+    if chi.ndim == 0 and gamma.ndim == 0:  # one direction (every agent, every step): no stack
+        return np.array(parts)
+    return np.stack(parts, axis=-1)
 
 
 def circular_mean(angles_rad: ArrayLike, axis: int = 0) -> FloatArray:
     """Mean direction of angles along ``axis``, rad (atan2 of the mean sine and cosine)."""
     a = np.asarray(angles_rad, dtype=np.float64)
-    result: FloatArray = np.arctan2(np.sin(a).mean(axis=axis), np.cos(a).mean(axis=axis))
+    result: FloatArray = np.arctan2(axis_mean(np.sin(a), axis), axis_mean(np.cos(a), axis))
+    return result
+
+
+def axis_mean(a: FloatArray, axis: int = 0) -> FloatArray:
+    """``a.mean(axis)`` bit for bit (numpy's mean is this sum, then this division) without the
+    generic method's overhead: it is called several times per agent and step."""
+    result: FloatArray = np.add.reduce(a, axis=axis) / a.shape[axis]
     return result

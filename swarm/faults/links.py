@@ -243,6 +243,10 @@ class LinkTable:
         self.faults = faults
         self.seed = seed
         self._links: dict[tuple[LinkKind, int, int], Link] = {}
+        defaults = (getattr(faults, kind) for kind in LINK_KINDS)
+        self._any_impaired = bool(faults.link_down) or any(
+            can_lose(lf) or can_delay(lf) for lf in (*defaults, *faults.link)
+        )
 
     def faults_of(self, kind: LinkKind, source: int, target: int) -> LinkFaults:
         """The impairments of one link: its last ``[[faults.link]]`` override, else its kind's."""
@@ -275,9 +279,6 @@ class LinkTable:
 
     @property
     def any_impaired(self) -> bool:
-        """True if some link of the run could impair a message (else skip the machinery)."""
-        f = self.faults
-        defaults = (getattr(f, kind) for kind in LINK_KINDS)
-        return bool(f.link_down) or any(
-            can_lose(lf) or can_delay(lf) for lf in (*defaults, *f.link)
-        )
+        """True if some link of the run could impair a message (else skip the machinery); the
+        faults are frozen, so it is decided once (asked per message: world, agents)."""
+        return self._any_impaired
