@@ -77,13 +77,27 @@ def draw(
     search with fewer iterations sees a prefix of the same sequence)."""
     d = lower.shape[0]
     n_random = max(max(settings.initial, settings.archive) - seeds, 0)
-    uniform = rng.uniform(lower, upper, size=(n_random, d))
+    # rng.uniform(lower, upper, size=(n_random, d)) bit for bit: numpy computes each element as
+    # low + (high - low) * next_double, in this order; its broadcasting over arrays of bounds
+    # costs three times this (it runs once per agent and step).
+    uniform = lower + (upper - lower) * rng.random((n_random, d))
     selection = np.empty((settings.iterations, settings.ants))
     normal = np.empty((settings.iterations, settings.ants, d))
-    for t in range(settings.iterations):
-        selection[t] = rng.random(settings.ants)
-        normal[t] = rng.standard_normal((settings.ants, d))
+    for t in range(settings.iterations):  # in place: the same stream, no temporaries
+        rng.random(out=selection[t])
+        rng.standard_normal(out=normal[t])
     return AcoDraws(uniform=uniform, selection=selection, normal=normal)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) this module's kernels with the argument types of a
+    search. The searches' own kernels call them, but a search loaded from numba's cache does
+    not compile them: without this, an edit of this file alone would leave them out of the
+    cache that swarm/run/kernels.py checks."""
+    archive = np.zeros((2, 2))
+    keep_best(archive, np.zeros(2), 2)
+    sample_ants(archive, np.array([0.5, 1.0]), np.zeros(1), np.zeros((1, 2)), 0.85,
+                np.zeros(2), np.ones(2))  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True)

@@ -65,6 +65,7 @@ def cold_kernels() -> list[str]:
 
 def compile_kernels() -> None:
     """Compile every kernel with the argument types of a run and write numba's cache."""
+    agents.aco.warm_up()
     agents.prediction.warm_up()
     agents.gain_search.warm_up()
     agents.input_search.warm_up()
