@@ -19,7 +19,7 @@ import numpy as np
 from agents import gain_search, input_search
 from agents.aco import AcoSettings, draw
 from agents.backstepping import BacksteppingLaw
-from agents.gain_search import gain_sequences, search_gains
+from agents.gain_search import search_gains
 from agents.input_search import search_inputs, shifted
 from agents.interface import Controller, ControlResult
 from agents.prediction import (
@@ -150,11 +150,15 @@ class DmpcController:
             change_weight=self._config.gain_change_weight,
         )
         self._previous = found.best
-        k1, k2 = gain_sequences(found.best[None, :], self._config.horizon)
+        pairs = found.best.reshape(-1, 2)  # one (k1, k2) pair, or one per prediction step
+        if pairs.shape[0] == 1:  # gain_sequences' rows: the pair held over the horizon
+            gains = np.repeat(pairs, self._config.horizon, axis=0)
+        else:
+            gains = pairs.copy()
         return ControlResult(
             u_mps2=found.plan_mps2[0].copy(),
             cost=found.best_cost,
-            gains=np.stack([k1[0], k2[0]], axis=-1),
+            gains=gains,
             plan_mps2=found.plan_mps2,
         )
 

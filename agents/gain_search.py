@@ -165,7 +165,8 @@ def search_gains(
         previous_gains,
         change_weight,
     )
-    penalty = change_weight * float(np.sum((best - previous_gains) ** 2))
+    # Without move suppression the penalty is 0.0 (the gains are finite): not computed.
+    penalty = change_weight * float(np.sum((best - previous_gains) ** 2)) if change_weight else 0.0
     return GainSearchResult(best=best, best_cost=float(best_cost) - penalty, plan_mps2=plan)
 
 

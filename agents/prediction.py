@@ -77,11 +77,9 @@ class TrackingProblem:
             return np.ascontiguousarray(plan[:horizon], dtype=np.float64)
         # A fresh, writable C array: a read-only or F-ordered one would be another type to the
         # compiled kernels (one more JIT compilation at the first real solve).
-        return np.array(
-            np.broadcast_to(self.ref_input_mps2, (horizon, *self.ref_input_mps2.shape)),
-            dtype=np.float64,
-            order="C",
-        )
+        held = np.empty((horizon, *self.ref_input_mps2.shape))
+        held[...] = self.ref_input_mps2  # every step the same inputs (a copy, not a view)
+        return held
 
     @property
     def wind_difference_mps(self) -> FloatArray:
