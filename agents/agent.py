@@ -322,8 +322,10 @@ class AgentLogic:
     @staticmethod
     def _mean_error(observation: Observation) -> FloatArray:
         ref_pos, ref_s = reference_points(observation)
-        e_pos = axis_mean(ref_pos) - observation.own.pos_m
-        mean_s = np.concatenate([[axis_mean(ref_s[:, 0])], circular_mean(ref_s[:, 1:], axis=0)])
-        e_s = mean_s - observation.own.state
-        e_s[1] = float(wrap_angle(e_s[1]))
-        return np.concatenate([e_pos, e_s])
+        own = observation.own
+        error = np.empty(6)  # [position error, speed, heading and flight-path angle errors]
+        error[:3] = axis_mean(ref_pos) - own.pos_m
+        error[3] = axis_mean(ref_s[:, 0]) - own.state[0]
+        error[4:] = circular_mean(ref_s[:, 1:], axis=0) - own.state[1:]
+        error[4] = float(wrap_angle(error[4]))
+        return error
