@@ -6,6 +6,9 @@ with N agents and the DMPC (the recorder included, as ``swarm sim`` runs it). St
 to the first step's progress (building the world, the agents and their controllers); steps/s and
 CPU per step (this process's user + system time, robust to a shared machine's load) are measured
 between the first and the last step; memory is the peak RSS, and per agent that peak over N.
+``--reference TREE --reps K`` alternates the measurement between TREE and this tree, each run in
+a fresh interpreter with its tree first on ``PYTHONPATH`` (benchmarks/trees.py), and prints the
+medians.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.runtime_layouts import scenario_for
+from benchmarks.trees import json_in, median, trees
 from swarm.run.sim import run_sim
 
 
@@ -52,14 +56,42 @@ def measure(agents: int, steps: int, controller: str = "dmpc") -> dict[str, Any]
     }
 
 
+def side_by_side(reference: Path, agents: int, steps: int, reps: int) -> None:
+    """The reference tree and this one alternately, ``reps`` runs each; the medians."""
+    argv = ["-m", "benchmarks.bench_sim_large", "--agents", str(agents), "--steps", str(steps)]
+    rows: dict[str, list[dict[str, Any]]] = {}
+    print(f"swarm sim, N={agents}, dmpc, side by side ({reps} runs each, alternately)")
+    print("tree       rep  steps/s  CPU ms/step  startup s  peak RSS MB  load")
+    for rep in range(reps):
+        for name, tree in trees(reference):
+            m = json_in(tree, [*argv, "--json"])
+            rows.setdefault(name, []).append(m)
+            print(
+                f"{name:9s}  {rep:3d}  {m['steps_per_s']:7.3f}  {m['cpu_ms_per_step']:11.0f}"
+                f"  {m['startup_s']:9.1f}  {m['peak_rss_mb']:11.0f}  {m['load_1min']:4.1f}"
+            )
+    for name, ms in rows.items():
+        print(
+            f"{name}: median {median([m['steps_per_s'] for m in ms]):.3f} steps/s,"
+            f" {median([m['cpu_ms_per_step'] for m in ms]):.0f} ms CPU per step,"
+            f" startup {median([m['startup_s'] for m in ms]):.1f} s,"
+            f" peak RSS {median([m['peak_rss_mb'] for m in ms]):.0f} MB"
+        )
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--agents", type=int, default=1000)
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--reference", type=Path, help="a tree to alternate with this one")
+    parser.add_argument("--reps", type=int, default=1, help="with --reference: runs per tree")
     args = parser.parse_args(argv)
     if args.agents < 1 or args.steps < 3:
         parser.error("--agents >= 1 and --steps >= 3")
+    if args.reference is not None:
+        side_by_side(args.reference, args.agents, args.steps, args.reps)
+        return
     m = measure(args.agents, args.steps)
     if args.json:
         print(json.dumps(m))

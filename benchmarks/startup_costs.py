@@ -17,8 +17,6 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 import uuid
@@ -27,6 +25,7 @@ from typing import Any
 
 import benchmarks.process_watch as watch
 from benchmarks.runtime_layouts import cores, scenario_for
+from benchmarks.trees import json_in, median, trees
 from swarm.run.launcher import Child, RunOptions, run_distributed
 
 
@@ -67,24 +66,10 @@ def measure(agents: int, steps: int, controller: str) -> dict[str, Any]:
     }
 
 
-THIS_TREE = Path(__file__).resolve().parent.parent
-
-
 def measure_in(tree: Path, args: argparse.Namespace) -> dict[str, Any]:
     """One :func:`measure` in a fresh interpreter importing ``tree`` first."""
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    argv = ["--agents", str(args.agents), "--steps", str(args.steps)]
-    argv += ["--controller", args.controller, "--json"]
-    done = subprocess.run(
-        [sys.executable, str(Path(__file__).resolve()), *argv],
-        env=env,
-        cwd=tree,
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
-    return result
+    argv = [str(Path(__file__).resolve()), "--agents", str(args.agents), "--steps", str(args.steps)]
+    return json_in(tree, [*argv, "--controller", args.controller, "--json"])
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -99,14 +84,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         print(json.dumps(measure(args.agents, args.steps, args.controller)))
         return
-    trees = (
-        [("this", THIS_TREE)]
-        if args.reference is None
-        else [
-            ("reference", args.reference.resolve()),
-            ("this", THIS_TREE),
-        ]
-    )
+    order = trees(args.reference)
     print(
         f"swarm run startup, N={args.agents}, {args.controller}, default packing; CPU s spent by"
         " each process at the first step"
@@ -115,9 +93,9 @@ def main(argv: list[str] | None = None) -> None:
         "tree       rep  startup s  exit   world  recorder  agents (procs, mean)  launcher"
         "  CPU/cores  load"
     )
-    startups: dict[str, list[float]] = {name: [] for name, _ in trees}
+    startups: dict[str, list[float]] = {name: [] for name, _ in order}
     for rep in range(args.reps):
-        for name, tree in trees:
+        for name, tree in order:
             began = time.perf_counter()
             m = measure_in(tree, args)
             startups[name].append(m["startup_s"] or float("nan"))
@@ -131,7 +109,7 @@ def main(argv: list[str] | None = None) -> None:
                 f"  {m['load']:4.1f}   ({time.perf_counter() - began:.0f} s)"
             )
     for name, values in startups.items():
-        print(f"{name}: median startup {statistics.median(values):.2f} s over {len(values)} runs")
+        print(f"{name}: median startup {median(values):.2f} s over {len(values)} runs")
 
 
 if __name__ == "__main__":
