@@ -25,7 +25,6 @@ from typing import Any
 
 import benchmarks.process_watch as watch
 from benchmarks.runtime_layouts import cores, scenario_for
-from benchmarks.trees import json_in, median, trees
 from swarm.run.launcher import Child, RunOptions, run_distributed
 
 
@@ -67,7 +66,10 @@ def measure(agents: int, steps: int, controller: str) -> dict[str, Any]:
 
 
 def measure_in(tree: Path, args: argparse.Namespace) -> dict[str, Any]:
-    """One :func:`measure` in a fresh interpreter importing ``tree`` first."""
+    """One :func:`measure` in a fresh interpreter importing ``tree`` first (this file, the
+    rest from ``tree``: a reference tree need not have it, nor benchmarks/trees.py)."""
+    from benchmarks.trees import json_in
+
     argv = [str(Path(__file__).resolve()), "--agents", str(args.agents), "--steps", str(args.steps)]
     return json_in(tree, [*argv, "--controller", args.controller, "--json"])
 
@@ -84,6 +86,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         print(json.dumps(measure(args.agents, args.steps, args.controller)))
         return
+    from benchmarks.trees import median, trees
+
     order = trees(args.reference)
     print(
         f"swarm run startup, N={args.agents}, {args.controller}, default packing; CPU s spent by"
