@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from helpers.aco import SMALL, quadratic
 
-from agents.aco import AcoSettings, minimise, rank_weights
+from agents.aco import AcoSettings, draw, minimise, rank_weights
 
 THOROUGH = AcoSettings(ants=40, archive=20, iterations=120, q=0.2, xi=0.85, initial=60)
 
@@ -154,3 +154,30 @@ def test_more_search_is_never_worse() -> None:
     ]
     assert all(b <= a for a, b in itertools.pairwise(results))
     assert math.isfinite(results[-1])
+
+
+@pytest.mark.parametrize(
+    "settings, seeds, d",
+    [
+        (SMALL, 2, 2),
+        (replace(SMALL, iterations=5), 1, 2),
+        (AcoSettings(ants=6, archive=4, iterations=3, q=0.5, xi=0.85, initial=2), 3, 15),
+    ],
+)
+def test_draw_is_numpy_uniform_then_the_iterations_draws_bit_for_bit(
+    settings: AcoSettings, seeds: int, d: int
+) -> None:
+    """:func:`draw` replays ``rng.uniform(lower, upper, size)`` and, per iteration,
+    ``rng.random(ants)`` then ``rng.standard_normal((ants, d))`` exactly (the golden
+    trajectories depend on it), and leaves the generator where they leave it."""
+    lower = np.linspace(-2.0, 0.1, d)
+    upper = lower + np.linspace(0.5, 30.0, d)
+    for seed in range(20):
+        ours, numpy_rng = np.random.default_rng(seed), np.random.default_rng(seed)
+        got = draw(settings, lower=lower, upper=upper, seeds=seeds, rng=ours)
+        n = max(max(settings.initial, settings.archive) - seeds, 0)
+        assert np.array_equal(got.uniform, numpy_rng.uniform(lower, upper, size=(n, d)))
+        for t in range(settings.iterations):
+            assert np.array_equal(got.selection[t], numpy_rng.random(settings.ants))
+            assert np.array_equal(got.normal[t], numpy_rng.standard_normal((settings.ants, d)))
+        assert ours.random() == numpy_rng.random()

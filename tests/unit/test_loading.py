@@ -19,6 +19,7 @@ from agents.loading import (
     available_controllers,
     build_controller,
     check_controller,
+    formation_offsets,
     load_plugin,
 )
 from swarm.core import config as cfg
@@ -219,3 +220,21 @@ def test_an_estimator_that_raises_holds_the_last_command() -> None:
     assert late.failure is not None and "the estimator plugin gave up" in late.failure
     np.testing.assert_array_equal(late.u_mps2, outputs[4][1].u_mps2)  # held since t = 0.5 s
     assert outputs[8][0].failure is None  # the leader estimates no one
+
+
+def test_formation_offsets_are_one_read_only_array_per_scenario() -> None:
+    """Every agent of a process shares one offsets array (issue 16: O(N), not O(N^2)); another
+    scenario gets its own, and a controller's Setup a writable copy of it."""
+    four = scenario("paper-straight", steps=10)
+    five = scenario("paper-straight", steps=10, agents=5)
+    first = formation_offsets(four)
+    assert formation_offsets(four) is first
+    assert not first.flags.writeable
+    np.testing.assert_array_equal(first, np.asarray(four.formation.offsets_m))
+    other = formation_offsets(five)
+    assert other.shape == (5, 3)
+    np.testing.assert_array_equal(other, np.asarray(five.formation.offsets_m))
+    controller, _ = build_controller(four, 2)
+    setup_offsets = controller._setup.offsets_m  # type: ignore[attr-defined]
+    assert setup_offsets.flags.writeable and setup_offsets is not first
+    np.testing.assert_array_equal(setup_offsets, first)
