@@ -12,6 +12,7 @@ rollouts themselves (docs/decisions.md).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numba
@@ -115,6 +116,15 @@ def _search_kernel(
     return archive[0].copy(), archive_cost[0]
 
 
+@functools.lru_cache(maxsize=16)
+def _cumulative_weights(archive: int, q: float) -> FloatArray:
+    """The cumulative rank weights of an archive (the same for every solve of a controller:
+    computed once, read-only)."""
+    cumulative = np.cumsum(rank_weights(archive, q))
+    cumulative.setflags(write=False)
+    return cumulative
+
+
 def search_gains(
     problem: TrackingProblem,
     prediction: Prediction,
@@ -144,7 +154,7 @@ def search_gains(
         initial,
         draws.selection,
         draws.normal,
-        np.cumsum(rank_weights(settings.archive, settings.q)),
+        _cumulative_weights(settings.archive, settings.q),
         settings.archive,
         settings.xi,
         lower,
@@ -155,7 +165,8 @@ def search_gains(
         previous_gains,
         change_weight,
     )
-    penalty = change_weight * float(np.sum((best - previous_gains) ** 2))
+    # Without move suppression the penalty is 0.0 (the gains are finite): not computed.
+    penalty = change_weight * float(np.sum((best - previous_gains) ** 2)) if change_weight else 0.0
     return GainSearchResult(best=best, best_cost=float(best_cost) - penalty, plan_mps2=plan)
 
 
