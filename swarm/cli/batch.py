@@ -13,6 +13,7 @@ import typer
 from rich.table import Table
 
 from swarm.cli.console import err_console, fail, out_console, progress_bar
+from swarm.cli.interrupts import INTERRUPTED_EXIT_CODE, interrupts_raise
 from swarm.cli.options import (
     AgentsOpt,
     BurstOpt,
@@ -69,11 +70,10 @@ def _print_sweep_table(rows: list[dict[str, Any]], axes: Any, title: str) -> Non
     out_console.print(table)
 
 
-def _run_with_progress(
-    plan: SweepPlan, executor: RunExecutor, out: Path, *, name: str
-) -> SweepOutcome:
-    """Run the sweep with its progress bar; a failed run is printed as it arrives; Ctrl-C
-    keeps the finished runs and exits 130."""
+def _run_with_progress(plan: SweepPlan, executor: RunExecutor, *, name: str) -> SweepOutcome:
+    """Run the sweep with its progress bar; a failed run is printed as it arrives. A
+    KeyboardInterrupt (Ctrl-C, SIGTERM: swarm/cli/interrupts.py) goes up once the executor has
+    stopped its runs."""
     from swarm.run.sweep import run_sweep
 
     with progress_bar() as bar:
@@ -86,19 +86,43 @@ def _run_with_progress(
                     f"[red]failed[/] {record['name']}: {record['error']}", highlight=False
                 )
 
-        try:
-            return run_sweep(
-                plan,
-                executor=executor,
-                on_start=lambda skipped, _total: bar.update(task, completed=skipped),
-                on_record=on_record,
-            )
-        except KeyboardInterrupt:
-            err_console.print(
-                f"interrupted: finished runs are kept in {out / 'runs'}; run the same command "
-                "again to continue"
-            )
-            raise typer.Exit(130) from None
+        return run_sweep(
+            plan,
+            executor=executor,
+            on_start=lambda skipped, _total: bar.update(task, completed=skipped),
+            on_record=on_record,
+        )
+
+
+def _report_interrupted(plan: SweepPlan, signal_name: str, *, as_json: bool) -> None:
+    """What an interrupted sweep did, from the records on disk: runs done, failed, left (the
+    same command continues with those left)."""
+    from swarm.run.sweep import load_record, stored_record
+
+    done = sum(1 for spec in plan.runs if load_record(spec) is not None)
+    failed = sum(
+        1
+        for spec in plan.runs
+        if (record := stored_record(spec)) is not None and record.get("status") == "failed"
+    )
+    left = len(plan.runs) - done
+    if as_json:
+        report = {
+            "runs": len(plan.runs),
+            "done": done,
+            "failed": failed,
+            "left": left,
+            "out": str(plan.out_dir),
+            "interrupted": signal_name,
+        }
+        sys.stdout.write(json.dumps(report) + "\n")
+    err_console.print(
+        f"interrupted ({signal_name}): {done} of {len(plan.runs)} runs done, {failed} failed, "
+        f"{left} left; the finished runs are kept in {plan.runs_dir}; run the same command "
+        "again to continue",
+        highlight=False,
+        soft_wrap=True,
+    )
 
 
 def sweep(
@@ -195,20 +219,28 @@ def sweep(
     except OSError as exc:
         raise fail(f"cannot write {out}: {exc}", code=1) from None
 
-    with contextlib.ExitStack() as stack:  # a cluster started here is closed on the way out
-        executor: sw.RunExecutor = sw.LocalPool(workers)
-        if address is not None:
-            try:
-                dask_executor = stack.enter_context(cl.dask_executor(address))
-            except cl.ClusterUnreachableError as exc:
-                raise fail(escape(str(exc)), code=1) from None
-            executor = dask_executor
-        outcome = _run_with_progress(plan, executor, out, name=base.name)
-        if address is not None:
-            dask_executor.close_in_background()  # while the summary and plots are written
-        rows = [sw.summary_row(r, axes) for r in outcome.records]
-        csv_path, json_path = sw.write_summary(out, rows)
-        plots = make_plots(rows, axes, out, scenario=base.name)
+    # Ctrl-C and SIGTERM alike: the queued runs cancelled, every process started here stopped,
+    # what was done printed, exit 130 (swarm/cli/interrupts.py, docs/sweeps.md).
+    with interrupts_raise() as interrupts:
+        try:
+            with contextlib.ExitStack() as stack:  # a cluster started here is closed at the end
+                executor: sw.RunExecutor = sw.LocalPool(workers)
+                if address is not None:
+                    try:
+                        with interrupts.deferred():  # a cluster's start is not cut in the middle
+                            dask_executor = stack.enter_context(cl.dask_executor(address))
+                    except cl.ClusterUnreachableError as exc:
+                        raise fail(escape(str(exc)), code=1) from None
+                    executor = dask_executor
+                outcome = _run_with_progress(plan, executor, name=base.name)
+                if address is not None:
+                    dask_executor.close_in_background()  # while the summary and plots are written
+                rows = [sw.summary_row(r, axes) for r in outcome.records]
+                csv_path, json_path = sw.write_summary(out, rows)
+                plots = make_plots(rows, axes, out, scenario=base.name)
+        except KeyboardInterrupt:
+            _report_interrupted(plan, interrupts.name, as_json=as_json)
+            raise typer.Exit(INTERRUPTED_EXIT_CODE) from None
     if as_json:
         report = {
             "runs": len(plan.runs),

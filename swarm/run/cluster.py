@@ -22,9 +22,12 @@ is used, by this module alone.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import importlib
 import importlib.util
 import logging
+import os
 import re
 import signal
 import threading
@@ -34,11 +37,19 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from swarm.run.sweep import Record, RunSpec, execute_run, failed_record, load_record
+from swarm.run.sweep import (
+    Record,
+    RunSpec,
+    execute_run,
+    failed_record,
+    load_record,
+    stop_runs_in_this_process,
+)
 
 if TYPE_CHECKING:
     from distributed import Client, LocalCluster
 
+_log = logging.getLogger(__name__)
 INSTALL_HINT = "pip install 'uav-swarm-sil[cluster]'"
 LOCAL_PREFIX = "local:"
 CONNECT_TIMEOUT_S = 30.0
@@ -48,13 +59,22 @@ LOCAL_WORKER_CONFIG: dict[str, object] = {
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.worker.multiprocessing-method": "fork",
 }
 """Dask settings of ``local:K`` (its scheduler and workers): no statistical profiler (a thread
 sampling the run's stack every 10 ms, for a dashboard that is off), and the event loop's
 health tick, the system monitor and the memory monitor at 1 s, 5 s, 1 s instead of 20 ms,
 500 ms, 100 ms. Each wake-up of a worker's event loop takes the GIL from the thread that runs
 the simulation; on a loaded machine (the OS preempting the holder) that costs the run time.
-docs/sweeps.md recommends the same for workers of one's own."""
+docs/sweeps.md recommends the same for workers of one's own.
+
+The workers are forked from the client, which has imported Dask and the run's code
+(:data:`WORKER_MODULES`) before: a worker starts with nothing left to import, where a spawned
+one imports the CLI, Dask and the simulation again, each of K at once (seconds of CPU on a
+small machine; docs/sweeps.md, "On a LocalCluster"; docs/decisions.md, "Forked LocalCluster
+workers")."""
+WORKER_MODULES: tuple[str, ...] = ("swarm.run.sim",)
+"""What a run imports, imported by the client before it forks the workers."""
 _SCHEME = re.compile(r"^[a-z][a-z0-9+.-]*://\S+$")
 
 
@@ -121,6 +141,8 @@ class DaskExecutor:
         self.client = client
         self.cluster = cluster
         self._closer: threading.Thread | None = None
+        self._log_level = logging.getLogger("distributed").level
+        """Dask's log level before, restored once closed (:func:`_quiet_distributed`)."""
 
     def close_in_background(self) -> None:
         """Start closing the client and the LocalCluster (its workers take seconds to stop) in
@@ -137,11 +159,17 @@ class DaskExecutor:
         self._closer.join()
 
     def _close(self) -> None:
+        if self.cluster is not None:
+            self._on_workers(_quiet_distributed)
+            _quiet_distributed()
         try:
             self.client.close()
         finally:
-            if self.cluster is not None:
-                self.cluster.close()
+            try:
+                if self.cluster is not None:
+                    self.cluster.close()
+            finally:
+                logging.getLogger("distributed").setLevel(self._log_level)
 
     def run_all(
         self, pending: Sequence[RunSpec], on_record: Callable[[Record], None] | None
@@ -172,26 +200,65 @@ class DaskExecutor:
                 if on_record is not None:
                     on_record(record)
         except BaseException:
+            if self.cluster is not None:
+                _quiet_distributed()
             self.client.cancel(list(futures))
+            if self.cluster is not None:
+                self._stop_running_runs()
             raise
         return results
 
+    def _stop_running_runs(self) -> None:
+        """The LocalCluster's workers stop their runs within one control period
+        (:func:`_stop_worker`), so that they are idle when the cluster closes. A scheduler of
+        one's own is left alone: its running runs finish (docs/sweeps.md, "Ctrl-C and
+        SIGTERM")."""
+        self._on_workers(_stop_worker)
 
-@contextmanager
-def _children_ignore_sigint() -> Iterator[None]:
-    """SIGINT ignored while processes are spawned (an ignored signal stays ignored across exec),
-    as the ``--jobs`` pool's workers ignore it (swarm/run/sweep.py): on Ctrl-C the client
-    cancels the runs and closes the cluster, and no worker prints a KeyboardInterrupt of its
-    own. Only from the main thread (the only one that may set a handler); a Ctrl-C during the
-    cluster's start is ignored too."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    def _on_workers(self, function: Callable[[], None]) -> None:
+        try:
+            self.client.run(function)
+        except Exception:  # a worker already gone: the cluster's close stops the rest
+            _log.debug("could not run %s on the workers", function.__name__, exc_info=True)
+
+
+def _quiet_distributed() -> None:
+    """Dask's own logs off in this process (a LocalCluster's client, scheduler and nannies, or
+    one of its workers) for its close: all they would say is about the close (a worker's
+    heartbeat that met the scheduler's retirement of it, a result being fetched when its task
+    was cancelled), printed as errors with tracebacks."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+
+
+def _stop_worker() -> None:
+    """On a worker, when the sweep is interrupted: its runs stop within one control period
+    (:func:`~swarm.run.sweep.stop_runs_in_this_process`), its logs are off for the close."""
+    stop_runs_in_this_process()
+    _quiet_distributed()
+
+
+def _reset_worker_signals() -> None:
+    """In a worker just forked from the client: SIGINT ignored (a terminal's Ctrl-C reaches
+    the whole process group; the client stops the workers in order, as the ``--jobs`` pool's
+    workers ignore it, swarm/run/sweep.py) and SIGTERM back to its default (the nanny's and
+    anyone's stop), whatever handlers the client has (the CLI's, swarm/cli/interrupts.py)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+_fork_hook_registered = False
+
+
+def _prepare_fork() -> None:
+    """Import :data:`WORKER_MODULES` and register :func:`_reset_worker_signals` to run in every
+    child this process forks (once per process; only the LocalCluster's workers are forked
+    here, the ``--jobs`` pool spawns)."""
+    global _fork_hook_registered
+    for name in WORKER_MODULES:
+        importlib.import_module(name)
+    if not _fork_hook_registered:
+        os.register_at_fork(after_in_child=_reset_worker_signals)
+        _fork_hook_registered = True
 
 
 def _local_cluster(workers: int) -> LocalCluster:
@@ -220,27 +287,28 @@ def dask_executor(address: ClusterAddress) -> Iterator[DaskExecutor]:
     from distributed import Client
 
     cluster: LocalCluster | None = None
-    try:
-        if address.local_workers is not None:
-            # The nannies hand the config to the workers; the workers inherit an ignored SIGINT
-            # (a terminal's Ctrl-C reaches the whole group: here, the client stops them).
-            with dask.config.set(LOCAL_WORKER_CONFIG), _children_ignore_sigint():
+    with contextlib.ExitStack() as settings:
+        try:
+            if address.local_workers is not None:
+                # For the cluster's life: a worker the nanny restarts is forked too.
+                settings.enter_context(dask.config.set(LOCAL_WORKER_CONFIG))
+                _prepare_fork()
                 cluster = _local_cluster(address.local_workers)
-            client = Client(cluster)
-        else:
-            try:
-                client = Client(address.scheduler, timeout=CONNECT_TIMEOUT_S)
-            except (OSError, TimeoutError) as exc:
-                raise ClusterUnreachableError(
-                    f"--cluster {address}: no Dask scheduler answered within "
-                    f"{CONNECT_TIMEOUT_S:.0f} s ({type(exc).__name__}: {exc})"
-                ) from None
-    except BaseException:
-        if cluster is not None:
-            cluster.close()
-        raise
-    executor = DaskExecutor(client, cluster)
-    try:
-        yield executor
-    finally:
-        executor.finish()
+                client = Client(cluster)
+            else:
+                try:
+                    client = Client(address.scheduler, timeout=CONNECT_TIMEOUT_S)
+                except (OSError, TimeoutError) as exc:
+                    raise ClusterUnreachableError(
+                        f"--cluster {address}: no Dask scheduler answered within "
+                        f"{CONNECT_TIMEOUT_S:.0f} s ({type(exc).__name__}: {exc})"
+                    ) from None
+        except BaseException:
+            if cluster is not None:
+                cluster.close()
+            raise
+        executor = DaskExecutor(client, cluster)
+        try:
+            yield executor
+        finally:
+            executor.finish()

@@ -33,6 +33,7 @@ import os
 import re
 import signal
 import socket
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -367,16 +368,23 @@ def write_json_atomic(path: Path, data: object) -> None:
     os.replace(tmp, path)
 
 
-def load_record(spec: RunSpec) -> Record | None:
-    """The stored record of a run if it finished ok with the same configuration, else None."""
+def stored_record(spec: RunSpec) -> Record | None:
+    """The stored record of a run with the same configuration, whatever its status, else None."""
     try:
         record = json.loads(spec.record.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if not isinstance(record, dict):
+    if not isinstance(record, dict) or record.get("config_sha256") != spec.config_sha256:
         return None
-    same = record.get("config_sha256") == spec.config_sha256
-    if same and record.get("status") == "ok" and spec.mcap.is_file():
+    return record
+
+
+def load_record(spec: RunSpec) -> Record | None:
+    """The stored record of a run if it finished ok with the same configuration, else None."""
+    record = stored_record(spec)
+    if record is None:
+        return None
+    if record.get("status") == "ok" and spec.mcap.is_file():
         try:
             stored_summary(record)
         except msgspec.ValidationError:  # an older record's summary: run it again
@@ -408,6 +416,17 @@ def _init_worker(stop: Any) -> None:
     global _stop_event
     _stop_event = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops us through the event
+
+
+def stop_runs_in_this_process() -> None:
+    """Make the run in progress in this process, and any later one, stop within one control
+    period (:class:`_StopRequestedError`; its record says ``interrupted`` and is not written).
+    A LocalCluster's workers are told so when the sweep is interrupted (swarm/run/cluster.py),
+    as the ``--jobs`` pool's are through their stop event."""
+    global _stop_event
+    event = threading.Event()
+    event.set()
+    _stop_event = event
 
 
 def _check_stop(_done: int, _total: int) -> None:

@@ -209,3 +209,66 @@ def test_an_unreachable_scheduler_is_exit_1_and_loses_nothing(
     assert result.exit_code == 1, result.output
     assert "no Dask scheduler answered" in " ".join(result.output.split())
     assert not (out / "runs").exists()
+
+
+def _interrupt_sweep(out: Path, sig: signal.Signals, log: Path) -> dict[str, Any]:
+    """``swarm sweep --cluster local:2 --json`` as a process of its own; once it has recorded a
+    run of this command (a record newer than the ones there before), ``sig`` to its PID only.
+    Its exit code, stdout's JSON, stderr, and every process it had started (seen while it ran)."""
+    args = ["cli", "sweep", SOURCE, "--grid", "dropout=0,0.1", "--seeds", "6", "--steps", "100"]
+    before = {p.name for p in (out / "runs").glob("*.json")}
+    path = os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
+    with open(log, "wb") as stderr:
+        sweep = subprocess.Popen(
+            [sys.executable, "-m", *args, "--cluster", "local:2", "--out", str(out), "--json"],
+            cwd=REPO,
+            env=os.environ | {"PYTHONPATH": path},
+            stdout=subprocess.PIPE,
+            stderr=stderr,
+        )
+    try:
+        started: dict[int, psutil.Process] = {}
+        deadline = time.monotonic() + START_WAIT_S
+        while sweep.poll() is None and time.monotonic() < deadline:
+            for child in psutil.Process(sweep.pid).children(recursive=True):
+                started.setdefault(child.pid, child)
+            if {p.name for p in (out / "runs").glob("*.json")} - before:
+                break
+            time.sleep(0.05)
+        assert sweep.poll() is None, "the sweep ended before it was interrupted"
+        assert len(started) >= 2, started  # the two workers (and nothing else needed)
+        sweep.send_signal(sig)
+        stdout, _ = sweep.communicate(timeout=START_WAIT_S)
+    finally:
+        stop_process(sweep)
+    return {
+        "code": sweep.returncode,
+        "report": json.loads(stdout),
+        "stderr": log.read_text(),
+        "started": list(started.values()),
+    }
+
+
+def test_sigterm_and_sigint_stop_a_local_cluster_sweep_cleanly(tmp_path: Path) -> None:
+    """SIGTERM to a ``--cluster local:2`` sweep while its workers run, then SIGINT to the same
+    command given again (it resumes): each time exit 130, no traceback, every process it
+    started gone, and what was done reported (the finished runs kept, the resume skips them)."""
+    out = tmp_path / "sweep"
+    done = 0
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        stopped = _interrupt_sweep(out, sig, tmp_path / f"{sig.name}.log")
+        assert stopped["code"] == 130, stopped["stderr"]
+        assert "Traceback" not in stopped["stderr"], stopped["stderr"]
+        assert "ERROR" not in stopped["stderr"], stopped["stderr"]
+        assert not [p for p in stopped["started"] if p.is_running()]
+        report = stopped["report"]
+        assert report["interrupted"] == sig.name
+        assert (report["runs"], report["failed"]) == (12, 0)
+        assert done < report["done"] < 12  # a run more than before, and some left
+        assert report["left"] == 12 - report["done"]
+        assert f"interrupted ({sig.name}): {report['done']} of 12 runs done" in " ".join(
+            stopped["stderr"].split()
+        )
+        kept = [p for p in (out / "runs").iterdir() if p.suffix in (".json", ".mcap")]
+        assert len(kept) == 2 * report["done"]  # a record and a recording each, no partials
+        done = report["done"]
