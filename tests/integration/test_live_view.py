@@ -1,8 +1,9 @@
 """The live view (``--live``, swarm/recording/live.py) seen by a real WebSocket client: a
-``swarm sim`` process serves Foxglove's protocol (subprotocol ``foxglove.sdk.v1``) on a port the
-kernel picks, prints the address; the client (the ``websockets`` package) reads serverInfo and
-the advertised channels, subscribes to the scene and receives scene updates and time messages
-whose time is the simulated time, advancing with the flight."""
+``swarm sim`` process, and the recorder process of a ``swarm run``, serve Foxglove's protocol
+(subprotocol ``foxglove.sdk.v1``) on a port the kernel picks and print the address; the client
+(the ``websockets`` package) reads serverInfo and the advertised channels, subscribes to the
+scene and receives scene updates and time messages whose time is the simulated time, advancing
+with the flight."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from typing import IO, Any
 
 from helpers.processes import stop_process
 from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import connect
+from websockets.sync.client import ClientConnection, connect
 
 from swarm.recording import foxglove
 
@@ -55,22 +56,28 @@ def _address(lines: queue.SimpleQueue[str], process: subprocess.Popen[str]) -> s
     raise AssertionError(f"no address printed: {''.join(seen)}")
 
 
-def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
-    out = tmp_path / "live.mcap"
+def _connect(address: str, process: subprocess.Popen[str]) -> ClientConnection:
+    """A client of ``address``, once its server listens: ``swarm run`` prints the address
+    before its recorder process (which serves it) has started."""
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            return connect(address, subprotocols=[SUBPROTOCOL], open_timeout=30)  # type: ignore[list-item]
+        except ConnectionRefusedError:
+            assert process.poll() is None, f"exited {process.returncode} before serving"
+            assert time.monotonic() < deadline, f"nothing listens on {address}"
+            time.sleep(0.1)
+
+
+def _follow(command: str, out: Path) -> tuple[list[int], list[tuple[int, dict[str, Any]]]]:
+    """``swarm COMMAND paper-straight --live`` as a process (port 0, waiting up to 60 s for a
+    viewer), followed by a client: serverInfo, the advertised scene channel, a subscription,
+    then time messages and scene updates until 40 of each (or the flight's end). The server's
+    times and the scenes (log time, update); the process must end with exit 0."""
+    args = ("paper-straight", "--steps", "150", "--out", str(out))
     live = ("--live", "--live-port", "0", "--live-wait-s", "60")
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "cli",
-            "sim",
-            "paper-straight",
-            "--steps",
-            "150",
-            "--out",
-            str(out),
-            *live,
-        ],
+        [sys.executable, "-m", "cli", command, *args, *live],
         cwd=ROOT,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
         stdout=subprocess.DEVNULL,
@@ -83,8 +90,7 @@ def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
     times: list[int] = []
     scenes: list[tuple[int, dict[str, Any]]] = []
     try:
-        address = _address(lines, process)
-        with connect(address, subprotocols=[SUBPROTOCOL], open_timeout=30) as ws:  # type: ignore[list-item]
+        with _connect(_address(lines, process), process) as ws:
             assert ws.subprotocol == SUBPROTOCOL
             info = json.loads(ws.recv(timeout=30))
             assert info["op"] == "serverInfo"
@@ -122,6 +128,12 @@ def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
         assert process.wait(timeout=120) == 0
     finally:
         stop_process(process)
+    return times, scenes
+
+
+def _advances_with_the_flight(
+    times: list[int], scenes: list[tuple[int, dict[str, Any]]], out: Path
+) -> None:
     assert len(times) >= 2 and len(scenes) >= 2, (len(times), len(scenes))
     # The server's time is the simulated time k Ts: it advances with the flight, never back.
     assert times == sorted(times) and times[-1] > times[0]
@@ -132,6 +144,18 @@ def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
         ids = {e["id"] for e in update["entities"]}
         assert {f"uav/{i}" for i in range(1, 5)} <= ids and "reference" in ids
     assert out.exists()  # the recording is written as before
+
+
+def test_a_client_follows_a_live_sim(tmp_path: Path) -> None:
+    out = tmp_path / "live.mcap"
+    _advances_with_the_flight(*_follow("sim", out), out)
+
+
+def test_a_client_follows_a_live_run(tmp_path: Path) -> None:
+    """``swarm run --live``: the recorder process serves the view (it waits for the viewer
+    before it declares itself alive, so the world starts the flight once it is watched)."""
+    out = tmp_path / "live-run.mcap"
+    _advances_with_the_flight(*_follow("run", out), out)
 
 
 def test_a_client_that_does_not_read_never_blocks_the_sender() -> None:

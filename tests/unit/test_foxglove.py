@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 from collections.abc import Iterator
@@ -651,3 +652,71 @@ def test_without_a_matching_scenario_no_errors_and_no_links(
         assert len(four.derive(_truth(3, step=1), 1)) == 3
     assert len([r for r in caplog.records if "3 UAVs, the scenario 4" in r.getMessage()]) == 1
     assert len(four.derive(_truth(4, step=2), 2)) == 4
+
+
+# -- docs/foxglove.md against the channels -----------------------------------------------------
+
+FOXGLOVE_DOC = Path(__file__).resolve().parents[2] / "docs" / "foxglove.md"
+
+
+def _doc_section(title: str) -> str:
+    text = FOXGLOVE_DOC.read_text(encoding="utf-8")
+    start = text.index(f"\n## {title}")
+    end = text.find("\n## ", start + 1)
+    return text[start : end if end >= 0 else len(text)]
+
+
+def _doc_kinds(paragraph: str, level: str) -> set[str]:
+    """The event kinds the log-levels paragraph lists after ``level for`` (backticked)."""
+    clause = paragraph.split(f"{level} for ", 1)[1].split(";", 1)[0]
+    return set(re.findall(r"`(\w+)`", clause))
+
+
+def test_the_docs_name_the_channels_fields_frames_and_levels_as_they_are(run: Run) -> None:
+    """docs/foxglove.md, "The channels" and "The layout", against what a recording holds: every
+    derived topic with its schema name, the swarm channels' schema names, the formation-error
+    fields, frames, scene entities and link-state metadata, and the log levels of each kind."""
+    channels = _doc_section("The channels")
+    rows = dict(re.findall(r"^\| `([^`]+)` \| `([^`]+)` \|", channels, flags=re.MULTILINE))
+    documented = {t: s for t, s in rows.items() if t.startswith(foxglove.TOPIC_PREFIX)}
+    assert documented == {topic: name for topic, (name, _) in foxglove.SCHEMAS.items()}
+    assert rows.pop("swarm/<run>/...") == "swarm.<Type>"
+    with open(run.path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    own = {
+        summary.schemas[c.schema_id].name
+        for c in summary.channels.values()
+        if not c.topic.startswith(foxglove.TOPIC_PREFIX)
+    }
+    assert own and all(name.startswith("swarm.") for name in own), own
+
+    errors = run.on(foxglove.FORMATION_ERRORS_TOPIC)[-1].payload
+    layout = _doc_section("The layout")
+    named = set(re.findall(r"`(\w+)(?:\[\d+\])?`", channels + layout)) & {
+        "errors_m", "rms_m", "followers_rms_m", "max_m", "step", "t_s",
+    }  # fmt: skip
+    assert {"errors_m", "followers_rms_m", "max_m"} <= named
+    assert named <= set(errors)
+    assert {"step", "t_s"} <= set(errors)  # "RMS and max, step and t_s"
+    n = run.scenario.n_agents
+    transforms = run.on(foxglove.TRANSFORMS_TOPIC)[-1].payload["transforms"]
+    assert {t["parent_frame_id"] for t in transforms} == {"world"}  # "in `world`"
+    frames = {t["child_frame_id"] for t in transforms}
+    assert frames == {*(f"uav_{i}" for i in range(1, n + 1)), "reference"}
+    assert "frames `uav_<i>` and `reference` in `world`" in channels
+    entities = {e["id"]: e for e in run.on(foxglove.SCENE_TOPIC)[-1].payload["entities"]}
+    assert {f"uav/{i}" for i in range(1, n + 1)} | {"reference", "sensing"} <= set(entities)
+    keys = {m["key"] for m in entities["sensing"]["metadata"]}
+    assert keys == {"pairs", *foxglove.LINK_STATES}
+    for key in keys:
+        assert f"`{key}`" in channels, key
+
+    levels = next(p for p in channels.split("\n\n") if p.startswith("Log levels:"))
+    errors_doc, warnings_doc = _doc_kinds(levels, "error"), _doc_kinds(levels, "warning")
+    assert errors_doc == foxglove._ERROR_KINDS and warnings_doc == foxglove._WARNING_KINDS
+    assert all(foxglove.log_level(k) == foxglove.ERROR for k in errors_doc)
+    assert all(foxglove.log_level(k) == foxglove.WARNING for k in warnings_doc)
+    assert "every `fault_*`" in levels and foxglove.log_level("fault_gust") == foxglove.WARNING
+    for kind in {e.kind for _, e in run.events} - errors_doc - warnings_doc:
+        assert kind.startswith("fault_") or foxglove.log_level(kind) == foxglove.INFO, kind
