@@ -8,11 +8,12 @@ for longer runs), each as a
 ``python -m cli`` child process in a fresh directory, ``--reps`` times per mode in turn (jobs,
 cluster, jobs, cluster, ...: a drift in the machine's load hits both alike). The figure is the
 wall time of the whole command (imports, the pool's or the cluster's start and stop, the runs,
-the summary and the plots), the median per mode, and the ratio cluster / jobs. Target (issue
-15): within 10 % (ratio <= 1.10). Each sweep must finish with no failed run, and the two modes
-must give every run the same metrics (the same trajectories). numba's kernels are compiled
-once before (``python -m swarm.run.kernels``). Wall-clock figures on this machine, with
-whatever else it is running.
+the summary and the plots), the median per mode, and the ratio cluster / jobs; also each
+pair's ratio, and the CPU time of the command with its workers (less sensitive than wall time
+to the other work of a shared machine). Target (issue 15): within 10 % (ratio <= 1.10). Each
+sweep must finish with no failed run, and the two modes must give every run the same metrics
+(the same trajectories). numba's kernels are compiled once before (``python -m
+swarm.run.kernels``). Wall-clock figures on this machine, with whatever else it is running.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -41,6 +43,13 @@ def _env() -> dict[str, str]:
     return os.environ | {"PYTHONPATH": path}
 
 
+def _children_cpu_s() -> float:
+    """User + system CPU of every finished descendant waited for (the command, and the pool's
+    or the cluster's workers, which it waits for)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _sweep(
     mode: str, *, dropouts: list[float], seeds: int, steps: int, out: Path
 ) -> dict[str, Any]:
@@ -48,17 +57,31 @@ def _sweep(
     args = [sys.executable, "-m", "cli", "sweep", SCENARIO, "--grid", grid]
     args += ["--seeds", str(seeds), "--steps", str(steps), "--out", str(out), "--json"]
     started = time.perf_counter()
+    cpu_before = _children_cpu_s()
     done = subprocess.run(
         [*args, *MODES[mode]], cwd=_REPO, env=_env(), capture_output=True, text=True, check=False
     )
     wall_s = time.perf_counter() - started
+    cpu_s = _children_cpu_s() - cpu_before
     if done.returncode != 0:
         raise SystemExit(f"{mode}: swarm sweep exited {done.returncode}:\n{done.stderr}")
     report = json.loads(done.stdout)
     rows = json.loads((out / "summary.json").read_text())
     metrics = {r["run"]: [r.get(m) for m in METRICS] for r in rows}
-    print(f"  {mode:<8} {report['runs']} runs in {wall_s:6.1f} s", file=sys.stderr)
-    return {"mode": mode, "wall_s": wall_s, "failed": report["failed"], "metrics": metrics}
+    load = os.getloadavg()[0]
+    print(
+        f"  {mode:<8} {report['runs']} runs in {wall_s:6.1f} s, CPU {cpu_s:6.1f} s "
+        f"(load average {load:.1f})",
+        file=sys.stderr,
+    )
+    return {
+        "mode": mode,
+        "wall_s": wall_s,
+        "cpu_s": cpu_s,
+        "load_1min": load,
+        "failed": report["failed"],
+        "metrics": metrics,
+    }
 
 
 def run(*, runs_per_seed: int, seeds: int, steps: int, reps: int) -> dict[str, Any]:
@@ -71,16 +94,22 @@ def run(*, runs_per_seed: int, seeds: int, steps: int, reps: int) -> dict[str, A
                 out = Path(tmp) / f"{mode}-{rep}"
                 trials.append(_sweep(mode, dropouts=dropouts, seeds=seeds, steps=steps, out=out))
     wall = {m: statistics.median(t["wall_s"] for t in trials if t["mode"] == m) for m in MODES}
+    cpu = {m: statistics.median(t["cpu_s"] for t in trials if t["mode"] == m) for m in MODES}
+    pairs = [trials[i + 1]["wall_s"] / trials[i]["wall_s"] for i in range(0, len(trials) - 1, 2)]
     reference = trials[0]["metrics"]
     return {
         "scenario": SCENARIO,
         "runs": len(dropouts) * seeds,
         "steps": steps,
         "reps": reps,
-        "wall_s": [{"mode": t["mode"], "wall_s": t["wall_s"]} for t in trials],
+        "wall_s": [{k: t[k] for k in ("mode", "wall_s", "cpu_s", "load_1min")} for t in trials],
         "jobs_median_s": wall["jobs"],
         "cluster_median_s": wall["cluster"],
         "ratio": wall["cluster"] / wall["jobs"],
+        "pair_ratios": pairs,
+        "jobs_cpu_median_s": cpu["jobs"],
+        "cluster_cpu_median_s": cpu["cluster"],
+        "cpu_ratio": cpu["cluster"] / cpu["jobs"],
         "target_ratio": TARGET_RATIO,
         "all_ok": all(t["failed"] == 0 for t in trials),
         "metrics_equal": all(t["metrics"] == reference for t in trials),
@@ -92,8 +121,17 @@ def _print(result: dict[str, Any]) -> None:
         f"swarm sweep {result['scenario']}: {result['runs']} runs of {result['steps']} steps, "
         f"median of {result['reps']} per mode"
     )
-    print(f"  --jobs 2           {result['jobs_median_s']:7.1f} s")
-    print(f"  --cluster local:2  {result['cluster_median_s']:7.1f} s")
+    print(
+        f"  --jobs 2           {result['jobs_median_s']:7.1f} s wall "
+        f"{result['jobs_cpu_median_s']:7.1f} s CPU"
+    )
+    print(
+        f"  --cluster local:2  {result['cluster_median_s']:7.1f} s wall "
+        f"{result['cluster_cpu_median_s']:7.1f} s CPU"
+    )
+    pairs = " ".join(f"{r:.3f}" for r in result["pair_ratios"])
+    print(f"  cluster/jobs of each pair (wall): {pairs}")
+    print(f"  ratio cluster/jobs (CPU) {result['cpu_ratio']:7.3f}")
     print(
         f"  ratio cluster/jobs {result['ratio']:7.3f} (target <= {result['target_ratio']:.2f}); "
         f"every run ok: {'yes' if result['all_ok'] else 'NO'}; "
