@@ -9,6 +9,7 @@ is interrupted. Every process started here is stopped by its PID.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -238,6 +239,10 @@ def _interrupt_sweep(out: Path, sig: signal.Signals, log: Path) -> dict[str, Any
         assert sweep.poll() is None, "the sweep ended before it was interrupted"
         assert len(started) >= 2, started  # the two workers (and nothing else needed)
         sweep.send_signal(sig)
+        if sig == signal.SIGINT:  # as a terminal's Ctrl-C: to every process of the group
+            for child in started.values():
+                with contextlib.suppress(psutil.NoSuchProcess):
+                    child.send_signal(sig)
         stdout, _ = sweep.communicate(timeout=START_WAIT_S)
     finally:
         stop_process(sweep)
@@ -251,8 +256,9 @@ def _interrupt_sweep(out: Path, sig: signal.Signals, log: Path) -> dict[str, Any
 
 def test_sigterm_and_sigint_stop_a_local_cluster_sweep_cleanly(tmp_path: Path) -> None:
     """SIGTERM to a ``--cluster local:2`` sweep while its workers run, then SIGINT to the same
-    command given again (it resumes): each time exit 130, no traceback, every process it
-    started gone, and what was done reported (the finished runs kept, the resume skips them)."""
+    command given again (it resumes), to it and its workers as a terminal's Ctrl-C would: each
+    time exit 130, no traceback, every process it started gone, and what was done reported
+    (the finished runs kept, the resume skips them)."""
     out = tmp_path / "sweep"
     done = 0
     for sig in (signal.SIGTERM, signal.SIGINT):
