@@ -14,11 +14,9 @@ certificates when the run ends, however it ends.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import logging
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -41,6 +39,7 @@ from swarm.results.summary import ExitReport, RunSummary, StartupDetail, summari
 from swarm.run import external
 from swarm.run.kernels import cold_kernels
 from swarm.run.metadata import run_metadata
+from swarm.run.parent_death import die_with_parent
 from swarm.run.runtime import EXIT_DEGRADED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from swarm.run.supervisor import (
     EXIT_CODES,
@@ -62,7 +61,6 @@ _log = logging.getLogger(__name__)
 
 __all__ = ["STOP_BUDGET_S", "Child", "PopenControl", "RunOptions", "RunResult", "run_distributed"]
 
-_PR_SET_PDEATHSIG = 1
 STARTUP_BACKSTOP_S = 5.0
 """How much longer than the world the supervisor waits for the start (see run_distributed)."""
 
@@ -73,15 +71,6 @@ def free_port(host: str = "127.0.0.1") -> int:
         s.bind((host, 0))
         port: int = s.getsockname()[1]
         return port
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: get SIGTERM when the launcher dies (Linux)."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
 
 
 @dataclass
@@ -123,7 +112,7 @@ class PopenControl:
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_die_with_parent,  # only prctl(2): safe between fork and exec
+            preexec_fn=die_with_parent,  # only prctl(2): safe between fork and exec
             env=env,
         )
         log.close()

@@ -50,6 +50,7 @@ from swarm.core import config as cfg
 from swarm.faults.options import FaultOptions, fault_fields
 from swarm.results import strict_json
 from swarm.results.summary import RunSummary
+from swarm.run.parent_death import die_with
 
 FAULT_SHORTHANDS: tuple[str, ...] = ("dropout", "burst", "latency", "jitter")
 """Grid names meaning the CLI options of the same name (:class:`FaultOptions` fields)."""
@@ -412,10 +413,11 @@ _stop_event: Any = None
 """The worker's copy of the sweep's stop event (set by :func:`_init_worker`)."""
 
 
-def _init_worker(stop: Any) -> None:
+def _init_worker(stop: Any, parent_pid: int) -> None:
     global _stop_event
     _stop_event = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops us through the event
+    die_with(parent_pid)  # and a SIGKILLed parent leaves no worker behind
 
 
 def stop_runs_in_this_process() -> None:
@@ -586,7 +588,7 @@ class LocalPool:
             max_workers=min(self.jobs, len(pending)),
             mp_context=context,
             initializer=_init_worker,
-            initargs=(stop,),
+            initargs=(stop, os.getpid()),
         ) as pool:
             futures: dict[Future[Record], RunSpec] = {}
             try:
