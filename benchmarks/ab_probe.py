@@ -3,9 +3,9 @@
 
 It uses only what both trees have (``benchmarks.process_watch.launch``,
 ``benchmarks.runtime_layouts.scenario_for``, ``swarm.run.launcher.RunOptions``) and prints one
-JSON object on its last line: steps/s, startup, message counts, exit code, the CPU per step of
-each process from /proc (:class:`benchmarks.process_watch.CpuWatch`) and the peak RSS of this
-process's children.
+JSON object on its last line (both trees plain, over TCP, whatever their default): steps/s,
+startup, message counts, exit code, the CPU per step of each process from /proc
+(:class:`benchmarks.process_watch.CpuWatch`) and the peak RSS of this process's children.
 
 Run as a script (``python benchmarks/ab_probe.py N STEPS CONTROLLER PER_PROCESS``) so that the
 ``benchmarks`` and ``swarm`` packages come from ``PYTHONPATH``, not from this file's tree.
@@ -28,6 +28,9 @@ def main(argv: list[str]) -> int:
     from swarm.run.launcher import RunOptions
 
     agents, steps, controller, per_process = int(argv[0]), int(argv[1]), argv[2], int(argv[3])
+    # Both trees on the same transport: plain TCP, which every tree has (a tree from before
+    # the secure default would otherwise be compared over TCP with this one over TLS).
+    plain = {"secure": False} if "secure" in RunOptions.__dataclass_fields__ else {}
     scenario = scenario_for(agents, steps=steps, controller=controller)
     with tempfile.TemporaryDirectory(prefix="ab-probe-") as tmp:
         out = Path(tmp) / "run.mcap"
@@ -36,6 +39,7 @@ def main(argv: list[str]) -> int:
             agents_per_process=per_process or None,
             startup_timeout_s=180.0,
             run_id=f"ab-{uuid.uuid4().hex[:8]}",
+            **plain,
         )
         launched = launch(scenario, out=out, options=options, label=f"N={agents} {controller}")
         summary = launched.summary

@@ -96,7 +96,10 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
 
     with tempfile.TemporaryDirectory() as tmp:
         result = run_distributed(
-            s, out=Path(tmp) / "run.mcap", options=RunOptions(run_id=run_id), on_spawned=spawned
+            s,
+            out=Path(tmp) / "run.mcap",
+            options=RunOptions(run_id=run_id, secure=False),
+            on_spawned=spawned,
         )
     ended = time.monotonic()
     stop.set()

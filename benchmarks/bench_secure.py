@@ -1,15 +1,16 @@
 """The cost of ``--secure`` (docs/security.md): lockstep throughput plain vs secure, side by side.
 
 Run ``python -m benchmarks.bench_secure`` (``--json`` for one JSON object, ``--quick`` for a
-short version). Each size (generated paper-straight formations, N = 8 and N = 64, the DMPC in
-the loop, the launcher's default packing) is run ``--reps`` times plain and secure in turn
-(plain, secure, plain, secure, ...: a drift in the machine's load hits both alike), one run at a
-time, with ``swarm.run.launcher.run_distributed``: real processes over zenoh on loopback, TCP or
-mutual TLS with access control. Figures from the run summary (computed from the recording):
-steps/s of the running phase, startup (launch to step 0); the cost is
-1 - secure steps/s / plain steps/s of the medians. Every secure run is also checked to record
-the plain run's truth bit for bit. Wall-clock figures on this machine, with whatever else it is
-running.
+short version, ``--sizes 4:20`` for other sizes: 4 UAVs x 20 steps is a test's run, what the
+secure default costs the suite). Each size (generated paper-straight formations, N = 8 and
+N = 64, the DMPC in the loop, the launcher's default packing) is run ``--reps`` times plain and
+secure in turn (plain, secure, plain, secure, ...: a drift in the machine's load hits both
+alike), one run at a time, with ``swarm.run.launcher.run_distributed``: real processes over
+zenoh on loopback, TCP or mutual TLS with access control. Figures from the run summary
+(computed from the recording): steps/s of the running phase, startup (launch to step 0), wall
+time (launch to the summary); the cost is 1 - secure steps/s / plain steps/s of the medians.
+Every secure run is also checked to record the plain run's truth bit for bit. Wall-clock
+figures on this machine, with whatever else it is running.
 """
 
 from __future__ import annotations
@@ -97,6 +98,8 @@ def run(sizes: list[tuple[int, int]], reps: int) -> dict[str, Any]:
                     "cost": (1.0 - s / p) if p and s else None,
                     "plain_startup_s": _median(plain, "startup_s"),
                     "secure_startup_s": _median(secure_rows, "startup_s"),
+                    "plain_wall_s": _median(plain, "wall_s"),
+                    "secure_wall_s": _median(secure_rows, "wall_s"),
                     "all_ok": all(r["exit_code"] == 0 for r in rows),
                     "truth_equal": len({r["truth"] for r in rows}) == 1,
                 }
@@ -108,7 +111,8 @@ def _print(result: dict[str, Any]) -> None:
     print("lockstep throughput, plain vs --secure (medians)")
     print(
         f"{'N':>4} {'steps':>5} {'plain/s':>8} {'secure/s':>9} {'cost':>6} "
-        f"{'startup plain':>14} {'secure':>7} {'truth equal':>12}"
+        f"{'startup plain':>14} {'secure':>7} {'wall plain':>11} {'secure':>7} "
+        f"{'truth equal':>12}"
     )
     for r in result["sizes"]:
         cost = r["cost"] * 100 if r["cost"] is not None else float("nan")
@@ -116,6 +120,7 @@ def _print(result: dict[str, Any]) -> None:
             f"{r['agents']:>4} {r['steps']:>5} {r['plain_steps_per_s']:>8.1f} "
             f"{r['secure_steps_per_s']:>9.1f} {cost:>5.1f}% "
             f"{r['plain_startup_s']:>12.1f} s {r['secure_startup_s']:>5.1f} s "
+            f"{r['plain_wall_s']:>9.2f} s {r['secure_wall_s']:>5.2f} s "
             f"{'yes' if r['truth_equal'] and r['all_ok'] else 'NO':>12}"
         )
 
@@ -124,9 +129,18 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="N = 2 and 4, few steps, 1 rep")
+    parser.add_argument(
+        "--sizes",
+        nargs="+",
+        metavar="N:STEPS",
+        help="sizes to fly instead of N = 8 x 150 and 64 x 60 (e.g. 4:20, a test's run: what "
+        "the secure default costs the suite per run)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     sizes = [(2, 10), (4, 10)] if args.quick else [(8, 150), (64, 60)]
+    if args.sizes:
+        sizes = [(int(n), int(k)) for n, k in (size.split(":") for size in args.sizes)]
     result = run(sizes, 1 if args.quick else args.reps)
     if args.json:
         print(json.dumps(result))

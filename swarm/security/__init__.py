@@ -3,6 +3,6 @@ and subscribe to what (acl, from the key layout of swarm/core/keys.py), and the 
 role (tls). Below the transport, which turns them into zenoh's configuration
 (docs/architecture.md, "Layers")."""
 
-SECURE_BY_DEFAULT = False
+SECURE_BY_DEFAULT = True
 """Whether ``swarm run`` is secure unless told ``--no-secure``: decided by its measured cost
 (docs/decisions.md, "Secure runs by default?")."""

@@ -201,7 +201,7 @@ def test_forged_fault_requests_over_zenoh_are_rejected_and_change_nothing(tmp_pa
     result = run_distributed(
         s,
         out=tmp_path / "run.mcap",
-        options=RunOptions(run_id="forged", startup_timeout_s=120),
+        options=RunOptions(run_id="forged", startup_timeout_s=120, secure=False),  # open
         progress=progress,
         on_spawned=spawned,
     )

@@ -1,4 +1,5 @@
-"""A rogue process attacks open (no TLS) lockstep runs from outside (issue 13, docs/admission.md).
+"""A rogue process attacks open (``--no-secure``) lockstep and realtime runs from outside (issue 13,
+docs/admission.md).
 
 The injector, tests/helpers/rogue.py, imports zenoh, json and the standard library only; it is
 started as its own process with the run's endpoint and stopped by its PID.
@@ -18,7 +19,7 @@ from conftest import scenario, strict_json_loads, truth_hash
 from swarm.core import keys
 from swarm.results.strict_json import dumps
 from swarm.run.launcher import Child, RunOptions, RunResult, run_distributed
-from swarm.run.sim import run_sim
+from swarm.run.sim import SimResult, run_sim
 
 pytestmark = pytest.mark.integration
 
@@ -50,7 +51,7 @@ def test_the_injector_imports_nothing_of_the_project() -> None:
 
 
 def _attacked(
-    out: Path, run_id: str, steps: int, args: list[str]
+    out: Path, run_id: str, steps: int, args: list[str], *, realtime: bool = False
 ) -> tuple[RunResult, subprocess.CompletedProcess[str]]:
     rogue: list[subprocess.Popen[str]] = []
 
@@ -67,7 +68,9 @@ def _attacked(
 
     s = scenario("paper-straight", steps=steps)
     try:
-        result = run_distributed(s, out=out, options=RunOptions(run_id=run_id), on_spawned=spawned)
+        result = run_distributed(
+            s, out=out, options=_open(run_id, realtime=realtime), on_spawned=spawned
+        )
     finally:
         for p in rogue:
             if p.poll() is None:
@@ -75,6 +78,15 @@ def _attacked(
     (proc,) = rogue
     stdout, _ = proc.communicate(timeout=30)
     return result, subprocess.CompletedProcess(proc.args, proc.returncode, stdout, "")
+
+
+def _open(run_id: str, *, realtime: bool) -> RunOptions:
+    """An open run (``--no-secure``: the injector has no certificate); realtime at 2x speed
+    (a period of 50 ms: a loaded machine rarely delays a command past it, and late commands,
+    not the attack, would then set the error)."""
+    if realtime:
+        return RunOptions(run_id=run_id, secure=False, time_mode="realtime", speed=2.0)
+    return RunOptions(run_id=run_id, secure=False)
 
 
 def _rejected(result: RunResult) -> Callable[[str, str, str], int]:
@@ -115,13 +127,27 @@ def test_single_forged_messages_change_nothing(tmp_path: Path) -> None:
     assert strict_json_loads(dumps(summary))["rejections"]
 
 
-def test_an_impersonated_agent_is_a_conflict_and_the_flight_recovers(tmp_path: Path) -> None:
+RECOVERY_STEPS = 150
+"""The attacked flights that must recover: 2 s of attack from step 20, then 5 s and more."""
+
+
+@pytest.fixture(scope="module")
+def unattacked(tmp_path_factory: pytest.TempPathFactory) -> SimResult:
+    """swarm sim of paper-straight, RECOVERY_STEPS steps (in process): the unattacked flight
+    read by test_an_impersonated_agent_is_a_conflict_and_the_flight_recovers and
+    test_attacks_on_a_realtime_run_disable_no_agent_and_the_flight_recovers."""
+    out = tmp_path_factory.mktemp("unattacked") / "clean.mcap"
+    return run_sim(scenario("paper-straight", steps=RECOVERY_STEPS), out=out)
+
+
+def test_an_impersonated_agent_is_a_conflict_and_the_flight_recovers(
+    tmp_path: Path, unattacked: SimResult
+) -> None:
     """Forged commands for agent 2's current step, each sent before the real one, for 10
     steps: every one is a conflict (the run ends degraded, exit 3, naming agent 2's command
     key); the lockstep never waits for a timeout; once the attack stops the real agents fly
     the formation back (last-5-s error within 2x of the unattacked run)."""
-    steps = 150
-    clean = run_sim(scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap")
+    steps, clean = RECOVERY_STEPS, unattacked
     run_id = "rogue2"
     result, rogue = _attacked(
         tmp_path / "b.mcap", run_id, steps, ["--at", "20", "--attack", "impersonate", "--for", "10"]
@@ -139,3 +165,46 @@ def test_an_impersonated_agent_is_a_conflict_and_the_flight_recovers(tmp_path: P
     assert attacked is not None and unattacked is not None
     assert attacked.formation_rms_last5_m <= 2 * unattacked.formation_rms_last5_m
     strict_json_loads(dumps(summary))
+
+
+def test_attacks_on_a_realtime_run_disable_no_agent_and_the_flight_recovers(
+    tmp_path: Path, unattacked: SimResult
+) -> None:
+    """The attacks of the two tests above on one ``--time realtime`` open run (folded,
+    tests/README.md "Suite time": the single messages are rejected as in lockstep and none of
+    them is a conflict, so the impersonation's conflicts are its own). Far-future steps, a huge
+    seq, forged truth, clocks and events disable no agent: agent 2 acts on every real bundle
+    after the far-future one, no agent is lost, the forged "failed" clock ends nothing; the
+    impersonated steps are conflicts (degraded, exit 3); after the attack the real agents fly
+    the formation back (last-5-s error within 2x of the unattacked run: swarm sim's, which a
+    realtime run with every command on time flies; docs/admission.md "Realtime"); the summary is
+    strict JSON."""
+    steps, clean = RECOVERY_STEPS, unattacked
+    run_id = "rogue3"
+    attacks = [a for name in SINGLE for a in ("--attack", name)]
+    args = ["--at", "20", *attacks, "--attack", "impersonate", "--for", "10"]
+    result, rogue = _attacked(tmp_path / "rt.mcap", run_id, steps, args, realtime=True)
+    assert sorted(rogue.stdout.split()[1::2][: len(SINGLE) + 1]) == sorted(
+        [*SINGLE, "impersonate"]
+    ), rogue.stdout
+    summary = result.summary
+    assert result.exit_code == 3, summary.exit
+    assert summary.degraded is True and summary.conflicts == [keys.command(run_id, 2)]
+    assert summary.complete is True and summary.steps == steps and summary.lost_agents == []
+    rejected = _rejected(result)
+    cmd, sensors, p = keys.command(run_id, 2), keys.sensors(run_id, 2), f"swarm/{run_id}"
+    assert 1 <= rejected("world", cmd, "conflict") <= 10
+    assert rejected("agent/2", sensors, "far_future") == 1
+    assert rejected("agent/2", sensors, "stale") == 0  # no real bundle refused after it
+    assert rejected("world", cmd, "far_future") == 1
+    assert rejected("world", cmd, "out_of_bounds") == 1
+    assert rejected("world", cmd, "stale") >= 1  # the forged one, and any real late command
+    assert rejected("recorder", f"{p}/world/clock", "undecodable") == 1
+    assert rejected("analysis", f"{p}/world/clock", "impostor") == 1
+    assert rejected("analysis", f"{p}/events", "impostor") == 1
+    assert summary.messages.lost == 0 and summary.seq_jumps >= 1
+    attacked, unattacked = summary.metrics, clean.summary.metrics
+    assert attacked is not None and unattacked is not None
+    late = summary.commands  # what a loaded machine did to the commands' timing
+    assert attacked.formation_rms_last5_m <= 2 * unattacked.formation_rms_last5_m, late
+    assert strict_json_loads(dumps(summary))["conflicts"] == [cmd]
