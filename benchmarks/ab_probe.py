@@ -3,7 +3,7 @@
 
 It uses only what both trees have (``benchmarks.process_watch.launch``,
 ``benchmarks.runtime_layouts.scenario_for``, ``swarm.run.launcher.RunOptions``) and prints one
-JSON object on its last line (both trees plain, over TCP, whatever their default): steps/s,
+JSON object on its last line (both trees plain, no TLS, whatever their default): steps/s,
 startup, message counts, exit code, the CPU per step of each process from /proc
 (:class:`benchmarks.process_watch.CpuWatch`) and the peak RSS of this process's children.
 
@@ -28,8 +28,8 @@ def main(argv: list[str]) -> int:
     from swarm.run.launcher import RunOptions
 
     agents, steps, controller, per_process = int(argv[0]), int(argv[1]), argv[2], int(argv[3])
-    # Both trees on the same transport: plain TCP, which every tree has (a tree from before
-    # the secure default would otherwise be compared over TCP with this one over TLS).
+    # Both trees plain, without TLS, which every tree has (a tree from before the secure
+    # default would otherwise run plain against this one over TLS).
     plain = {"secure": False} if "secure" in RunOptions.__dataclass_fields__ else {}
     scenario = scenario_for(agents, steps=steps, controller=controller)
     with tempfile.TemporaryDirectory(prefix="ab-probe-") as tmp:

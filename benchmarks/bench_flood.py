@@ -8,6 +8,10 @@ far-future step). The flood is a zenoh client of its own in this process, publis
 run's steps/s (from its summary, computed from the recording), the flood's achieved rate, the
 world's rejection count on the key, and the throughput relative to the unflooded run.
 
+``--reference DIR`` compares a checkout (e.g. ``git worktree add /tmp/ref <commit>``) with this
+tree, run by run in turn: the unflooded and the forged-command runs only, ``--reps`` each,
+medians printed.
+
 Wall-clock figures on this machine, with whatever else it is running.
 """
 
@@ -15,6 +19,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -122,12 +130,57 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
     }
 
 
+def _run_in(tree: Path, steps: int, kind: str | None, rate: float) -> dict[str, Any]:
+    """:func:`one_run` of ``tree``'s bench_flood, in a process of its own (its code imported)."""
+    code = (
+        "import json, sys; from benchmarks.bench_flood import one_run; "
+        f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r})))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True, check=True
+    )
+    row: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return row
+
+
+def side_by_side(reference: Path, steps: int, rate: float, reps: int) -> None:
+    """The reference tree and this one in turn, run by run (reference none, this none,
+    reference forged, this forged, ... ``reps`` times), so that a drift of the machine's load
+    hits both alike; the medians of each tree's steps/s and the forged flood's relative to the
+    unflooded run."""
+    this = Path(__file__).resolve().parents[1]
+    runs: dict[tuple[str, str], list[float]] = {}
+    for rep in range(reps):
+        for kind in (None, "forged"):
+            for name, tree in (("reference", reference), ("this", this)):
+                row = _run_in(tree, steps, kind, rate)
+                rate_s = row["steps_per_s"] or 0.0
+                runs.setdefault((name, row["flood"]), []).append(rate_s)
+                print(f"  rep {rep} {name:<9} {row['flood']:<6} {rate_s:7.1f} steps/s", flush=True)
+    print(f"lockstep paper-straight, {steps} steps, flood {rate:.0f} msg/s on agent/2/cmd")
+    print(f"{'tree':<10} {'none/s':>8} {'forged/s':>9} {'relative':>9}")
+    for name in ("reference", "this"):
+        none = statistics.median(runs[(name, "none")])
+        forged = statistics.median(runs[(name, "forged")])
+        print(f"{name:<10} {none:8.1f} {forged:9.1f} {forged / none:9.2f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--rate", type=float, default=20_000.0)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        help="a checkout to compare with: unflooded and forged runs of both trees in turn",
+    )
+    parser.add_argument("--reps", type=int, default=3, help="with --reference: runs per kind")
     args = parser.parse_args(argv)
+    if args.reference is not None:
+        side_by_side(args.reference, args.steps, args.rate, args.reps)
+        return
     rows = [one_run(args.steps, k, args.rate) for k in (None, "garbage", "forged", "truth")]
     base = rows[0]["steps_per_s"] or 0.0
     for row in rows:
