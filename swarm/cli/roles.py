@@ -25,7 +25,7 @@ from swarm.cli.options import (
     StepsOpt,
 )
 from swarm.cli.scenario_input import resolve_scenario
-from swarm.core.ingress import ingress_caps_hz, tcp_caps_hz
+from swarm.core.ingress import ingress_caps_hz
 
 if TYPE_CHECKING:
     from swarm.core import config as cfg
@@ -79,7 +79,6 @@ def _zenoh_options(
     role: str = "",
     access: dict[str, Any] | None = None,
     ingress_caps_hz: dict[str, float] | None = None,
-    tcp_caps_hz: dict[str, float] | None = None,
     connect_timeout_s: float | None = 120.0,
 ) -> ZenohOptions:
     """The zenoh session of this role (with ``tls``: ``role``'s certificate, and ``access``
@@ -100,7 +99,6 @@ def _zenoh_options(
             tls=role_files(tls, role) if tls is not None else None,
             access_control=access if tls is not None and mode != "client" else None,
             ingress_caps_hz=ingress_caps_hz if listen and mode != "client" else None,
-            tcp_caps_hz=tcp_caps_hz if listen and mode != "client" else None,
         )
     except ValueError as exc:  # CertError too
         raise fail(str(exc)) from None
@@ -120,19 +118,6 @@ def _access(tls: Path | None, *, run: str, n_agents: int | None) -> dict[str, An
         raise fail(str(exc)) from None
 
 
-def _local_agents(ids: list[int], listen: list[str], n_agents: int) -> list[int]:
-    """The ``--local-agent`` ids, checked: agents of the scenario, and a unix socket to reach
-    the world by (exit 2 otherwise)."""
-    from swarm.transport.zenoh_bus import UNIX_SCHEME
-
-    if ids and not any(endpoint.startswith(UNIX_SCHEME) for endpoint in listen):
-        raise fail(f"--local-agent: the world must also --listen {UNIX_SCHEME}PATH")
-    for i in ids:
-        if not 1 <= i <= n_agents:
-            raise fail(f"--local-agent: agents are 1 to {n_agents}, got {i}")
-    return sorted(set(ids))
-
-
 def world(
     scenario: ScenarioArg = None,
     run_id: RunIdOpt = "run",
@@ -149,15 +134,6 @@ def world(
         float,
         typer.Option("--step-timeout", help="Lockstep: s to wait for a live agent's command."),
     ] = 10.0,
-    local_agent: Annotated[
-        list[int] | None,
-        typer.Option(
-            "--local-agent",
-            help="Agent I connects over the unix socket this world listens on (--listen "
-            "unixsock-stream/PATH): what arrives on agent I's keys over TCP is capped like the "
-            'world\'s own keys (docs/admission.md, "Floods"; repeatable).',
-        ),
-    ] = None,
     controller: ControllerOpt = None,
     seed: SeedOpt = None,
     steps: StepsOpt = None,
@@ -174,7 +150,6 @@ def world(
         raise fail(f"--time: lockstep or realtime, got {time_mode!r}")
     if speed <= 0:
         raise fail(f"--speed: must be > 0, got {speed}")
-    local = _local_agents(local_agent or [], listen or [], resolved.n_agents)
     _setup_logging()
     stop = StopFlag()
     stop.install()
@@ -197,7 +172,6 @@ def world(
                 access=_access(tls, run=run_id, n_agents=resolved.n_agents),
                 # the run's router: a flood on one key is cut per link (docs/admission.md)
                 ingress_caps_hz=ingress_caps_hz(run_id, resolved.n_agents),
-                tcp_caps_hz=tcp_caps_hz(run_id, local) if local else None,
             ),
             settings=settings,
             stop=stop,

@@ -8,10 +8,7 @@ losses, interrupts, and stopping SIGINT, SIGTERM, SIGKILL within :data:`STOP_BUD
 
 A secure run (:attr:`RunOptions.secure`, docs/security.md) makes a fresh CA and one certificate
 per process in the run's temporary directory, passes each child ``--tls`` to it, and removes the
-certificates when the run ends, however it ends. An open run (``secure=False``) has the world
-listen on its port and on a unix socket in that directory, which the launcher's children
-connect to, so that the world can cap the started agents' keys on TCP links only
-(docs/admission.md, "Floods").
+certificates when the run ends, however it ends.
 """
 
 from __future__ import annotations
@@ -59,7 +56,7 @@ from swarm.security import SECURE_BY_DEFAULT
 from swarm.security.certs import issue_run_set, role_files
 from swarm.security.roles import agent_role
 from swarm.transport.bus import Bus
-from swarm.transport.zenoh_bus import UNIX_SCHEME, ZenohBus, ZenohOptions
+from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
 _log = logging.getLogger(__name__)
 
@@ -204,16 +201,8 @@ class RunResult:
 
 
 def _child_argv(
-    command: str, config_path: Path, run_id: str, endpoints: Sequence[str], *extra: str
+    command: str, config_path: Path, run_id: str, endpoint: str, *extra: str
 ) -> list[str]:
-    """A child's command line: the world listens on each of ``endpoints`` (the port first, the
-    one for processes of others), any other role connects to the first of its ``endpoints``
-    (the run's unix socket in an open run)."""
-    where = (
-        [a for e in endpoints for a in ("--listen", e)]
-        if command == "world"
-        else ["--connect", endpoints[0]]
-    )
     return [
         sys.executable,
         "-m",
@@ -223,22 +212,8 @@ def _child_argv(
         "--run-id",
         run_id,
         *extra,
-        *where,
+        *(["--listen", endpoint] if command == "world" else ["--connect", endpoint]),
     ]
-
-
-UNIX_PATH_MAX = 100
-"""Longest unix socket path used (the kernel's limit is 108 bytes with its terminator)."""
-
-
-def local_endpoint(work: Path) -> str | None:
-    """The unix socket in the run's directory (mode 0700) over which the processes the launcher
-    starts reach the world in an open run (docs/admission.md, "Floods"); None if its path is too
-    long for a unix socket (then they connect over TCP, and the agents' keys are not capped)."""
-    path = work / "world.sock"
-    if len(os.fsencode(path)) > UNIX_PATH_MAX:
-        return None
-    return f"{UNIX_SCHEME}{path}"
 
 
 Progress = Callable[[int, int], None]
@@ -319,9 +294,8 @@ def _specs(
     run_id: str,
     out: Path,
     certs: Path | None = None,
-) -> tuple[ProcessSpec, ProcessSpec, list[ProcessSpec], str, str]:
-    """The processes of a run, the endpoint they connect to and the one for processes of others
-    (the same in a secure run); with ``certs`` each one's certificate is made there first
+) -> tuple[ProcessSpec, ProcessSpec, list[ProcessSpec], str]:
+    """The processes of a run; with ``certs`` each one's certificate is made there first
     (a certificate per process: its common name is the process's role, the agents it holds
     are the roster's)."""
     scheme = "tls" if certs is not None else "tcp"
@@ -329,19 +303,11 @@ def _specs(
     per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
     groups = _groups(scenario, per, options.external_agents)
     tls: tuple[str, ...] = ()
-    local: tuple[str, ...] = ()
     if certs is not None:
         # An external agent's certificate too: its person starts it with the printed details.
         alone = [[agent] for agent in options.external_agents]
         issue_run_set(certs, [*groups, *alone], world_hosts=(options.host,))
         tls = ("--tls", str(certs))
-    elif (unix := local_endpoint(config_path.parent)) is not None:
-        # Open: this launcher's processes over the unix socket, others' over TCP, where the
-        # started agents' keys are capped (swarm/core/ingress.py).
-        local = (unix,)
-    started = [i for group in groups for i in group]
-    local_agents = [a for i in started for a in ("--local-agent", str(i))] if local else []
-    children = (*local, endpoint)
     world = ProcessSpec(
         "world",
         tuple(
@@ -349,7 +315,7 @@ def _specs(
                 "world",
                 config_path,
                 run_id,
-                (endpoint, *local),
+                endpoint,
                 "--time",
                 options.time_mode,
                 "--speed",
@@ -359,7 +325,6 @@ def _specs(
                 "--step-timeout",
                 repr(options.step_timeout_s),
                 *tls,
-                *local_agents,
             )
         ),
     )
@@ -369,17 +334,17 @@ def _specs(
         live += ("--live-wait-s", repr(options.live_wait_s))
     recorder = ProcessSpec(
         "recorder",
-        tuple(_child_argv("record", config_path, run_id, children, "--out", str(out), *tls, *live)),
+        tuple(_child_argv("record", config_path, run_id, endpoint, "--out", str(out), *tls, *live)),
     )
     agents = []
     for group in groups:
         id_args = [a for i in group for a in ("--id", str(i))]
         role = agent_role(group)
         argv = _child_argv(
-            "agent", config_path, run_id, children, *id_args, "--time", options.time_mode, *tls
+            "agent", config_path, run_id, endpoint, *id_args, "--time", options.time_mode, *tls
         )
         agents.append(ProcessSpec(role, tuple(argv), tuple(group)))
-    return world, recorder, agents, children[0], endpoint
+    return world, recorder, agents, endpoint
 
 
 def _write_empty_recording(scenario: cfg.Scenario, out: Path, run_id: str, status: str) -> None:
@@ -429,7 +394,7 @@ def run_distributed(
     config_path.write_bytes(cfg.to_json(scenario))
     certs = work / "certs" if options.secure else None
     try:
-        world, recorder, agents, inside, endpoint = _specs(
+        world, recorder, agents, endpoint = _specs(
             scenario, options, config_path, run_id, out, certs
         )
     except BaseException:
@@ -459,7 +424,7 @@ def run_distributed(
     def connect() -> Bus:
         timeout_s = max(options.startup_timeout_s, 30.0)
         return ZenohBus(
-            ZenohOptions(mode="client", connect=(inside,), connect_timeout_s=timeout_s, tls=tls)
+            ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=timeout_s, tls=tls)
         )
 
     startup: dict[str, StartupDetail] = {}

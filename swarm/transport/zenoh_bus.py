@@ -29,10 +29,6 @@ from swarm.transport.bus import AliveCallback, AliveToken, Callback, Subscriptio
 _log = logging.getLogger(__name__)
 
 Mode = Literal["peer", "client", "router"]
-UNIX_SCHEME = "unixsock-stream/"
-"""A plain session may also listen and connect on a unix socket: the processes that one
-launcher starts reach the world that way (swarm/run/launcher.py), a file in the run's
-directory (mode 0700)."""
 
 
 @dataclass(frozen=True)
@@ -56,14 +52,11 @@ class ZenohOptions:
     ingress_caps_hz: Mapping[str, float] | None = None
     """Per key, the most messages per second this session takes from each link
     (swarm/core/ingress.py): zenoh drops the rest before routing them."""
-    tcp_caps_hz: Mapping[str, float] | None = None
-    """The same from each TCP link only, not from a unix-socket link (the keys of the agents
-    whose processes connect over the run's unix socket, swarm/core/ingress.py)."""
 
     def __post_init__(self) -> None:
-        schemes = ("tls/",) if self.tls is not None else ("tcp/", UNIX_SCHEME)
+        scheme = "tls/" if self.tls is not None else "tcp/"
         for endpoint in (*self.listen, *self.connect):
-            if not endpoint.startswith(schemes):
+            if not endpoint.startswith(scheme):
                 raise ValueError(
                     f"endpoint {endpoint!r}: "
                     + ("a secure session uses tls/HOST:PORT" if self.tls else "use tcp/HOST:PORT")
@@ -84,13 +77,8 @@ class ZenohOptions:
             conf.insert_json5("transport/link/tls", json.dumps(_tls_settings(self.tls)))
         if self.access_control is not None:
             conf.insert_json5("access_control", json.dumps(dict(self.access_control)))
-        downsampling = []
         if self.ingress_caps_hz:
-            downsampling.append(_downsampling(self.ingress_caps_hz))
-        if self.tcp_caps_hz:
-            downsampling.append({**_downsampling(self.tcp_caps_hz), "link_protocols": ["tcp"]})
-        if downsampling:
-            conf.insert_json5("downsampling", json.dumps(downsampling))
+            conf.insert_json5("downsampling", json.dumps([_downsampling(self.ingress_caps_hz)]))
         conf.insert_json5("listen/endpoints", json.dumps(listen))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.connect:

@@ -271,18 +271,3 @@ def test_help_lists_every_command_in_the_documented_order() -> None:
         if line.startswith("│ ") and len(line.split()) > 2 and line.split()[1] in order
     ]
     assert listed == order
-
-
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [
-        (["--listen", "tcp/127.0.0.1:1", "--local-agent", "2"], "--listen unixsock-stream/PATH"),
-        (["--listen", "unixsock-stream//tmp/w.sock", "--local-agent", "9"], "agents are 1 to 4"),
-    ],
-)
-def test_the_world_refuses_a_local_agent_it_cannot_cap_for(args: list[str], message: str) -> None:
-    """``--local-agent I`` caps agent I's keys on TCP links: it needs the unix socket agent I
-    connects over, and an agent of the scenario (exit 2 before any session opens)."""
-    done = CliRunner().invoke(app, ["world", "paper-straight", *args])
-    assert done.exit_code == 2, done.output
-    assert message in done.output

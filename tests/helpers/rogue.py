@@ -4,9 +4,8 @@ It imports zenoh, json and the standard library only - nothing of the project - 
 sends is what any stranger on the network could send. It connects to the world's endpoint as a
 zenoh client (multicast scouting off), follows the world's clock, and when the clock reaches
 ``--at`` fires its attacks; ``impersonate`` goes on for ``--for`` steps, the others fire once.
-Single attacks fire one per world step from ``--at`` on, and two puts on one key are at least
-``PUT_GAP_S`` apart (the world's caps, docs/admission.md "Floods"). It prints
-``fired <attack>`` for each attack it has sent, then ``done``, and exits.
+Single attacks fire one per world step from ``--at`` on. It prints ``fired <attack>`` for each
+attack it has sent, then ``done``, and exits.
 
     python tests/helpers/rogue.py --connect tcp/127.0.0.1:7447 --run RUN --at 20 \\
         --attack far_sensors --attack impersonate --for 10
@@ -30,7 +29,6 @@ NAV = {
     "gamma_rad": 0.0,
 }
 HUGE = 10**12
-PUT_GAP_S = 0.002
 
 
 def _json(obj: object) -> bytes:
@@ -128,7 +126,6 @@ def main() -> int:
             time.sleep(0.2)
     with session:
         publishers: dict[str, zenoh.Publisher] = {}
-        last_put: dict[str, float] = {}
 
         def put(key: str, payload: bytes) -> None:
             pub = publishers.get(key)
@@ -136,14 +133,7 @@ def main() -> int:
                 pub = publishers[key] = session.declare_publisher(
                     key, congestion_control=zenoh.CongestionControl.BLOCK
                 )
-            # At most one put per key every PUT_GAP_S: the world's session takes 1000 a second
-            # per key from a TCP link on the keys it caps, and every attack must reach the
-            # receivers to be counted.
-            wait = last_put.get(key, -PUT_GAP_S) + PUT_GAP_S - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
             pub.put(payload)
-            last_put[key] = time.monotonic()
 
         def on_clock(sample: zenoh.Sample) -> None:
             try:

@@ -224,11 +224,8 @@ def test_frozen_agent_over_zenoh_equals_the_emulation(tmp_path: Path) -> None:
         source="x",
     )
     run_sim(s, out=tmp_path / "sim.mcap")
-    # Open (--no-secure): there the world caps the agents' keys on TCP links, and the thawed
-    # agent's burst of answers, over the run's unix socket, must all get through
-    # (docs/admission.md, "Floods").
     result = run_distributed(
-        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120, secure=False)
+        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
     )
     assert result.exit_code == 0, result.summary.exit
     assert truth_states(tmp_path / "run.mcap") == truth_states(tmp_path / "sim.mcap")

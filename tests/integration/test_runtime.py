@@ -123,28 +123,28 @@ def test_bad_input_from_the_network_is_rejected_and_changes_nothing(tmp_path: Pa
             threading.Thread(target=inject, args=(step,), daemon=True).start()
 
     def inject(step: int) -> None:
-        cmd = keys.command(run_id, 1)
-        bad = [
-            (cmd, b"\x00\xff garbage"),
-            (cmd, json.dumps({"hello": "world"}).encode()),
-            (cmd, b'{"publisher":"agent/1","step":1,"seq":1,"agent":1,"u_mps2":[NaN,0,0]}'),
-            *(  # from the past, from the future
-                (cmd, encode(Command(publisher="x", step=s, seq=0, agent=1, u_mps2=(5.0,) * 3)))
-                for s in (0, 10_000)
-            ),
-            (
+        with ZenohBus(ZenohOptions(mode="client", connect=(endpoint_holder["endpoint"],))) as bus:
+            cmd = keys.command(run_id, 1)
+            bus.publish(cmd, b"\x00\xff garbage")
+            bus.publish(cmd, json.dumps({"hello": "world"}).encode())
+            bus.publish(
+                cmd, b'{"publisher":"agent/1","step":1,"seq":1,"agent":1,"u_mps2":[NaN,0,0]}'
+            )
+            for bad_step in (0, 10_000):  # from the past, from the future
+                bus.publish(
+                    cmd,
+                    encode(
+                        Command(
+                            publisher="x", step=bad_step, seq=0, agent=1, u_mps2=(5.0, 5.0, 5.0)
+                        )
+                    ),
+                )
+            bus.publish(
                 keys.command(run_id, 2),
                 encode(Command(publisher="x", step=step, seq=0, agent=1, u_mps2=(1.0, 1.0, 1.0))),
-            ),
-            (keys.sensors(run_id, 2), b"not sensors"),
-            (f"swarm/{run_id}/agent/7/nonsense", b"?"),
-        ]
-        with ZenohBus(ZenohOptions(mode="client", connect=(endpoint_holder["endpoint"],))) as bus:
-            for key, payload in bad:
-                bus.publish(key, payload)
-                # 5 ms apart: over TCP an agent's keys take 1000 a second from a link in an
-                # open run (docs/admission.md, "Floods"); each of these must be rejected.
-                time.sleep(0.005)
+            )
+            bus.publish(keys.sensors(run_id, 2), b"not sensors")
+            bus.publish(f"swarm/{run_id}/agent/7/nonsense", b"?")
             time.sleep(0.5)
 
     result = run_distributed(

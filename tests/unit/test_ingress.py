@@ -1,21 +1,12 @@
 """The world's per-link rate caps (swarm/core/ingress.py, docs/admission.md "Floods"): which
-keys, which caps, on which links, and the zenoh settings they become."""
+keys, which caps, and the zenoh settings they become."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
-
-import pytest
 
 from swarm.core import keys
-from swarm.core.ingress import (
-    LOCAL_AGENT_KEY_CAP_HZ,
-    WORLD_KEY_CAP_HZ,
-    ingress_caps_hz,
-    tcp_caps_hz,
-)
-from swarm.security.certs import RoleFiles
+from swarm.core.ingress import WORLD_KEY_CAP_HZ, ingress_caps_hz
 from swarm.transport.zenoh_bus import ZenohOptions
 
 
@@ -43,32 +34,3 @@ def test_the_caps_become_zenoh_ingress_downsampling() -> None:
     assert {r["key_expr"]: r["freq"] for r in rule_set["rules"]} == caps
     plain = ZenohOptions(mode="router", listen=("tcp/127.0.0.1:0",))
     assert json.loads(plain.to_config().get_json("downsampling")) == []
-
-
-def test_the_started_agents_keys_are_capped_over_tcp_only() -> None:
-    caps = tcp_caps_hz("r1", [1, 3])
-    for agent in (1, 3):
-        for key in (keys.command, keys.plan, keys.telemetry, keys.agent_faults):
-            assert caps[key("r1", agent)] == LOCAL_AGENT_KEY_CAP_HZ
-    assert not any("/agent/2/" in key for key in caps)  # an external agent comes over TCP
-    assert keys.events("r1") not in caps and len(caps) == 2 * 4
-    config = ZenohOptions(
-        mode="router",
-        listen=("tcp/127.0.0.1:0", "unixsock-stream//tmp/w.sock"),
-        ingress_caps_hz={"swarm/r1/world/clock": 1000.0},
-        tcp_caps_hz=caps,
-    )
-    every_link, tcp_links = json.loads(config.to_config().get_json("downsampling"))
-    assert every_link["link_protocols"] is None  # every link
-    assert tcp_links["link_protocols"] == ["tcp"] and tcp_links["flows"] == ["ingress"]
-    assert {r["key_expr"]: r["freq"] for r in tcp_links["rules"]} == caps
-
-
-def test_a_unix_socket_is_an_endpoint_of_plain_sessions_only() -> None:
-    ZenohOptions(mode="client", connect=("unixsock-stream//tmp/w.sock",))
-    with pytest.raises(ValueError, match="tls/HOST:PORT"):
-        ZenohOptions(
-            mode="client",
-            connect=("unixsock-stream//tmp/w.sock",),
-            tls=RoleFiles(ca=Path("ca"), cert=Path("c"), key=Path("k")),
-        )
