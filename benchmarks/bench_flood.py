@@ -19,16 +19,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks.trees import json_in, trees
 from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.messages import Command, Truth, encode
@@ -136,12 +134,7 @@ def _run_in(tree: Path, steps: int, kind: str | None, rate: float) -> dict[str, 
         "import json, sys; from benchmarks.bench_flood import one_run; "
         f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r})))"
     )
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    done = subprocess.run(
-        [sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True, check=True
-    )
-    row: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
-    return row
+    return json_in(tree, ["-c", code])
 
 
 def side_by_side(reference: Path, steps: int, rate: float, reps: int) -> None:
@@ -149,11 +142,10 @@ def side_by_side(reference: Path, steps: int, rate: float, reps: int) -> None:
     reference forged, this forged, ... ``reps`` times), so that a drift of the machine's load
     hits both alike; the medians of each tree's steps/s and the forged flood's relative to the
     unflooded run."""
-    this = Path(__file__).resolve().parents[1]
     runs: dict[tuple[str, str], list[float]] = {}
     for rep in range(reps):
         for kind in (None, "forged"):
-            for name, tree in (("reference", reference), ("this", this)):
+            for name, tree in trees(reference):
                 row = _run_in(tree, steps, kind, rate)
                 rate_s = row["steps_per_s"] or 0.0
                 runs.setdefault((name, row["flood"]), []).append(rate_s)

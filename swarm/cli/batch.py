@@ -227,7 +227,10 @@ def sweep(
                 executor: sw.RunExecutor = sw.LocalPool(workers)
                 if address is not None:
                     try:
-                        with interrupts.deferred():  # a cluster's start is not cut in the middle
+                        # a LocalCluster's start is not cut in the middle (a remote
+                        # scheduler's connection may be: nothing of ours to leave behind)
+                        hold = address.local_workers is not None
+                        with interrupts.deferred() if hold else contextlib.nullcontext():
                             dask_executor = stack.enter_context(cl.dask_executor(address))
                     except cl.ClusterUnreachableError as exc:
                         raise fail(escape(str(exc)), code=1) from None

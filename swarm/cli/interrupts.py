@@ -11,6 +11,7 @@ start, which must not be cut in the middle) a signal is held and raised when the
 from __future__ import annotations
 
 import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -37,10 +38,15 @@ class Interrupts:
 
     @contextmanager
     def deferred(self) -> Iterator[None]:
-        """Hold a signal that comes inside the block; raise it (KeyboardInterrupt) at its end."""
+        """Hold a signal that comes inside the block; raise it (KeyboardInterrupt) at its end,
+        also when the block failed after it came (the user asked to stop: that is what the
+        command reports, exit 130, not the failure of a start it was waiting for)."""
         self._deferring += 1
         try:
             yield
+        except Exception:
+            if self._deferring > 1 or self.received is None:
+                raise
         finally:
             self._deferring -= 1
         if self._deferring == 0 and self.received is not None:
@@ -55,8 +61,12 @@ class Interrupts:
 @contextmanager
 def interrupts_raise() -> Iterator[Interrupts]:
     """SIGINT and SIGTERM raise KeyboardInterrupt (once) for the block; the previous handlers
-    after it. From the main thread only (the only one that may set a handler)."""
+    after it. Only the main thread may set a handler: called from another thread (the command
+    embedded in a program), the handlers are left as they are and the state stays empty."""
     state = Interrupts()
+    if threading.current_thread() is not threading.main_thread():
+        yield state
+        return
     previous = {sig: signal.signal(sig, state.on_signal) for sig in INTERRUPT_SIGNALS}
     try:
         yield state

@@ -143,7 +143,8 @@ SecureOpt = Annotated[
         help="Mutual TLS on every link with certificates made for this run, and zenoh's access "
         "control by certificate: agent N publishes only its own keys, only the world truth, "
         "sensors and clock (docs/security.md). --no-secure: plain TCP, for a process that "
-        'connects without a certificate (docs/decisions.md, "Secure runs by default?").',
+        "connects without a certificate (docs/decisions.md, "
+        '"Secure runs are the default (issue 13)").',
     ),
 ]
 

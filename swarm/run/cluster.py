@@ -241,19 +241,28 @@ def _reset_worker_signals() -> None:
     """In a worker just forked from the client: SIGINT ignored (a terminal's Ctrl-C reaches
     the whole process group; the client stops the workers in order, as the ``--jobs`` pool's
     workers ignore it, swarm/run/sweep.py) and SIGTERM back to its default (the nanny's and
-    anyone's stop), whatever handlers the client has (the CLI's, swarm/cli/interrupts.py)."""
+    anyone's stop), whatever handlers the client has (the CLI's, swarm/cli/interrupts.py).
+
+    Only while a LocalCluster of this process is up (:data:`_forking_workers`): an at-fork
+    hook cannot be removed, and it also runs for every ``subprocess.Popen`` with a
+    ``preexec_fn`` (the launcher's children, whose SIGINT must stay the default)."""
+    if not _forking_workers:
+        return
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 _fork_hook_registered = False
+_forking_workers = False
+"""True while :func:`dask_executor` holds a LocalCluster: the forks are its workers."""
 
 
 def _prepare_fork() -> None:
     """Import :data:`WORKER_MODULES` and register :func:`_reset_worker_signals` to run in every
     child this process forks (once per process; only the LocalCluster's workers are forked
     here, the ``--jobs`` pool spawns)."""
-    global _fork_hook_registered
+    global _fork_hook_registered, _forking_workers
+    _forking_workers = True  # until dask_executor's end
     for name in WORKER_MODULES:
         importlib.import_module(name)
     if not _fork_hook_registered:
@@ -286,29 +295,33 @@ def dask_executor(address: ClusterAddress) -> Iterator[DaskExecutor]:
     import dask
     from distributed import Client
 
-    cluster: LocalCluster | None = None
-    with contextlib.ExitStack() as settings:
-        try:
-            if address.local_workers is not None:
-                # For the cluster's life: a worker the nanny restarts is forked too.
-                settings.enter_context(dask.config.set(LOCAL_WORKER_CONFIG))
-                _prepare_fork()
-                cluster = _local_cluster(address.local_workers)
-                client = Client(cluster)
-            else:
-                try:
-                    client = Client(address.scheduler, timeout=CONNECT_TIMEOUT_S)
-                except (OSError, TimeoutError) as exc:
-                    raise ClusterUnreachableError(
-                        f"--cluster {address}: no Dask scheduler answered within "
-                        f"{CONNECT_TIMEOUT_S:.0f} s ({type(exc).__name__}: {exc})"
-                    ) from None
-        except BaseException:
-            if cluster is not None:
-                cluster.close()
-            raise
-        executor = DaskExecutor(client, cluster)
-        try:
-            yield executor
-        finally:
-            executor.finish()
+    global _forking_workers
+    try:
+        cluster: LocalCluster | None = None
+        with contextlib.ExitStack() as settings:
+            try:
+                if address.local_workers is not None:
+                    # For the cluster's life: a worker the nanny restarts is forked too.
+                    settings.enter_context(dask.config.set(LOCAL_WORKER_CONFIG))
+                    _prepare_fork()
+                    cluster = _local_cluster(address.local_workers)
+                    client = Client(cluster)
+                else:
+                    try:
+                        client = Client(address.scheduler, timeout=CONNECT_TIMEOUT_S)
+                    except (OSError, TimeoutError) as exc:
+                        raise ClusterUnreachableError(
+                            f"--cluster {address}: no Dask scheduler answered within "
+                            f"{CONNECT_TIMEOUT_S:.0f} s ({type(exc).__name__}: {exc})"
+                        ) from None
+            except BaseException:
+                if cluster is not None:
+                    cluster.close()
+                raise
+            executor = DaskExecutor(client, cluster)
+            try:
+                yield executor
+            finally:
+                executor.finish()
+    finally:
+        _forking_workers = False  # later forks are not this cluster's workers

@@ -5,4 +5,4 @@ role (tls). Below the transport, which turns them into zenoh's configuration
 
 SECURE_BY_DEFAULT = True
 """Whether ``swarm run`` is secure unless told ``--no-secure``: decided by its measured cost
-(docs/decisions.md, "Secure runs by default?")."""
+(docs/decisions.md, "Secure runs are the default (issue 13)")."""

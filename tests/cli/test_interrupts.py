@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 
 import pytest
 
@@ -33,4 +34,34 @@ def test_sigint_outside_a_deferred_block_raises_at_once() -> None:
         os.kill(os.getpid(), signal.SIGINT)
         signal.sigtimedwait([], 0)
         raise AssertionError("not interrupted")
-    assert interrupts.name == "SIGINT"
+    assert interrupts.received is signal.SIGINT
+
+
+def test_a_block_that_fails_after_a_held_signal_reports_the_signal() -> None:
+    """A cluster's start that fails once the user has asked to stop: the stop is what the
+    command reports (KeyboardInterrupt, exit 130), not the start's error."""
+    with interrupts_raise() as interrupts:
+        with pytest.raises(KeyboardInterrupt), interrupts.deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            signal.sigtimedwait([], 0)
+            raise ConnectionError("the start failed")
+        assert interrupts.received is signal.SIGTERM
+    with interrupts_raise() as interrupts:  # without a signal the error is the block's own
+        with pytest.raises(ConnectionError), interrupts.deferred():
+            raise ConnectionError("the start failed")
+        assert interrupts.received is None
+
+
+def test_off_the_main_thread_no_handler_is_set() -> None:
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    seen: list[object] = []
+
+    def embedded() -> None:
+        with interrupts_raise() as interrupts:
+            seen.append({sig: signal.getsignal(sig) for sig in before})
+            seen.append(interrupts.received)
+
+    thread = threading.Thread(target=embedded)
+    thread.start()
+    thread.join()
+    assert seen == [before, None]

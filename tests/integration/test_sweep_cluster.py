@@ -276,5 +276,6 @@ def test_sigterm_and_sigint_stop_a_local_cluster_sweep_cleanly(tmp_path: Path) -
             stopped["stderr"].split()
         )
         kept = [p for p in (out / "runs").iterdir() if p.suffix in (".json", ".mcap")]
-        assert len(kept) == 2 * report["done"]  # a record and a recording each, no partials
+        assert len(kept) == 2 * report["done"]  # a record and a recording each
+        assert not list((out / "runs").glob(".*.part")), list((out / "runs").iterdir())
         done = report["done"]
