@@ -64,11 +64,6 @@ def parse_config(text: str) -> Config:
     return config
 
 
-def load_1min() -> float:
-    with open("/proc/loadavg") as f:
-        return float(f.read().split()[0])
-
-
 def probe(tree: Path, config: Config, controller: str, steps: int) -> dict[str, Any] | None:
     """One run in ``tree`` (None if the probe printed no result)."""
     env = dict(os.environ, PYTHONPATH=str(tree))
@@ -176,7 +171,7 @@ def main(argv: list[str] | None = None) -> None:
                     print(
                         f"rep {rep + 1}/{reps} {config.label} {controller} {name}", file=sys.stderr
                     )
-                    load = load_1min()
+                    load = os.getloadavg()[0]
                     result = probe(tree, config, controller, steps)
                     key = (config.label, controller, name)
                     rows.setdefault(key, []).append({"load_1min": load, "result": result})

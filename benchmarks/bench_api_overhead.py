@@ -19,10 +19,11 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
+
+from benchmarks.trees import json_in
 
 TREE = Path(__file__).resolve().parents[1]
 
@@ -35,20 +36,7 @@ _PROBE = (
 
 def step_times(tree: Path, scenario: str) -> dict[str, Any]:
     """One flight in a fresh interpreter whose imports come from ``tree``."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    done = subprocess.run(
-        [sys.executable, "-c", _PROBE, scenario],
-        cwd=tree,
-        env=env,
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=900,
-    )
-    if done.returncode != 0:
-        raise SystemExit(f"{tree}: the probe failed:\n{done.stderr[-2000:]}")
-    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
-    return result
+    return json_in(tree, ["-c", _PROBE, scenario])
 
 
 def main(argv: list[str] | None = None) -> None:

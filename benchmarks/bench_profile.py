@@ -141,7 +141,7 @@ def profile(agents: int, per_process: int, steps: int, controller: str) -> dict[
         "exit_code": result.exit_code,
         "wall_s": wall_s,
         "processes": processes,
-        "load_1min": float(open("/proc/loadavg").read().split()[0]),
+        "load_1min": os.getloadavg()[0],
         "threads": [
             {"role": role, "thread": name, **v}
             for (role, name), v in sorted(watch.per_step().items())

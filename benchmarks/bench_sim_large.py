@@ -52,7 +52,7 @@ def measure(agents: int, steps: int, controller: str = "dmpc") -> dict[str, Any]
         "peak_rss_mb": peak_mb,
         "rss_per_agent_mb": peak_mb / agents,
         "published": result.summary.messages.published,
-        "load_1min": float(open("/proc/loadavg").read().split()[0]),
+        "load_1min": os.getloadavg()[0],
     }
 
 

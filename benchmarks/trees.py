@@ -1,6 +1,7 @@
 """Running one measurement in another tree (a reference checkout) and in this one, alternately:
-the side-by-side runs of :mod:`benchmarks.startup_costs` and :mod:`benchmarks.bench_sim_large`
-(docs/benchmarks.md, "Side by side")."""
+the side-by-side runs of :mod:`benchmarks.startup_costs`, :mod:`benchmarks.bench_sim_large`,
+:mod:`benchmarks.bench_flood` and :mod:`benchmarks.bench_api_overhead` (docs/benchmarks.md,
+"Side by side")."""
 
 from __future__ import annotations
 
