@@ -73,7 +73,11 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
         ("bench_analysis", bench_analysis.main, ["--quick"] if quick else []),
         ("bench_transport", bench_transport.main, ["--steps", "200"] if quick else []),
         ("bench_faults", bench_faults.main, ["--quick"] if quick else []),
-        ("bench_flood", bench_flood.main, ["--steps", "100", "--rate", "5000"] if quick else []),
+        (
+            "bench_flood",
+            bench_flood.main,
+            ["--steps", "100", "--rate", "5000", "--reps", "1"] if quick else [],
+        ),
         ("bench_secure", bench_secure.main, ["--quick"] if quick else []),
         ("bench_live", bench_live.main, ["--quick", "--levels", "sim"] if quick else []),
         ("bench_sweep_cluster", bench_sweep_cluster.main, ["--quick"] if quick else []),

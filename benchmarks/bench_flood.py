@@ -1,12 +1,17 @@
-"""Lockstep throughput under a flood on one key (issue 13; docs/admission.md, "Reasons").
+"""Lockstep throughput under a flood on one key (issue 13; docs/admission.md, "Floods").
 
-Run ``python -m benchmarks.bench_flood`` (``--json`` for one JSON object). Three lockstep runs
-of paper-straight over zenoh on loopback, one at a time: unflooded; flooded with garbage on agent
-2's command key; flooded with well-formed forged commands there (publisher ``agent/2``, a
-far-future step). The flood is a zenoh client of its own in this process, publishing at
-``--rate`` messages per second in batches every 10 ms for as long as the run lasts. Printed: the
-run's steps/s (from its summary, computed from the recording), the flood's achieved rate, the
-world's rejection count on the key, and the throughput relative to the unflooded run.
+Run ``python -m benchmarks.bench_flood`` (``--json`` for one JSON object). Lockstep runs of
+paper-straight over zenoh on loopback, one at a time, ``--reps`` rounds of: unflooded; flooded
+on agent 2's command key with one garbage payload again and again, with distinct random bytes
+(no receiver can set them aside as repeats), with one well-formed forged command (publisher
+``agent/2``, a far-future step); flooded on the world's truth key. ``--kinds`` chooses, and adds
+the baselines: ``alone`` (the flooder publishing into a session connected to nothing: its own
+CPU on the shared cores) and ``elsewhere`` (through the world's router to a key no process
+subscribes to). The flood is a zenoh client of its own in this process, publishing at
+``--rate`` messages per second in batches every 10 ms from the moment it connects until the
+run has ended. Printed per kind (the run of median steps/s): the run's steps/s (from its
+summary, computed from the recording), the throughput relative to the unflooded run, the
+messages sent and their rate, the world's rejection count on the key.
 
 ``--reference DIR`` compares a checkout (e.g. ``git worktree add /tmp/ref <commit>``) with this
 tree, run by run in turn: the unflooded and the forged-command runs only, ``--reps`` each,
@@ -19,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import random
 import statistics
 import tempfile
 import threading
@@ -34,11 +40,27 @@ from swarm.run.launcher import Child, RunOptions, run_distributed
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
 BATCH_S = 0.01
+KEEP = False
+
+
+KINDS = ("garbage", "random", "forged", "truth")
+"""The floods of the default run; ``--kinds`` adds the baselines of :data:`BASELINES`."""
+BASELINES = ("alone", "elsewhere")
+"""What a flood costs before any process of the run reads it: ``alone`` publishes the same
+messages into a zenoh session connected to nothing (the flooder's own CPU on the shared
+cores), ``elsewhere`` through the world's router on a key outside the run (no subscriber:
+the router's receiving and dropping them too)."""
+RANDOM_POOL = 4096
+"""Distinct random payloads a ``random`` flood cycles through (none equal to the last one on
+its key, so no receiver can set it aside as a repeat)."""
 
 
 def _payloads(kind: str) -> list[bytes]:
-    if kind == "garbage":
+    if kind in ("garbage", "alone", "elsewhere"):
         return [b"\x00\xff not a command"]
+    if kind == "random":
+        rng = random.Random(0)
+        return [rng.randbytes(rng.randint(8, 120)) for _ in range(RANDOM_POOL)]
     if kind == "truth":  # the world's own key, impersonated: capped at the world's session
         states = [(0.0, 0.0, 0.0, 10.0, 0.0, 0.0)] * 4
         truth = Truth(
@@ -51,13 +73,21 @@ def _payloads(kind: str) -> list[bytes]:
     return [encode(forged)]
 
 
-def _flood(endpoint: str, key: str, kind: str, rate: float, stop: threading.Event) -> int:
-    """Publish on ``key`` at ``rate`` per second until ``stop``; returns how many were sent."""
-    payload = _payloads(kind)[0]
+def _flood(
+    endpoint: str, key: str, kind: str, rate: float, stop: threading.Event, started: list[float]
+) -> int:
+    """Publish on ``key`` at ``rate`` per second until ``stop``; returns how many were sent.
+    Appends to ``started`` the time of the first message (once the session is open)."""
+    payloads = _payloads(kind)
+    options = (
+        ZenohOptions(mode="peer")  # connected to nothing
+        if kind == "alone"
+        else ZenohOptions(mode="client", connect=(endpoint,))
+    )
     deadline = time.monotonic() + 60.0
     while True:
         try:
-            bus = ZenohBus(ZenohOptions(mode="client", connect=(endpoint,)))
+            bus = ZenohBus(options)
             break
         except Exception:
             if time.monotonic() > deadline:
@@ -67,9 +97,10 @@ def _flood(endpoint: str, key: str, kind: str, rate: float, stop: threading.Even
     per_batch = max(int(rate * BATCH_S), 1)
     with bus:
         t0 = time.monotonic()
+        started.append(t0)
         while not stop.is_set():
-            for _ in range(per_batch):
-                bus.publish(key, payload)
+            for i in range(sent, sent + per_batch):
+                bus.publish(key, payloads[i % len(payloads)])
             sent += per_batch
             ahead = t0 + sent / rate - time.monotonic()
             if ahead > 0:
@@ -80,7 +111,12 @@ def _flood(endpoint: str, key: str, kind: str, rate: float, stop: threading.Even
 def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
     s = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="bench", steps=steps)
     run_id = f"flood-{kind or 'none'}"
-    key = keys.truth(run_id) if kind == "truth" else keys.command(run_id, 2)
+    if kind == "truth":
+        key = keys.truth(run_id)
+    elif kind == "elsewhere":
+        key = "elsewhere/flood"  # outside every run's swarm/<run>/**
+    else:
+        key = keys.command(run_id, 2)
     stop = threading.Event()
     sent: list[int] = []
     threads: list[threading.Thread] = []
@@ -93,8 +129,7 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
         endpoint = world.argv[world.argv.index("--listen") + 1]
 
         def body() -> None:
-            started.append(time.monotonic())
-            sent.append(_flood(endpoint, key, kind, rate, stop))
+            sent.append(_flood(endpoint, key, kind, rate, stop, started))
 
         t = threading.Thread(target=body, daemon=True)
         t.start()
@@ -104,7 +139,7 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
         result = run_distributed(
             s,
             out=Path(tmp) / "run.mcap",
-            options=RunOptions(run_id=run_id, secure=False),
+            options=RunOptions(run_id=run_id, secure=False, keep_logs=KEEP),
             on_spawned=spawned,
         )
     ended = time.monotonic()
@@ -158,6 +193,24 @@ def side_by_side(reference: Path, steps: int, rate: float, reps: int) -> None:
         print(f"{name:<10} {none:8.1f} {forged:9.1f} {forged / none:9.2f}")
 
 
+def _flooded(
+    steps: int, kinds: list[str], rate: float, reps: int, *, verbose: bool
+) -> list[dict[str, Any]]:
+    """``reps`` rounds of an unflooded run and one run per kind, in turn (a drift of the
+    machine's load hits every kind alike); per kind the run of median steps/s."""
+    runs: dict[str, list[dict[str, Any]]] = {}
+    for rep in range(reps):
+        for kind in (None, *kinds):
+            row = one_run(steps, kind, rate)
+            runs.setdefault(row["flood"], []).append(row)
+            if verbose and reps > 1:
+                print(f"  rep {rep} {row['flood']:<9} {row['steps_per_s'] or 0:7.1f} steps/s")
+    return [
+        sorted(rows, key=lambda r: r["steps_per_s"] or 0.0)[len(rows) // 2]
+        for rows in runs.values()
+    ]
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=600)
@@ -168,25 +221,33 @@ def main(argv: list[str] | None = None) -> None:
         type=Path,
         help="a checkout to compare with: unflooded and forged runs of both trees in turn",
     )
-    parser.add_argument("--reps", type=int, default=3, help="with --reference: runs per kind")
+    parser.add_argument("--reps", type=int, default=3, help="runs per kind")
+    parser.add_argument(
+        "--kinds",
+        nargs="+",
+        choices=(*BASELINES, *KINDS),
+        default=list(KINDS),
+        help="the floods, each beside an unflooded run; the baselines: "
+        "alone (the flooder's own CPU), elsewhere (through the router, to no subscriber)",
+    )
     args = parser.parse_args(argv)
     if args.reference is not None:
         side_by_side(args.reference, args.steps, args.rate, args.reps)
         return
-    rows = [one_run(args.steps, k, args.rate) for k in (None, "garbage", "forged", "truth")]
-    base = rows[0]["steps_per_s"] or 0.0
+    rows = _flooded(args.steps, args.kinds, args.rate, args.reps, verbose=not args.json)
+    base = next(r for r in rows if r["flood"] == "none")["steps_per_s"] or 0.0
     for row in rows:
         row["relative"] = (row["steps_per_s"] or 0.0) / base if base else None
     if args.json:
         print(json.dumps({"benchmark": "flood", "rate": args.rate, "runs": rows}))
         return
     print(f"lockstep paper-straight, {args.steps} steps, flood {args.rate:.0f} msg/s on one key")
-    head = f"{'flood':<8} {'key':<14} {'steps/s':>8} {'relative':>8} {'sent':>8} {'msg/s':>8}"
+    head = f"{'flood':<9} {'key':<14} {'steps/s':>8} {'relative':>8} {'sent':>8} {'msg/s':>8}"
     print(f"{head} {'rejected':>9}")
     for r in rows:
         rel = f"{r['relative']:.2f}" if r["relative"] is not None else "-"
         print(
-            f"{r['flood']:<8} {r['key']:<14} {r['steps_per_s'] or 0:8.1f} {rel:>8} {r['sent']:8d}"
+            f"{r['flood']:<9} {r['key']:<14} {r['steps_per_s'] or 0:8.1f} {rel:>8} {r['sent']:8d}"
             f" {r['rate_per_s']:8.0f} {r['world_rejected']:9d}"
         )
 

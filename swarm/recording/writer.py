@@ -72,6 +72,7 @@ from __future__ import annotations
 import functools
 import io
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -138,7 +139,12 @@ _UINT32 = 1 << 32
 _MAX_LOG_NS = (1 << 63) - 1
 """The largest log time written (a forged step far in the future is clamped, not a crash)."""
 _LOG_FIRST = 10
-"""Rejections logged one by one; after that, one log line per 100."""
+"""Rejections logged one by one; after that, one line a :data:`LOG_EVERY_S` (failed Foxglove
+views: one line per 100)."""
+LOG_EVERY_S = 1.0
+"""After the first :data:`_LOG_FIRST`, at most one log line per this many seconds, with the
+count since the last one: a flood of 20,000 rejections a second costs a line a second, not 200
+(the recorder's log of a one-minute flood was 2.3 MB at one line per 100)."""
 
 try:
     _VERSION = version("uav-swarm-sil")
@@ -251,9 +257,12 @@ class Recorder:
         self.ignored_after_close = 0
         """Payloads received after close (not written)."""
         self.counts: dict[str, int] = {}
+        """Valid messages recorded, per key."""
         self._last_payload: dict[str, bytes] = {}
         """The last payload seen on each key (a byte-identical repeat is a duplicate)."""
-        """Valid messages recorded, per key."""
+        self._wall_clock_s = wall_clock_s
+        self._rejections_logged_at = (0, -math.inf)
+        """(rejections so far, wall-clock s) at the last rejection logged."""
         self.derived = 0
         """Messages written on the derived ``/foxglove/*`` channels (not in ``recorded``)."""
         self.derived_counts: dict[str, int] = {}
@@ -480,13 +489,7 @@ class Recorder:
         the running count, so a flood costs a few events."""
         self.rejected += 1
         counted, count = self._book.note(key, reason)
-        if self.rejected <= _LOG_FIRST or self.rejected % 100 == 0:
-            _log.warning(
-                "recorder rejected a payload on %r (%d rejected so far): %s",
-                key,
-                self.rejected,
-                detail,
-            )
+        self._log_rejection(key, detail)
         if count == 1 or count % 1000 == 0:
             self._book.published(counted, reason)
             self._rejection_event(
@@ -496,6 +499,22 @@ class Recorder:
                 f"rejected {size}-byte payload on {key!r}: {detail}",
                 log_time,
             )
+
+    def _log_rejection(self, key: str, detail: str) -> None:
+        """Log the first :data:`_LOG_FIRST` rejections, then one a :data:`LOG_EVERY_S`."""
+        rejected, now = self.rejected, self._wall_clock_s()
+        last_count, last_s = self._rejections_logged_at
+        if rejected > _LOG_FIRST and now - last_s < LOG_EVERY_S:
+            return
+        self._rejections_logged_at = (rejected, now)
+        since = f", {rejected - last_count} since the last line" if rejected > _LOG_FIRST else ""
+        _log.warning(
+            "recorder rejected a payload on %r (%d rejected so far%s): %s",
+            key,
+            rejected,
+            since,
+            detail,
+        )
 
     def _rejection_event(
         self, key: str, reason: str, count: int, detail: str, log_time: int

@@ -405,7 +405,9 @@ def run_recorder(
     (docs/admission.md, "The recorder"). The world publishes in order, so once its final
     clock is in the file every earlier world message is too, however far the
     recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
-    ``quiet_s`` without messages, at most ``drain_limit_s``).
+    ``quiet_s`` without a message recorded from a publisher that may send it - rejected
+    payloads and impostors do not count, so a flood cannot hold the run's end open - at most
+    ``drain_limit_s``).
 
     Killed with SIGKILL at any moment, the recorder leaves a file that ``swarm log recover``
     reads to within 1 s of what it had received (swarm/recording/chunk_policy.py): this loop
@@ -440,8 +442,12 @@ def run_recorder(
         try:
 
             def on_any(key: str, payload: bytes) -> None:
-                last_message[0] = time.monotonic()
+                genuine = recorder.recorded - recorder.impostors
                 recorder.on_message(key, payload)
+                if recorder.recorded - recorder.impostors > genuine:
+                    # Only what was written from a publisher that may send it holds the drain
+                    # open: a flood of garbage, repeats or impostors never ends it otherwise.
+                    last_message[0] = time.monotonic()
                 if key == clock_key:
                     try:
                         clock = decode(payload, Clock)
@@ -473,6 +479,12 @@ def run_recorder(
                 ):
                     time.sleep(0.05)
                     recorder.flush_if_due()
+                if done.is_set() and time.monotonic() >= drain_end:
+                    _log.warning(
+                        "recorder: the drain after the final clock ended at its limit of %.0f s "
+                        "(messages of the run still coming)",
+                        drain_limit_s,
+                    )
                 if done.is_set() or stop.is_set:
                     break
             if stop.is_set and not done.is_set():

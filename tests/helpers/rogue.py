@@ -3,7 +3,9 @@
 It imports zenoh, json and the standard library only - nothing of the project - so what it
 sends is what any stranger on the network could send. It connects to the world's endpoint as a
 zenoh client (multicast scouting off), follows the world's clock, and when the clock reaches
-``--at`` fires its attacks; ``impersonate`` goes on for ``--for`` steps, the others fire once.
+``--at`` fires its attacks; ``impersonate`` goes on for ``--for`` steps, ``flood`` (distinct
+random bytes on agent 2's command key, ``--rate`` a second) until the process is stopped, the
+others fire once.
 Single attacks fire one per world step from ``--at`` on. It prints ``fired <attack>`` for each
 attack it has sent, then ``done``, and exits.
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import random
 import sys
 import threading
 import time
@@ -107,6 +110,7 @@ def main() -> int:
     parser.add_argument("--attack", action="append", default=[])
     parser.add_argument("--for", dest="steps", type=int, default=10)
     parser.add_argument("--limit-s", type=float, default=120.0)
+    parser.add_argument("--rate", type=float, default=5000.0, help="flood: messages a second")
     args = parser.parse_args()
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("client"))
@@ -164,8 +168,39 @@ def main() -> int:
                 if set(args.attack) <= fired and step >= args.at + args.steps:
                     finished.set()
 
+        def flood() -> None:
+            """Random bytes, each payload new, in batches every 10 ms, until stopped."""
+            rng, sent, t0 = random.Random(13), 0, time.monotonic()
+            key = f"swarm/{args.run}/agent/2/cmd"
+            while True:
+                for _ in range(max(int(args.rate / 100), 1)):
+                    with lock:
+                        put(key, rng.randbytes(rng.randint(8, 120)))
+                    sent += 1
+                time.sleep(max(t0 + sent / args.rate - time.monotonic(), 0.0))
+
+        def on_flood_clock(sample: zenoh.Sample) -> None:
+            with lock:
+                if "flood" in fired:
+                    return
+                try:
+                    step = int(json.loads(sample.payload.to_bytes())["step"])
+                except (ValueError, KeyError, TypeError):
+                    return
+                if step < args.at:
+                    return
+                fired.add("flood")
+            threading.Thread(target=flood, daemon=True).start()
+            print("fired flood", flush=True)
+
+        flooding = "flood" in args.attack
+        if flooding:
+            args.attack.remove("flood")
+            session.declare_subscriber(f"swarm/{args.run}/world/clock", on_flood_clock)
         session.declare_subscriber(f"swarm/{args.run}/world/clock", on_clock)
         finished.wait(args.limit_s)
+        if flooding:  # on and on, after the run too, until stopped by its PID
+            threading.Event().wait(args.limit_s)
         time.sleep(0.2)  # what was put is on its way before the session closes
     print("done", flush=True)
     return 0 if finished.is_set() else 1

@@ -8,9 +8,11 @@ started as its own process with the run's endpoint and stopped by its PID.
 from __future__ import annotations
 
 import ast
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -51,7 +53,13 @@ def test_the_injector_imports_nothing_of_the_project() -> None:
 
 
 def _attacked(
-    out: Path, run_id: str, steps: int, args: list[str], *, realtime: bool = False
+    out: Path,
+    run_id: str,
+    steps: int,
+    args: list[str],
+    *,
+    realtime: bool = False,
+    keep_logs: bool = False,
 ) -> tuple[RunResult, subprocess.CompletedProcess[str]]:
     rogue: list[subprocess.Popen[str]] = []
 
@@ -69,7 +77,10 @@ def _attacked(
     s = scenario("paper-straight", steps=steps)
     try:
         result = run_distributed(
-            s, out=out, options=_open(run_id, realtime=realtime), on_spawned=spawned
+            s,
+            out=out,
+            options=replace(_open(run_id, realtime=realtime), keep_logs=keep_logs),
+            on_spawned=spawned,
         )
     finally:
         for p in rogue:
@@ -125,6 +136,39 @@ def test_single_forged_messages_change_nothing(tmp_path: Path) -> None:
     assert summary.lost_agents == []
     assert summary.messages.lost == 0 and summary.seq_jumps == 3  # the event and two commands
     assert strict_json_loads(dumps(summary))["rejections"]
+
+
+def test_a_flood_of_random_bytes_is_counted_changes_nothing_and_holds_nothing_open(
+    tmp_path: Path,
+) -> None:
+    """Distinct random payloads on agent 2's command key, 5,000 a second from step 5 until
+    after the run has ended: rejected and counted by the world and the recorder; the flight is
+    the unattacked one bit for bit; and the recorder's drain after the final clock ends on
+    quiet from the run's own publishers - the flood does not hold it (and the world, which
+    waits for it) open until the drain's limit of 60 s (the recorder's log would say so)."""
+    steps, run_id = 60, "rogue4"
+    run_sim(scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap")
+    result, rogue = _attacked(
+        tmp_path / "f.mcap", run_id, steps, ["--at", "5", "--attack", "flood"], keep_logs=True
+    )
+    assert "fired flood" in rogue.stdout
+    summary = result.summary
+    assert summary.exit is not None and summary.exit.logs is not None
+    logs = Path(summary.exit.logs)
+    try:
+        assert result.exit_code == 0, summary.exit
+        assert summary.complete is True and summary.steps == steps
+        assert truth_hash(tmp_path / "f.mcap") == truth_hash(tmp_path / "clean.mcap")
+        rejected = _rejected(result)
+        cmd = keys.command(run_id, 2)
+        assert rejected("world", cmd, "undecodable") > steps  # a flood, not a few messages
+        assert rejected("recorder", cmd, "undecodable") > steps
+        assert "the recorder is still running" not in (logs / "world.log").read_text()
+        recorder_log = (logs / "recorder.log").read_text().splitlines()
+        assert not [line for line in recorder_log if "ended at its limit" in line]
+        assert len(recorder_log) < rejected("recorder", cmd, "undecodable") / 10  # not 1 in 100
+    finally:
+        shutil.rmtree(logs, ignore_errors=True)
 
 
 RECOVERY_STEPS = 200
