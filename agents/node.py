@@ -42,6 +42,7 @@ from swarm.core.messages import (
     Sensors,
     Telemetry,
     decode,
+    encode,
 )
 from swarm.faults.inbound import InboundLinks
 from swarm.faults.links import LinkTable
@@ -93,7 +94,6 @@ class AgentNode:
         # The keys this agent publishes on, built once (they are the same every step).
         self._command_key = keys.command(run_id, agent)
         self._plan_key = keys.plan(run_id, agent)
-        self._telemetry_key = keys.telemetry(run_id, agent)
         self._faults_key = keys.agent_faults(run_id, agent)
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._inline = inline
@@ -216,39 +216,40 @@ class AgentNode:
                     inputs_mps2=[_vec3(u) for u in inputs],
                 ),
             )
+        command_seq = self._pub.next_seq()
+        telemetry = Telemetry(
+            publisher=self.name,
+            step=step,
+            seq=self._pub.next_seq(),
+            agent=self.agent,
+            controller=self.logic.controller_name,
+            solve_ms=out.solve_ms,
+            cost=float(result.cost) if result is not None else 0.0,
+            gains=(
+                np.asarray(result.gains).ravel().tolist()
+                if result is not None and result.gains is not None
+                else []
+            ),
+            error=tuple(out.error.tolist()),
+            u_mps2=_vec3(out.u_mps2),
+            neighbours_seen=out.neighbours_seen,
+            values=(
+                {name: float(v) for name, v in result.telemetry.items()}
+                if result is not None
+                else {}
+            ),
+        )
+        # One message for the world and the recorder: the telemetry rides in the command, as
+        # its raw JSON (docs/protocol.md, "Telemetry in the command").
         self._pub.send(
             self._command_key,
             Command(
                 publisher=self.name,
                 step=step,
-                seq=self._pub.next_seq(),
+                seq=command_seq,
                 agent=self.agent,
                 u_mps2=_vec3(out.u_mps2),
-            ),
-        )
-        self._pub.send(
-            self._telemetry_key,
-            Telemetry(
-                publisher=self.name,
-                step=step,
-                seq=self._pub.next_seq(),
-                agent=self.agent,
-                controller=self.logic.controller_name,
-                solve_ms=out.solve_ms,
-                cost=float(result.cost) if result is not None else 0.0,
-                gains=(
-                    np.asarray(result.gains).ravel().tolist()
-                    if result is not None and result.gains is not None
-                    else []
-                ),
-                error=tuple(out.error.tolist()),
-                u_mps2=_vec3(out.u_mps2),
-                neighbours_seen=out.neighbours_seen,
-                values=(
-                    {name: float(v) for name, v in result.telemetry.items()}
-                    if result is not None
-                    else {}
-                ),
+                telemetry=msgspec.Raw(encode(telemetry)),
             ),
         )
         if self.rejected:

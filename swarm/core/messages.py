@@ -11,7 +11,7 @@ Vectors are plain lists of floats with the unit and frame in the field name; all
 from __future__ import annotations
 
 import sys
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Any, Final, Literal, TypeVar
 
 import msgspec
 
@@ -101,20 +101,6 @@ class Sensors(Message, frozen=True, kw_only=True):
     reference: ReferenceSample | None = None
 
 
-class Command(Message, frozen=True, kw_only=True):
-    """``agent/<i>/cmd``: the input agent i asks for over the period starting at step k."""
-
-    agent: int
-    u_mps2: Vec3
-
-
-class Plan(Message, frozen=True, kw_only=True):
-    """``agent/<i>/plan``: the predicted input sequence of agent i (communication mode)."""
-
-    agent: int
-    inputs_mps2: list[Vec3]
-
-
 class Telemetry(Message, frozen=True, kw_only=True):
     """``agent/<i>/telemetry``: what agent i computed at step k."""
 
@@ -133,6 +119,58 @@ class Telemetry(Message, frozen=True, kw_only=True):
     """How many sensing neighbours had a usable estimate at this step."""
     values: dict[str, Finite] = msgspec.field(default_factory=dict)
     """The controller's named telemetry values (``Decision.telemetry``, docs/controllers.md)."""
+
+
+NO_TELEMETRY: Final = msgspec.Raw()
+"""A command's ``telemetry`` when it carries none: this very object (msgspec omits a default
+field by identity, so a command rebuilt without its telemetry must be given it)."""
+
+
+class Command(Message, frozen=True, kw_only=True, omit_defaults=True):
+    """``agent/<i>/cmd``: the input agent i asks for over the period starting at step k."""
+
+    agent: int
+    u_mps2: Vec3
+    telemetry: msgspec.Raw = NO_TELEMETRY
+    """The agent's :class:`Telemetry` of the same step, carried in its command: one message per
+    agent and step instead of two (docs/protocol.md, "Telemetry in the command"). Kept as the
+    raw JSON of the object (empty: none, and the command encodes as one without it always
+    did), so that the world admits the command without parsing it; the recorder decodes it as
+    a :class:`Telemetry` and writes it on ``agent/<i>/telemetry`` as if it had come there
+    (:func:`carried_telemetry`)."""
+
+
+def carried_telemetry(command: Command) -> bytes | None:
+    """The raw JSON of the telemetry ``command`` carries, or None (absent or ``null``)."""
+    raw = command.telemetry
+    if len(raw) == 0:
+        return None
+    data = bytes(raw)
+    return None if data == b"null" else data
+
+
+def _command_schema_type() -> type[msgspec.Struct]:
+    """:class:`Command` as its JSON Schema describes it: ``telemetry`` a :class:`Telemetry`
+    object or absent (msgspec has no schema for a raw field). Not a :class:`Message`: never
+    decoded or sent, only described."""
+
+    class Command(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+        publisher: str
+        step: Count
+        seq: Count
+        agent: int
+        u_mps2: Vec3
+        telemetry: Telemetry | None = None
+
+    Command.__doc__ = globals()["Command"].__doc__
+    return Command
+
+
+class Plan(Message, frozen=True, kw_only=True):
+    """``agent/<i>/plan``: the predicted input sequence of agent i (communication mode)."""
+
+    agent: int
+    inputs_mps2: list[Vec3]
 
 
 class Event(Message, frozen=True, kw_only=True):
@@ -193,6 +231,9 @@ _decoders: dict[type[Message], msgspec.json.Decoder[Any]] = {
 }
 
 
+_SCHEMA_TYPES: dict[type[Message], type[msgspec.Struct]] = {Command: _command_schema_type()}
+
+
 class MessageError(ValueError):
     """A payload that is not a valid message of the expected type."""
 
@@ -216,7 +257,12 @@ def decode(payload: bytes, message_type: type[M]) -> M:
     return message
 
 
+def schema_type(message_type: type[Message]) -> type[msgspec.Struct]:
+    """The struct whose msgspec JSON Schema describes ``message_type`` on the wire."""
+    return _SCHEMA_TYPES.get(message_type, message_type)
+
+
 def json_schema(message_type: type[Message]) -> bytes:
     """The JSON Schema (draft 2020-12) of a message type, as written into MCAP channels."""
-    schema = msgspec.json.schema(message_type)
+    schema = msgspec.json.schema(schema_type(message_type))
     return _encoder.encode(schema)

@@ -17,7 +17,7 @@ from typing import Any, Final
 
 import msgspec
 
-from swarm.core.messages import MESSAGE_TYPES, Message
+from swarm.core.messages import MESSAGE_TYPES, Message, schema_type
 
 PROTOCOL_VERSION: Final = 1
 """Raised when a change breaks an agent written against the previous version (a key, a
@@ -33,7 +33,7 @@ def schema_file_name(message_type: type[Message]) -> str:
 
 def message_schema(message_type: type[Message]) -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of one message, with the protocol version in its id."""
-    schema: dict[str, Any] = msgspec.json.schema(message_type)
+    schema: dict[str, Any] = msgspec.json.schema(schema_type(message_type))
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": f"uav-swarm-sil/protocol/v{PROTOCOL_VERSION}/{schema_file_name(message_type)}",

@@ -89,14 +89,19 @@ from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.admission import RejectionBook, publisher_may_send
 from swarm.core.messages import (
+    NO_TELEMETRY,
     Clock,
+    Command,
     Event,
     Faults,
     Message,
     MessageError,
+    Telemetry,
     Truth,
+    carried_telemetry,
     decode,
     encode,
+    schema_type,
 )
 from swarm.recording.chunk_policy import ChunkAge, ChunkLimits
 from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
@@ -176,7 +181,8 @@ def channel_schema(message_type: type[Message]) -> bytes:
     """The JSON Schema written for a message type's channels: msgspec's schema of the struct in
     the form Foxglove's reader takes (swarm/recording/foxglove_schema.py), titled
     ``swarm.<TypeName>``. Every valid message of the type validates against it."""
-    return foxglove_schema_bytes(msgspec.json.schema(message_type), title=schema_name(message_type))
+    schema = msgspec.json.schema(schema_type(message_type))
+    return foxglove_schema_bytes(schema, title=schema_name(message_type))
 
 
 class LiveSink(Protocol):
@@ -248,6 +254,9 @@ class Recorder:
 
         self.recorded = 0
         """Valid messages received and written on their channels."""
+        self.carried = 0
+        """Telemetry messages that came inside a command (docs/protocol.md, "Telemetry in the
+        command"): messages of their own for the counts, without a publication of their own."""
         self.rejected = 0
         """Payloads that were not valid messages for their key (each noted by an Event)."""
         self.impostors = 0
@@ -364,17 +373,25 @@ class Recorder:
             self.impostors += 1
         elif self._sim_step_ns is not None:
             log_time = self._step_log_ns(message.step)
+        data, carried = bytes(payload), None
+        command = message if isinstance(message, Command) else None
+        if command is not None:
+            carried = carried_telemetry(command)
+            if carried is not None:  # the command as it would have come without it
+                data = encode(msgspec.structs.replace(command, telemetry=NO_TELEMETRY))
         self._write(
             key,
             message_type,
             message.seq,
-            bytes(payload),
+            data,
             log_time,
             impostor=impostor,
             publish_time=publish_time,
         )
         self.recorded += 1
         self.counts[key] = self.counts.get(key, 0) + 1
+        if command is not None and carried is not None:
+            self._record_carried(key, command, carried, publish_time)
         if impostor:
             return None  # neither the recorder's clock nor a view of the truth
         if isinstance(message, Clock):
@@ -387,6 +404,45 @@ class Recorder:
         elif isinstance(message, Event):
             self._derive(key, message, log_time)
         return None
+
+    def _record_carried(
+        self, command_key: str, command: Command, data: bytes, publish_time: int
+    ) -> None:
+        """Write the telemetry a command carried on its agent's telemetry key, as if it had
+        come there (docs/protocol.md, "Telemetry in the command"); rejected on that key if it
+        is no Telemetry or names another publisher, agent or step than its command."""
+        self.carried += 1
+        key = command_key.removesuffix("cmd") + "telemetry"
+        log_time = self._now_log_ns(publish_time)
+        try:
+            telemetry = decode(data, Telemetry)
+        except MessageError as exc:
+            self._reject(key, "undecodable", f"in the command: {exc}", len(data), log_time)
+            return
+        ours = (command.publisher, command.agent, command.step)
+        if (telemetry.publisher, telemetry.agent, telemetry.step) != ours:
+            detail = (
+                f"telemetry of {telemetry.publisher!r}, agent {telemetry.agent}, step "
+                f"{telemetry.step} in the command of {ours[0]!r}, agent {ours[1]}, step {ours[2]}"
+            )
+            self._reject(key, "mismatch", detail, len(data), log_time)
+            return
+        impostor = not publisher_may_send(key, telemetry.publisher)
+        if impostor:
+            self.impostors += 1
+        elif self._sim_step_ns is not None:
+            log_time = self._step_log_ns(telemetry.step)
+        self._write(
+            key,
+            Telemetry,
+            telemetry.seq,
+            data,
+            log_time,
+            impostor=impostor,
+            publish_time=publish_time,
+        )
+        self.recorded += 1
+        self.counts[key] = self.counts.get(key, 0) + 1
 
     # -- time --------------------------------------------------------------------------------
 

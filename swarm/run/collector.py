@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from numpy.typing import ArrayLike
 
 from swarm.core import keys
-from swarm.core.messages import MessageError, Telemetry, Truth, decode
+from swarm.core.messages import Command, MessageError, Telemetry, Truth, carried_telemetry, decode
 from swarm.core.truth_series import TruthSeries, truth_series
 from swarm.transport.bus import Bus, Subscription
 
@@ -28,6 +28,7 @@ class RunCollector:
         self._subs.append(
             bus.subscribe(f"{keys.run_prefix(run_id)}/agent/*/telemetry", self._on_telemetry)
         )
+        self._subs.append(bus.subscribe(keys.commands(run_id), self._on_command))
 
     def _on_truth(self, key: str, payload: bytes) -> None:
         try:
@@ -44,6 +45,15 @@ class RunCollector:
             return
         with self._lock:
             self.solve_ms.append(msg.solve_ms)
+
+    def _on_command(self, key: str, payload: bytes) -> None:
+        """The telemetry a command carries (docs/protocol.md, "Telemetry in the command")."""
+        try:
+            carried = carried_telemetry(decode(payload, Command))
+        except MessageError:
+            return
+        if carried is not None:
+            self._on_telemetry(key, carried)
 
     def close(self) -> None:
         for sub in self._subs:

@@ -146,7 +146,11 @@ def run_sim(
             series, offsets_m=offsets, ts_s=scenario.time.ts_s, solve_ms=collector.solve_ms
         ),
         messages=MessageCounts(
-            published=published, recorded=recorder.recorded, lost=None, duplicated=None
+            # a telemetry carried in a command is a message of its own (docs/protocol.md)
+            published=published + recorder.carried,
+            recorded=recorder.recorded,
+            lost=None,
+            duplicated=None,
         ),
         degraded=bool(failures),
         complete=None,

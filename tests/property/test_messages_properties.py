@@ -20,6 +20,7 @@ from swarm.core import keys
 from swarm.core.messages import (
     MAX_COUNT,
     MESSAGE_TYPES,
+    NO_TELEMETRY,
     Clock,
     Command,
     Event,
@@ -65,6 +66,9 @@ def strategy_for(tp: Any) -> st.SearchStrategy[Any]:
         return st.dictionaries(strategy_for(args[0]), strategy_for(args[1]), max_size=3)
     if origin in (Union, types.UnionType):
         return st.one_of(*(strategy_for(a) for a in args))
+    if tp is msgspec.Raw:  # a command's carried telemetry: none, or a Telemetry's raw JSON
+        carried = struct_strategy(Telemetry).map(lambda t: msgspec.Raw(encode(t)))
+        return st.one_of(st.just(NO_TELEMETRY), carried)
     if isinstance(tp, type) and issubclass(tp, msgspec.Struct):
         return struct_strategy(tp)
     raise TypeError(f"no strategy for {tp!r}")
@@ -116,7 +120,7 @@ def _valid_or_message_error(payload: bytes, message_type: type[Message]) -> Mess
         return None
     assert type(message) is message_type
     assert message.step >= 0 and message.seq >= 0
-    builtins = msgspec.to_builtins(message)
+    builtins = json.loads(encode(message))
     assert _finite(builtins)
     return message
 
@@ -170,7 +174,7 @@ def _replace(value: Any, path: tuple[Any, ...], new: Any) -> Any:
 @given(data=st.data())
 def test_decode_mutated_valid_message(message_type: type[Message], data: st.DataObject) -> None:
     """Replace one node of a valid message by a random JSON value: valid, or MessageError."""
-    builtins = msgspec.to_builtins(data.draw(struct_strategy(message_type)))
+    builtins = json.loads(encode(data.draw(struct_strategy(message_type))))
     path = data.draw(st.sampled_from(_leaf_paths(builtins)))
     mutated = _replace(builtins, path, data.draw(JSON_VALUES))
     _valid_or_message_error(json.dumps(mutated).encode(), message_type)

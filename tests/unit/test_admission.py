@@ -144,3 +144,21 @@ def test_a_clock_moved_by_a_forged_first_bundle_comes_back_within_three_bundles(
         bus.publish(key, _bundle(s.time.steps, step))
     node.spin_once()
     assert node.processed == 3 and node._last_step == 8  # 40, then 7 (adopted) and 8
+
+
+def test_the_world_applies_a_command_whatever_telemetry_it_carries() -> None:
+    """The world does not read a command's telemetry (docs/protocol.md, "Telemetry in the
+    command"): a command carrying well-formed JSON that is no Telemetry at all is applied,
+    the same as one carrying none; the recorder rejects such telemetry alone."""
+    bus = InMemoryBus()
+    events = _events(bus)
+    world = WorldNode(bus, run_id=RUN, scenario=straight(), late_commands=False)
+    key = keys.command(RUN, 2)
+    world.publish_step()
+    plain = Command(publisher="agent/2", step=0, seq=0, agent=2, u_mps2=(0.25, 0.0, 0.0))
+    carrying = msgspec.structs.replace(plain, telemetry=msgspec.Raw(b'{"not": ["telemetry"]}'))
+    bus.publish(key, encode(carrying))
+    assert 2 in world._answered
+    world.advance()
+    assert world.model.u_applied[1][0] == pytest.approx(0.25)
+    assert not [e for e in events if e.kind == "rejected_message"]

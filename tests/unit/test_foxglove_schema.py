@@ -22,6 +22,7 @@ from swarm.core.messages import (
     Truth,
     VisionMeasurement,
     encode,
+    schema_type,
 )
 from swarm.recording.foxglove_schema import UNTYPED_NOTE, foxglove_form, violations
 from swarm.recording.writer import channel_schema
@@ -68,7 +69,7 @@ def test_what_the_reader_takes() -> None:
 
 @pytest.mark.parametrize("message_type", MESSAGE_TYPES, ids=lambda t: t.__name__)
 def test_every_message_type_has_a_foxglove_form(message_type: type[Message]) -> None:
-    raw = msgspec.json.schema(message_type)
+    raw = msgspec.json.schema(schema_type(message_type))
     assert violations(raw)  # msgspec's own schema is what Foxglove rejected (issue 15)
     form = json.loads(channel_schema(message_type))
     assert violations(form) == []

@@ -672,3 +672,72 @@ def test_the_live_sink_gets_what_is_written() -> None:
     assert sink.messages == written and len(written) > 0
     truth_times = [t for topic, _, t in written if topic == foxglove.SCENE_TOPIC]
     assert sink.times == truth_times and len(truth_times) == n_truth(sent)
+
+
+# -- telemetry carried in a command (docs/protocol.md, "Telemetry in the command") -----------
+
+
+def _carrying(telemetry: bytes, agent: int = 1) -> tuple[Command, bytes]:
+    """Agent ``agent``'s command of step 3 alone, and its payload carrying ``telemetry``."""
+    command = Command(
+        publisher=f"agent/{agent}", step=3, seq=8, agent=agent, u_mps2=(0.5, 0.0, 0.0)
+    )
+    return command, encode(msgspec.structs.replace(command, telemetry=msgspec.Raw(telemetry)))
+
+
+def _telemetry(**changes: object) -> Telemetry:
+    t = Telemetry(publisher="agent/1", step=3, seq=9, agent=1, controller="dmpc", solve_ms=0.2,
+                  cost=1.5, gains=[1.0, 2.0], error=(0, 0, 0, 0, 0, 0), u_mps2=(0.5, 0, 0),
+                  neighbours_seen=1)  # fmt: skip
+    return msgspec.structs.replace(t, **changes)
+
+
+def _written(out: io.BytesIO) -> list[tuple[str, bytes]]:
+    out.seek(0)
+    return [(c.topic, m.data) for _s, c, m in make_reader(out).iter_messages()]
+
+
+def test_a_carried_telemetry_is_recorded_as_if_it_had_come_on_its_own_key() -> None:
+    """The command without its telemetry, byte for byte the one that never had it, on the
+    command key; the telemetry, byte for byte as carried, on the telemetry key, after it."""
+    telemetry = encode(_telemetry())
+    command, payload = _carrying(telemetry)
+    out = io.BytesIO()
+    rec = Recorder(out, run_id=RUN, config_json=CONFIG, metadata=META, log_time_ns=counter_clock())
+    rec.on_message(keys.command(RUN, 1), payload)
+    rec.close()
+    assert (rec.recorded, rec.carried, rec.rejected) == (2, 1, 0)
+    assert _written(out) == [
+        (keys.command(RUN, 1), encode(command)),
+        (keys.telemetry(RUN, 1), telemetry),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("telemetry", "reason"),
+    [
+        (encode(_telemetry(agent=2)), "mismatch"),
+        (encode(_telemetry(step=4)), "mismatch"),
+        (encode(_telemetry(publisher="agent/2")), "mismatch"),
+        (b'{"publisher": "agent/1"}', "undecodable"),
+        (b"[1, 2]", "undecodable"),
+    ],
+)
+def test_a_carried_telemetry_that_is_not_its_commands_is_rejected_alone(
+    telemetry: bytes, reason: str
+) -> None:
+    command, payload = _carrying(telemetry)
+    out = io.BytesIO()
+    rec = Recorder(out, run_id=RUN, config_json=CONFIG, metadata=META, log_time_ns=counter_clock())
+    rec.on_message(keys.command(RUN, 1), payload)
+    rec.close()
+    assert (rec.recorded, rec.rejected) == (1, 1)
+    written = _written(out)
+    assert written[0] == (keys.command(RUN, 1), encode(command))
+    assert [topic for topic, _ in written] == [
+        keys.command(RUN, 1),
+        keys.events(RUN),
+        "/foxglove/log",
+    ]
+    assert json.loads(written[1][1])["reason"] == reason
+    assert json.loads(written[1][1])["source"] == keys.telemetry(RUN, 1)
