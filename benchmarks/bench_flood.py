@@ -37,10 +37,10 @@ from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.messages import Command, Truth, encode
 from swarm.run.launcher import Child, RunOptions, run_distributed
+from swarm.security.certs import RoleFiles, role_files
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 
 BATCH_S = 0.01
-KEEP = False
 
 
 KINDS = ("garbage", "random", "forged", "truth")
@@ -50,6 +50,9 @@ BASELINES = ("alone", "elsewhere")
 messages into a zenoh session connected to nothing (the flooder's own CPU on the shared
 cores), ``elsewhere`` through the world's router on a key outside the run (no subscriber:
 the router's receiving and dropping them too)."""
+SECURE_KINDS = ("garbage", "random", "forged")
+"""What a certificate holder may flood in a secure run: its own agent's keys (the ACL drops
+the rest, docs/security.md)."""
 RANDOM_POOL = 4096
 """Distinct random payloads a ``random`` flood cycles through (none equal to the last one on
 its key, so no receiver can set it aside as a repeat)."""
@@ -74,15 +77,22 @@ def _payloads(kind: str) -> list[bytes]:
 
 
 def _flood(
-    endpoint: str, key: str, kind: str, rate: float, stop: threading.Event, started: list[float]
+    endpoint: str,
+    key: str,
+    kind: str,
+    rate: float,
+    stop: threading.Event,
+    started: list[float],
+    tls: RoleFiles | None = None,
 ) -> int:
     """Publish on ``key`` at ``rate`` per second until ``stop``; returns how many were sent.
-    Appends to ``started`` the time of the first message (once the session is open)."""
+    Appends to ``started`` the time of the first message (once the session is open). ``tls``:
+    the certificate the flooder holds (a secure run)."""
     payloads = _payloads(kind)
     options = (
         ZenohOptions(mode="peer")  # connected to nothing
         if kind == "alone"
-        else ZenohOptions(mode="client", connect=(endpoint,))
+        else ZenohOptions(mode="client", connect=(endpoint,), tls=tls)
     )
     deadline = time.monotonic() + 60.0
     while True:
@@ -108,7 +118,20 @@ def _flood(
     return sent
 
 
-def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
+def _agent_2_files(children: list[Child]) -> RoleFiles:
+    """The certificate of the process that holds agent 2, from its command line: what a
+    flooder that took over that process, or stole its key, would hold."""
+    holder = next(c for c in children if c.role != "world" and "2" in _ids(c.argv))
+    return role_files(Path(holder.argv[holder.argv.index("--tls") + 1]), holder.role)
+
+
+def _ids(argv: list[str]) -> list[str]:
+    return [argv[i + 1] for i, a in enumerate(argv) if a == "--id"]
+
+
+def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> dict[str, Any]:
+    """One lockstep run under ``kind``'s flood (None: none); ``secure``: a secure run, the
+    flooder holding the certificate of agent 2's process (docs/security.md)."""
     s = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="bench", steps=steps)
     run_id = f"flood-{kind or 'none'}"
     if kind == "truth":
@@ -128,8 +151,10 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
         world = next(c for c in children if c.role == "world")
         endpoint = world.argv[world.argv.index("--listen") + 1]
 
+        tls = _agent_2_files(children) if secure else None
+
         def body() -> None:
-            sent.append(_flood(endpoint, key, kind, rate, stop, started))
+            sent.append(_flood(endpoint, key, kind, rate, stop, started, tls))
 
         t = threading.Thread(target=body, daemon=True)
         t.start()
@@ -139,7 +164,7 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
         result = run_distributed(
             s,
             out=Path(tmp) / "run.mcap",
-            options=RunOptions(run_id=run_id, secure=False, keep_logs=KEEP),
+            options=RunOptions(run_id=run_id, secure=secure),
             on_spawned=spawned,
         )
     ended = time.monotonic()
@@ -152,6 +177,7 @@ def one_run(steps: int, kind: str | None, rate: float) -> dict[str, Any]:
     rejected = sum(r.count for r in summary.rejections if r.receiver == receiver and r.key == key)
     flood_s = ended - started[0] if started else 0.0
     return {
+        "secure": secure,
         "flood": kind or "none",
         "key": key.split("/", 2)[-1],
         "exit_code": result.exit_code,
@@ -194,14 +220,14 @@ def side_by_side(reference: Path, steps: int, rate: float, reps: int) -> None:
 
 
 def _flooded(
-    steps: int, kinds: list[str], rate: float, reps: int, *, verbose: bool
+    steps: int, kinds: list[str], rate: float, reps: int, *, verbose: bool, secure: bool = False
 ) -> list[dict[str, Any]]:
     """``reps`` rounds of an unflooded run and one run per kind, in turn (a drift of the
     machine's load hits every kind alike); per kind the run of median steps/s."""
     runs: dict[str, list[dict[str, Any]]] = {}
     for rep in range(reps):
         for kind in (None, *kinds):
-            row = one_run(steps, kind, rate)
+            row = one_run(steps, kind, rate, secure)
             runs.setdefault(row["flood"], []).append(row)
             if verbose and reps > 1:
                 print(f"  rep {rep} {row['flood']:<9} {row['steps_per_s'] or 0:7.1f} steps/s")
@@ -230,18 +256,30 @@ def main(argv: list[str] | None = None) -> None:
         help="the floods, each beside an unflooded run; the baselines: "
         "alone (the flooder's own CPU), elsewhere (through the router, to no subscriber)",
     )
+    parser.add_argument(
+        "--secure",
+        action="store_true",
+        help="a secure run, the flooder holding the certificate of agent 2's process "
+        f"(--kinds {' '.join(SECURE_KINDS)})",
+    )
     args = parser.parse_args(argv)
     if args.reference is not None:
         side_by_side(args.reference, args.steps, args.rate, args.reps)
         return
-    rows = _flooded(args.steps, args.kinds, args.rate, args.reps, verbose=not args.json)
+    if args.secure and set(args.kinds) - set(SECURE_KINDS):
+        parser.error(f"--secure floods agent 2's keys only: --kinds {' '.join(SECURE_KINDS)}")
+    rows = _flooded(
+        args.steps, args.kinds, args.rate, args.reps, verbose=not args.json, secure=args.secure
+    )
     base = next(r for r in rows if r["flood"] == "none")["steps_per_s"] or 0.0
     for row in rows:
         row["relative"] = (row["steps_per_s"] or 0.0) / base if base else None
     if args.json:
         print(json.dumps({"benchmark": "flood", "rate": args.rate, "runs": rows}))
         return
-    print(f"lockstep paper-straight, {args.steps} steps, flood {args.rate:.0f} msg/s on one key")
+    mode = "secure, the flooder holding agent 2's process certificate" if args.secure else "open"
+    rate = f"{args.rate:.0f} msg/s"
+    print(f"lockstep paper-straight ({mode}), {args.steps} steps, flood {rate} on one key")
     head = f"{'flood':<9} {'key':<14} {'steps/s':>8} {'relative':>8} {'sent':>8} {'msg/s':>8}"
     print(f"{head} {'rejected':>9}")
     for r in rows:
