@@ -72,13 +72,16 @@ class Fit:
         return self.a1 * n + self.a2 * p
 
 
-def load_runs(paths: list[Path]) -> list[Measured]:
-    """This tree's runs (every rep) from bench_ab's JSON files; failed runs are skipped."""
+def load_runs(paths: list[Path], controller: str | None = "dmpc") -> list[Measured]:
+    """This tree's runs (every rep) of ``controller`` (None: every controller) from bench_ab's
+    JSON files; failed runs are skipped."""
     out: list[Measured] = []
     for path in paths:
         data = json.loads(path.read_text())
         for entry in data["table"]:
             if entry["tree"] != "this":
+                continue
+            if controller is not None and entry.get("controller") != controller:
                 continue
             for run in entry["runs"]:
                 r = run["result"]
@@ -200,8 +203,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="bench_ab --json outputs")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument(
+        "--controller",
+        default="dmpc",
+        help="fit the runs of this controller only (default dmpc; 'all': every run, as before)",
+    )
     args = parser.parse_args(argv)
-    runs = load_runs(args.runs)
+    runs = load_runs(args.runs, None if args.controller == "all" else args.controller)
     if len({(r.agents, r.processes) for r in runs}) < 3 or len({r.agents for r in runs}) < 2:
         parser.error("need runs of at least 3 (N, processes) configurations and 2 sizes N")
     out = report(runs, fit(runs))
