@@ -368,28 +368,13 @@ class Recorder:
         except MessageError as exc:
             self._reject(key, "undecodable", str(exc), len(payload), log_time)
             return None
-        impostor = not publisher_may_send(key, message.publisher)
-        if impostor:
-            self.impostors += 1
-        elif self._sim_step_ns is not None:
-            log_time = self._step_log_ns(message.step)
         data, carried = bytes(payload), None
         command = message if isinstance(message, Command) else None
         if command is not None:
             carried = carried_telemetry(command)
             if carried is not None:  # the command as it would have come without it
                 data = encode(msgspec.structs.replace(command, telemetry=NO_TELEMETRY))
-        self._write(
-            key,
-            message_type,
-            message.seq,
-            data,
-            log_time,
-            impostor=impostor,
-            publish_time=publish_time,
-        )
-        self.recorded += 1
-        self.counts[key] = self.counts.get(key, 0) + 1
+        impostor = self._write_valid(key, message_type, message, data, log_time, publish_time)
         if command is not None and carried is not None:
             self._record_carried(key, command, carried, publish_time)
         if impostor:
@@ -427,15 +412,29 @@ class Recorder:
             )
             self._reject(key, "mismatch", detail, len(data), log_time)
             return
-        impostor = not publisher_may_send(key, telemetry.publisher)
+        self._write_valid(key, Telemetry, telemetry, data, log_time, publish_time)
+
+    def _write_valid(
+        self,
+        key: str,
+        message_type: type[Message],
+        message: Message,
+        data: bytes,
+        log_time: int,
+        publish_time: int,
+    ) -> bool:
+        """Write a valid message on its channel, or on its impostor channel if its publisher
+        cannot have sent it on ``key`` (returns whether it was an impostor); log time: its
+        step's, unless an impostor's."""
+        impostor = not publisher_may_send(key, message.publisher)
         if impostor:
             self.impostors += 1
         elif self._sim_step_ns is not None:
-            log_time = self._step_log_ns(telemetry.step)
+            log_time = self._step_log_ns(message.step)
         self._write(
             key,
-            Telemetry,
-            telemetry.seq,
+            message_type,
+            message.seq,
             data,
             log_time,
             impostor=impostor,
@@ -443,6 +442,7 @@ class Recorder:
         )
         self.recorded += 1
         self.counts[key] = self.counts.get(key, 0) + 1
+        return impostor
 
     # -- time --------------------------------------------------------------------------------
 
