@@ -139,6 +139,11 @@ class Command(Message, frozen=True, kw_only=True, omit_defaults=True):
     a :class:`Telemetry` and writes it on ``agent/<i>/telemetry`` as if it had come there
     (:func:`carried_telemetry`)."""
 
+    def __post_init__(self) -> None:
+        # An empty Raw that is not NO_TELEMETRY itself would encode as `"telemetry":}`.
+        if len(self.telemetry) == 0 and self.telemetry is not NO_TELEMETRY:
+            msgspec.structs.force_setattr(self, "telemetry", NO_TELEMETRY)
+
 
 def carried_telemetry(command: Command) -> bytes | None:
     """The raw JSON of the telemetry ``command`` carries, or None (absent or ``null``)."""

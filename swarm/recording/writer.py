@@ -322,8 +322,9 @@ class Recorder:
 
     # -- recording ---------------------------------------------------------------------------
 
-    def on_message(self, key: str, payload: bytes) -> None:
-        """Validate one publication and write it (or an Event saying why it was rejected)."""
+    def on_message(self, key: str, payload: bytes) -> bool:
+        """Validate one publication and write it (or an Event saying why it was rejected);
+        whether a message from a publisher that may send it was written."""
         if self._closing:
             # Checked before the lock: a thread delivering a backlog would otherwise win the
             # lock again and again and starve close() (seen: a recorder interrupted mid-run
@@ -331,16 +332,18 @@ class Recorder:
             self.ignored_after_close += 1
             if self.ignored_after_close == 1:
                 _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
-            return
+            return False
         with self._lock:
             if self._closed:
                 self.ignored_after_close += 1
                 if self.ignored_after_close == 1:
                     _log.warning("recorder for run %r is closed: ignoring %r", self.run_id, key)
-                return
+                return False
+            genuine = self.recorded - self.impostors
             sim_t_s = self._record(key, payload)
             if self._chunk_age is not None and self._chunk_age.added(sim_t_s):
                 self._close_chunk()
+            return self.recorded - self.impostors > genuine
 
     def _record(self, key: str, payload: bytes) -> float | None:
         """Write one publication (or its rejection); the world's time if it is a clock.
@@ -370,11 +373,13 @@ class Recorder:
             return None
         data, carried = bytes(payload), None
         command = message if isinstance(message, Command) else None
-        if command is not None:
-            carried = carried_telemetry(command)
-            if carried is not None:  # the command as it would have come without it
-                data = encode(msgspec.structs.replace(command, telemetry=NO_TELEMETRY))
-        impostor = self._write_valid(key, message_type, message, data, log_time, publish_time)
+        if command is not None and command.telemetry is not NO_TELEMETRY:
+            carried = carried_telemetry(command)  # None for "telemetry": null
+            # the command as it would have come without it
+            data = encode(msgspec.structs.replace(command, telemetry=NO_TELEMETRY))
+        impostor, log_time = self._write_valid(
+            key, message_type, message, data, log_time, publish_time
+        )
         if command is not None and carried is not None:
             self._record_carried(key, command, carried, publish_time)
         if impostor:
@@ -412,6 +417,10 @@ class Recorder:
             )
             self._reject(key, "mismatch", detail, len(data), log_time)
             return
+        if telemetry.seq == command.seq:  # one seq, two messages: the counts would see a repeat
+            detail = f"telemetry with its command's own seq {command.seq}"
+            self._reject(key, "mismatch", detail, len(data), log_time)
+            return
         self._write_valid(key, Telemetry, telemetry, data, log_time, publish_time)
 
     def _write_valid(
@@ -422,10 +431,10 @@ class Recorder:
         data: bytes,
         log_time: int,
         publish_time: int,
-    ) -> bool:
+    ) -> tuple[bool, int]:
         """Write a valid message on its channel, or on its impostor channel if its publisher
-        cannot have sent it on ``key`` (returns whether it was an impostor); log time: its
-        step's, unless an impostor's."""
+        cannot have sent it on ``key``; log time: its step's (with ``sim_step_ns``), unless an
+        impostor's, which keeps ``log_time``. Returns (impostor, the log time written)."""
         impostor = not publisher_may_send(key, message.publisher)
         if impostor:
             self.impostors += 1
@@ -442,7 +451,7 @@ class Recorder:
         )
         self.recorded += 1
         self.counts[key] = self.counts.get(key, 0) + 1
-        return impostor
+        return impostor, log_time
 
     # -- time --------------------------------------------------------------------------------
 

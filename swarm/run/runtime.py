@@ -406,8 +406,8 @@ def run_recorder(
     clock is in the file every earlier world message is too, however far the
     recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
     ``quiet_s`` without a message recorded from a publisher that may send it - rejected
-    payloads and impostors do not count, so a flood cannot hold the run's end open - at most
-    ``drain_limit_s``).
+    payloads and impostors do not count, so a flood of garbage, repeats or impostors cannot
+    hold the run's end open - at most ``drain_limit_s``).
 
     Killed with SIGKILL at any moment, the recorder leaves a file that ``swarm log recover``
     reads to within 1 s of what it had received (swarm/recording/chunk_policy.py): this loop
@@ -442,11 +442,9 @@ def run_recorder(
         try:
 
             def on_any(key: str, payload: bytes) -> None:
-                genuine = recorder.recorded - recorder.impostors
-                recorder.on_message(key, payload)
-                if recorder.recorded - recorder.impostors > genuine:
+                if recorder.on_message(key, payload):
                     # Only what was written from a publisher that may send it holds the drain
-                    # open: a flood of garbage, repeats or impostors never ends it otherwise.
+                    # open: a flood of garbage, repeats or impostors does not.
                     last_message[0] = time.monotonic()
                 if key == clock_key:
                     try:

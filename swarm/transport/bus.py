@@ -40,8 +40,8 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-Callback = Callable[[str, bytes], None]
-"""Called with (concrete key, payload) for every matching publication."""
+Callback = Callable[[str, bytes], object]
+"""Called with (concrete key, payload) for every matching publication; its result is ignored."""
 
 AliveCallback = Callable[[str, bool], None]
 """Called with (concrete key, alive) for every appearance or disappearance of a matching token."""

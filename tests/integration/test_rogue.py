@@ -8,6 +8,7 @@ started as its own process with the run's endpoint and stopped by its PID.
 from __future__ import annotations
 
 import ast
+import math
 import shutil
 import subprocess
 import sys
@@ -166,7 +167,9 @@ def test_a_flood_of_random_bytes_is_counted_changes_nothing_and_holds_nothing_op
         assert "the recorder is still running" not in (logs / "world.log").read_text()
         recorder_log = (logs / "recorder.log").read_text().splitlines()
         assert not [line for line in recorder_log if "ended at its limit" in line]
-        assert len(recorder_log) < rejected("recorder", cmd, "undecodable") / 10  # not 1 in 100
+        # the first 10 rejections, then one line a second (not one per 100 rejections)
+        logged = [line for line in recorder_log if "recorder rejected a payload" in line]
+        assert len(logged) <= 10 + math.ceil(summary.wall_time_s) + 2
     finally:
         shutil.rmtree(logs, ignore_errors=True)
 

@@ -65,8 +65,11 @@ def test_the_thread_reader_sees_a_busy_thread_of_this_process() -> None:
     after = thread_samples(os.getpid())
     stop.set()
     worker.join()
-    assert len(after) > len(before)  # the spinning thread is a new entry
-    assert sum(s.cpu_s for s in after.values()) > sum(s.cpu_s for s in before.values())
+    # the spinning thread is a new entry, by its thread id (other threads of the test process,
+    # an earlier test's, may come and go meanwhile: their number says nothing)
+    mine = [name for name in after if name.endswith(f"#{worker.native_id}")]
+    assert len(mine) == 1 and mine[0] not in before
+    assert after[mine[0]].cpu_s > 0.0
 
 
 def test_the_fit_recovers_the_costs_it_was_made_from() -> None:
