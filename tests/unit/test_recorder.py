@@ -719,6 +719,7 @@ def test_a_carried_telemetry_is_recorded_as_if_it_had_come_on_its_own_key() -> N
         (encode(_telemetry(agent=2)), "mismatch"),
         (encode(_telemetry(step=4)), "mismatch"),
         (encode(_telemetry(publisher="agent/2")), "mismatch"),
+        (encode(_telemetry(seq=8)), "mismatch"),  # its command's own seq
         (b'{"publisher": "agent/1"}', "undecodable"),
         (b"[1, 2]", "undecodable"),
     ],
@@ -741,3 +742,21 @@ def test_a_carried_telemetry_that_is_not_its_commands_is_rejected_alone(
     ]
     assert json.loads(written[1][1])["reason"] == reason
     assert json.loads(written[1][1])["source"] == keys.telemetry(RUN, 1)
+
+
+def test_a_null_telemetry_is_no_telemetry_and_is_not_kept_in_the_command() -> None:
+    command, payload = _carrying(b"null")
+    out = io.BytesIO()
+    rec = Recorder(out, run_id=RUN, config_json=CONFIG, metadata=META, log_time_ns=counter_clock())
+    rec.on_message(keys.command(RUN, 1), payload)
+    rec.close()
+    assert (rec.recorded, rec.carried, rec.rejected) == (1, 0, 0)
+    assert _written(out) == [(keys.command(RUN, 1), encode(command))]
+
+
+def test_an_empty_raw_telemetry_encodes_as_none() -> None:
+    """A command given an empty Raw (not NO_TELEMETRY itself) still encodes as valid JSON."""
+    command, _ = _carrying(b"{}")
+    rebuilt = msgspec.structs.replace(command, telemetry=msgspec.Raw(b""))
+    assert encode(rebuilt) == encode(command)
+    assert decode(encode(rebuilt), Command) == command
