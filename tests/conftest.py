@@ -116,13 +116,16 @@ def unstarted_run(
     out = tmp_path_factory.mktemp("unstarted") / "nostart.mcap"
     argv = [sys.executable, "-m", "cli", "run", "paper-straight", "--steps", "20"]
     argv += ["--external-agent", "2", "--startup-timeout", "2", "--out", str(out)]
+    # The logs a failed start keeps go under pytest's root: a session fixture runs before
+    # _run_directories_under_pytest sets TMPDIR for a test (each CI run left one in /tmp).
+    logs = tmp_path_factory.mktemp("unstarted-run-dirs")
     done = subprocess.run(
         argv,
         capture_output=True,
         timeout=120,
         text=True,
         check=False,
-        env={**os.environ, "COLUMNS": "400"},
+        env={**os.environ, "COLUMNS": "400", "TMPDIR": str(logs)},
     )
     return done, out
 
