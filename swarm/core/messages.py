@@ -11,6 +11,7 @@ Vectors are plain lists of floats with the unit and frame in the field name; all
 from __future__ import annotations
 
 import sys
+import typing
 from typing import Annotated, Any, Final, Literal, TypeVar
 
 import msgspec
@@ -156,19 +157,23 @@ def carried_telemetry(command: Command) -> bytes | None:
 
 def _command_schema_type() -> type[msgspec.Struct]:
     """:class:`Command` as its JSON Schema describes it: ``telemetry`` a :class:`Telemetry`
-    object or absent (msgspec has no schema for a raw field). Not a :class:`Message`: never
-    decoded or sent, only described."""
-
-    class Command(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-        publisher: str
-        step: Count
-        seq: Count
-        agent: int
-        u_mps2: Vec3
-        telemetry: Telemetry | None = None
-
-    Command.__doc__ = globals()["Command"].__doc__
-    return Command
+    object or absent (msgspec has no schema for a raw field). Built from Command's own fields,
+    so the two cannot drift apart; not a :class:`Message`: never decoded or sent, only
+    described."""
+    hints = typing.get_type_hints(Command, include_extras=True)
+    fields: list[tuple[str, Any] | tuple[str, Any, Any]] = []
+    for field in msgspec.structs.fields(Command):
+        if field.name == "telemetry":
+            fields.append((field.name, Telemetry | None, None))
+        elif field.required:
+            fields.append((field.name, hints[field.name]))
+        else:
+            fields.append((field.name, hints[field.name], field.default))
+    described = msgspec.defstruct(
+        "Command", fields, kw_only=True, frozen=True, forbid_unknown_fields=True, module=__name__
+    )
+    described.__doc__ = Command.__doc__
+    return described
 
 
 class Plan(Message, frozen=True, kw_only=True):

@@ -400,7 +400,8 @@ class Recorder:
     ) -> None:
         """Write the telemetry a command carried on its agent's telemetry key, as if it had
         come there (docs/protocol.md, "Telemetry in the command"); rejected on that key if it
-        is no Telemetry or names another publisher, agent or step than its command."""
+        is no Telemetry, names another publisher, agent or step than its command, or reuses
+        its command's seq."""
         self.carried += 1
         key = command_key.removesuffix("cmd") + "telemetry"
         log_time = self._now_log_ns(publish_time)
@@ -410,15 +411,14 @@ class Recorder:
             self._reject(key, "undecodable", f"in the command: {exc}", len(data), log_time)
             return
         ours = (command.publisher, command.agent, command.step)
-        if (telemetry.publisher, telemetry.agent, telemetry.step) != ours:
+        if (telemetry.publisher, telemetry.agent, telemetry.step) != ours or (
+            telemetry.seq == command.seq  # one seq, two messages: the counts would see a repeat
+        ):
             detail = (
                 f"telemetry of {telemetry.publisher!r}, agent {telemetry.agent}, step "
-                f"{telemetry.step} in the command of {ours[0]!r}, agent {ours[1]}, step {ours[2]}"
+                f"{telemetry.step}, seq {telemetry.seq} in the command of {ours[0]!r}, agent "
+                f"{ours[1]}, step {ours[2]}, seq {command.seq}"
             )
-            self._reject(key, "mismatch", detail, len(data), log_time)
-            return
-        if telemetry.seq == command.seq:  # one seq, two messages: the counts would see a repeat
-            detail = f"telemetry with its command's own seq {command.seq}"
             self._reject(key, "mismatch", detail, len(data), log_time)
             return
         self._write_valid(key, Telemetry, telemetry, data, log_time, publish_time)
