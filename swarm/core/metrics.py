@@ -9,11 +9,12 @@ runtime and offline analysis compute the same numbers the same way.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import msgspec
 import numpy as np
 
-from swarm.core.frames import FloatArray
+from swarm.core.frames import FloatArray, IntArray
 
 SETTLING_THRESHOLD_M = 0.5
 
@@ -54,23 +55,78 @@ class ClosestPair(msgspec.Struct, frozen=True, kw_only=True):
     """The two UAVs, 1-based ids, smaller first."""
 
 
+DENSE_MAX_UAVS = 128
+"""Up to this many UAVs, :func:`nearest_per_frame` computes every pairwise distance with numpy
+(N^2 a frame); beyond, a k-d tree per frame (scipy, whose import alone costs ~0.4 s: the
+launcher of every small run would pay it for one summary; docs/decisions.md, "The closest pair
+without scipy at small N")."""
+_DENSE_ELEMENTS = 1 << 21
+"""Pairwise distances held at once by the dense path (16 MB of float64)."""
+
+
+class FrameNearest(NamedTuple):
+    """Per frame (row of the positions): the smallest distance between two UAVs, the pair
+    (0-based; ``first`` is the lowest-numbered UAV whose nearest neighbour is that close,
+    ``other`` that neighbour) and, given a threshold, how many pairs are at most that far."""
+
+    distance_m: FloatArray
+    first: IntArray
+    other: IntArray
+    within: IntArray | None
+
+
+def nearest_per_frame(positions_m: FloatArray, within_m: float | None = None) -> FrameNearest:
+    """:class:`FrameNearest` of positions (K, N, 3), N >= 2: distances are
+    ``sqrt(dx^2 + dy^2 + dz^2)`` summed in that order, as scipy's k-d tree sums them, so both
+    paths give the same floats."""
+    k_frames, n, _ = positions_m.shape
+    distance = np.empty(k_frames)
+    first = np.empty(k_frames, dtype=np.int64)
+    other = np.empty(k_frames, dtype=np.int64)
+    within = None if within_m is None else np.zeros(k_frames, dtype=np.int64)
+    if n <= DENSE_MAX_UAVS:
+        upper = np.triu(np.ones((n, n), dtype=bool), k=1)
+        chunk = max(1, _DENSE_ELEMENTS // (n * n))
+        for start in range(0, k_frames, chunk):
+            p = positions_m[start : start + chunk]
+            diff = p[:, :, None, :] - p[:, None, :, :]
+            sq = diff * diff
+            d = np.sqrt((sq[..., 0] + sq[..., 1]) + sq[..., 2])
+            d[np.isnan(d)] = np.inf  # a frame with a NaN position: no pair there
+            d[:, np.arange(n), np.arange(n)] = np.inf
+            nearest = d.min(axis=2)
+            j = nearest.argmin(axis=1)
+            rows = np.arange(len(p))
+            end = start + len(p)
+            distance[start:end] = nearest[rows, j]
+            first[start:end] = j
+            other[start:end] = d[rows, j].argmin(axis=1)
+            if within is not None:
+                within[start:end] = ((d <= within_m) & upper).sum(axis=(1, 2))
+        return FrameNearest(distance, first, other, within)
+    from scipy.spatial import cKDTree  # here: scipy costs every process of a run ~0.4 s
+
+    for k, frame in enumerate(positions_m):
+        tree = cKDTree(frame)
+        d_k, idx = tree.query(frame, k=2)
+        j = int(np.argmin(d_k[:, 1]))
+        distance[k], first[k] = d_k[j, 1], j
+        # Two UAVs at one point: the nearest of j may be listed as j itself.
+        other[k] = int(idx[j, 1]) if int(idx[j, 1]) != j else int(idx[j, 0])
+        if within is not None and within_m is not None and d_k[j, 1] <= within_m:
+            within[k] = len(tree.query_pairs(within_m))
+    return FrameNearest(distance, first, other, within)
+
+
 def closest_pair(positions_m: FloatArray) -> ClosestPair | None:
     """The smallest distance between any two UAVs over the run, the first frame it occurs at
     and the pair; None for one UAV. positions_m (K+1, N, 3)."""
-    if positions_m.shape[1] < 2:
+    if positions_m.shape[1] < 2 or positions_m.shape[0] == 0:
         return None
-    from scipy.spatial import cKDTree  # here: scipy costs every process of a run ~0.4 s
-
-    best: ClosestPair | None = None
-    for k, frame in enumerate(positions_m):
-        d, idx = cKDTree(frame).query(frame, k=2)
-        j = int(np.argmin(d[:, 1]))
-        if best is None or d[j, 1] < best.distance_m:
-            # Two UAVs at one point: the nearest of j may be listed as j itself.
-            other = int(idx[j, 1]) if int(idx[j, 1]) != j else int(idx[j, 0])
-            a, b = sorted((j + 1, other + 1))
-            best = ClosestPair(distance_m=float(d[j, 1]), frame=k, pair=(a, b))
-    return best
+    found = nearest_per_frame(positions_m)
+    k = int(np.argmin(found.distance_m))  # the first frame of the smallest
+    a, b = sorted((int(found.first[k]) + 1, int(found.other[k]) + 1))
+    return ClosestPair(distance_m=float(found.distance_m[k]), frame=k, pair=(a, b))
 
 
 def min_separation(positions_m: FloatArray) -> float:

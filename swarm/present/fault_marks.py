@@ -14,9 +14,8 @@ from dataclasses import dataclass, field
 from typing import Final
 
 import numpy as np
-from numpy.typing import NDArray
 
-from swarm.core.frames import FloatArray
+from swarm.core.frames import FloatArray, IntArray
 from swarm.core.messages import Event, Faults
 
 __all__ = ["FaultMarks", "IntArray", "MarkedEvent", "fault_marks"]
@@ -26,9 +25,6 @@ _DOWN_END: Final = frozenset({"fault_restart", "agent_joined"})
 _FREEZE_START: Final = frozenset({"fault_freeze"})
 _FREEZE_END: Final = frozenset({"fault_thaw"})
 _AGENT_IN_TEXT: Final = re.compile(r"agent[/ ](\d+)")
-
-IntArray = NDArray[np.int64]
-"""An array of int64 (impairment counts)."""
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ import numpy as np
 
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
+from swarm.core.metrics import nearest_per_frame
 from swarm.results.report import Constraints, Limit, Separation
 
 __all__ = ["SEPARATION_THRESHOLD_M", "TOLERANCE", "constraints", "limit_entry", "separation"]
@@ -66,28 +67,18 @@ def limit_entry(
 def separation(positions: FloatArray, steps: Sequence[int], threshold_m: float) -> Separation:
     """Pairs closer than ``threshold_m`` over the run, and the closest pair (positions (K, N, 3)
     at the recorded ``steps``)."""
-    if positions.shape[1] < 2:
+    if positions.shape[1] < 2 or positions.shape[0] == 0:
         return Separation(
             limit=threshold_m, count=0, steps=0, worst=None, worst_step=None, worst_pair=None
         )
-    from scipy.spatial import cKDTree  # here: scipy costs every process of a run ~0.4 s
-
-    best = math.inf
-    count = violating = 0
-    worst_step: int | None = None
-    worst_pair: list[int] | None = None
-    for k, frame in enumerate(positions):
-        tree = cKDTree(frame)
-        d, idx = tree.query(frame, k=2)
-        j = int(np.argmin(d[:, 1]))
-        if d[j, 1] < best:
-            best = float(d[j, 1])
-            # Two UAVs at one point: the nearest of j may be listed as j itself.
-            other = int(idx[j, 1]) if int(idx[j, 1]) != j else int(idx[j, 0])
-            worst_step, worst_pair = steps[k], sorted((j + 1, other + 1))
-        if d[j, 1] < threshold_m:
-            count += len(tree.query_pairs(threshold_m))
-            violating += 1
+    found = nearest_per_frame(positions, within_m=threshold_m)
+    assert found.within is not None
+    violating_frames = found.distance_m < threshold_m
+    k = int(np.argmin(found.distance_m))  # the first frame of the smallest
+    best = float(found.distance_m[k])
+    worst_step, worst_pair = steps[k], sorted((int(found.first[k]) + 1, int(found.other[k]) + 1))
+    count = int(found.within[violating_frames].sum())
+    violating = int(violating_frames.sum())
     return Separation(
         limit=threshold_m,
         count=count,

@@ -393,7 +393,8 @@ def run_recorder(
     options: ZenohOptions,
     stop: StopFlag,
     metadata: dict[str, str],
-    quiet_s: float = 0.5,
+    quiet_s: float = 0.2,
+    quiet_polls: int = 4,
     drain_limit_s: float = 60.0,
     live: LiveSink | None = None,
 ) -> int:
@@ -405,9 +406,11 @@ def run_recorder(
     (docs/admission.md, "The recorder"). The world publishes in order, so once its final
     clock is in the file every earlier world message is too, however far the
     recorder lags behind a busy run. Then the agents' trailing telemetry is drained (until
-    ``quiet_s`` without a message recorded from a publisher that may send it - rejected
-    payloads and impostors do not count, so a flood of garbage, repeats or impostors cannot
-    hold the run's end open - at most ``drain_limit_s``).
+    ``quiet_s`` without a message recorded from a publisher that may send it, seen by at least
+    ``quiet_polls`` polls in a row, 50 ms apart, that found nothing new - so a process paused
+    for longer than ``quiet_s`` (a descheduled VM) still gives its zenoh threads time to
+    deliver; rejected payloads and impostors do not count, so a flood of garbage, repeats or
+    impostors cannot hold the run's end open - at most ``drain_limit_s``).
 
     Killed with SIGKILL at any moment, the recorder leaves a file that ``swarm log recover``
     reads to within 1 s of what it had received (swarm/recording/chunk_policy.py): this loop
@@ -469,14 +472,17 @@ def run_recorder(
                     recorder.flush_if_due()  # messages stopped coming: the chunk still goes out
                 # Drain: agents' last telemetry can trail the world's final clock.
                 drain_end = time.monotonic() + drain_limit_s
+                seen, quiet = last_message[0], 0
                 while (
                     time.monotonic() < drain_end
-                    and time.monotonic() - last_message[0] < quiet_s
+                    and (time.monotonic() - last_message[0] < quiet_s or quiet < quiet_polls)
                     and not stop.is_set  # a signal during the drain: finalise now
                     and done.is_set()
                 ):
                     time.sleep(0.05)
                     recorder.flush_if_due()
+                    quiet = quiet + 1 if last_message[0] == seen else 0
+                    seen = last_message[0]
                 if done.is_set() and time.monotonic() >= drain_end:
                     _log.warning(
                         "recorder: the drain after the final clock ended at its limit of %.0f s "
