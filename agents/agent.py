@@ -15,7 +15,7 @@ import numpy as np
 
 from agents.api import Decision, Neighbour, Observation, OwnState, Reference
 from agents.controllers import input_limits
-from agents.decision_check import checked_decision
+from agents.decision_check import checked_decision, reraise_interrupt
 from agents.estimation import NeighbourEstimate, state_rate_from_input
 from agents.input_record import InputRecord, propagate
 from agents.loading import agent_rng as agent_rng  # re-exported: its home before the API
@@ -136,7 +136,8 @@ class AgentLogic:
         started = time.perf_counter()
         try:
             return self._step(sensors, plans)
-        except Exception:
+        except Exception as exc:
+            reraise_interrupt(exc)
             failure = "in the agent's pipeline (estimator): " + traceback.format_exc()
             solve_ms = (time.perf_counter() - started) * 1e3
             return AgentOutput(self._u_prev.copy(), None, np.zeros(6), 0, solve_ms, failure)

@@ -60,13 +60,27 @@ def _refusal(decision: object) -> str | None:
     return None
 
 
+def reraise_interrupt(exc: Exception) -> None:
+    """Raise KeyboardInterrupt if ``exc`` came from one: Ctrl-C inside compiled code (numba's
+    kernels) reaches Python as a SystemError whose cause is the KeyboardInterrupt, and a
+    controller failure must not swallow the user's interrupt."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        seen.add(id(cause))
+        if isinstance(cause, KeyboardInterrupt):
+            raise KeyboardInterrupt from exc
+        cause = cause.__cause__ or cause.__context__
+
+
 def checked_decision(
     controller: Controller, observation: Observation
 ) -> tuple[Decision | None, str | None]:
     """(the decision, None), or (None, the traceback or the reason it was refused)."""
     try:
         decision = controller.step(observation)
-    except Exception:
+    except Exception as exc:
+        reraise_interrupt(exc)
         return None, traceback.format_exc()
     reason = _refusal(decision)
     if reason is not None:

@@ -50,9 +50,11 @@ BASELINES = ("alone", "elsewhere")
 messages into a zenoh session connected to nothing (the flooder's own CPU on the shared
 cores), ``elsewhere`` through the world's router on a key outside the run (no subscriber:
 the router's receiving and dropping them too)."""
-SECURE_KINDS = ("garbage", "random", "forged")
+SECURE_KINDS = ("garbage", "random", "forged", "elsewhere")
 """What a certificate holder may flood in a secure run: its own agent's keys (the ACL drops
-the rest, docs/security.md)."""
+the rest, docs/security.md), and the baseline ``elsewhere``: a key outside the run, which the
+world's router decrypts and its ACL denies (what the flood costs before any process of the run
+sees a message: TLS at both ends and the ACL, on the same cores)."""
 RANDOM_POOL = 4096
 """Distinct random payloads a ``random`` flood cycles through (none equal to the last one on
 its key, so no receiver can set it aside as a repeat)."""

@@ -24,30 +24,57 @@ from typing import Any
 
 from benchmarks.runtime_layouts import scenario_for
 from benchmarks.trees import json_in, median, trees
-from swarm.run.sim import run_sim
+from swarm.run.sim import RECORDER_PROCESS_MIN_UAVS, run_sim
+
+_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 
 
-def measure(agents: int, steps: int, controller: str = "dmpc") -> dict[str, Any]:
+def _children_cpu_s() -> float:
+    """CPU time (user + system) of this process's running children (the recorder process),
+    from /proc: ``os.times`` counts a child only once it has been waited for."""
+    total = 0.0
+    for children in Path("/proc/self/task").glob("*/children"):
+        for pid in children.read_text().split():
+            try:
+                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue  # it has just ended
+            total += (int(fields[11]) + int(fields[12])) / _TICKS_PER_S  # utime, stime
+    return total
+
+
+def measure(
+    agents: int, steps: int, controller: str = "dmpc", recorder: str = "auto"
+) -> dict[str, Any]:
     scenario = scenario_for(agents, steps=steps, controller=controller)
-    marks: dict[int, tuple[float, float]] = {}
+    marks: dict[int, tuple[float, float, float]] = {}
 
     def progress(step: int, _total: int) -> None:
         times = os.times()
-        marks.setdefault(step, (time.perf_counter(), times.user + times.system))
+        marks.setdefault(step, (time.perf_counter(), times.user + times.system, _children_cpu_s()))
 
     with tempfile.TemporaryDirectory(prefix="bench-sim-") as tmp:
         started = time.perf_counter()
-        result = run_sim(scenario, out=Path(tmp) / "sim.mcap", progress=progress)
+        result = run_sim(
+            scenario,
+            out=Path(tmp) / "sim.mcap",
+            progress=progress,
+            recorder_process={"auto": None, "process": True, "inline": False}[recorder],
+        )
         wall_s = time.perf_counter() - started
     first, last = min(marks), max(marks)
-    (t0, c0), (t1, c1) = marks[first], marks[last]
+    (t0, c0, r0), (t1, c1, r1) = marks[first], marks[last]
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {
         "agents": agents,
         "steps": last - first,
         "startup_s": t0 - started,
         "steps_per_s": (last - first) / (t1 - t0),
-        "cpu_ms_per_step": (c1 - c0) / (last - first) * 1e3,
+        "cpu_ms_per_step": (c1 - c0 + r1 - r0) / (last - first) * 1e3,
+        "main_cpu_ms_per_step": (c1 - c0) / (last - first) * 1e3,
+        "recorder_process": recorder == "process"
+        or (recorder == "auto" and agents >= RECORDER_PROCESS_MIN_UAVS),
+        "recorder_peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
         "wall_s": wall_s,
         "peak_rss_mb": peak_mb,
         "rss_per_agent_mb": peak_mb / agents,
@@ -86,28 +113,33 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--reference", type=Path, help="a tree to alternate with this one")
     parser.add_argument("--reps", type=int, default=1, help="with --reference: runs per tree")
+    parser.add_argument(
+        "--recorder",
+        choices=["auto", "process", "inline"],
+        default="auto",
+        help="record in a process of its own, in the sim's, or as swarm sim chooses (auto)",
+    )
     args = parser.parse_args(argv)
     if args.agents < 1 or args.steps < 3:
         parser.error("--agents >= 1 and --steps >= 3")
     if args.reference is not None:
         side_by_side(args.reference, args.agents, args.steps, args.reps)
         return
-    m = measure(args.agents, args.steps)
+    m = measure(args.agents, args.steps, recorder=args.recorder)
     if args.json:
         print(json.dumps(m))
         return
+    where = "in a process of its own" if m["recorder_process"] else "in the sim's process"
     print(
-        f"swarm sim, N={m['agents']}, dmpc, {m['steps']} steps measured: {m['steps_per_s']:.2f}"
-        f" steps/s, {m['cpu_ms_per_step']:.0f} ms CPU per step, startup {m['startup_s']:.1f} s,"
-        f" peak RSS {m['peak_rss_mb']:.0f} MB ({m['rss_per_agent_mb']:.3f} MB per agent),"
-        f" {m['published']} messages, load {m['load_1min']:.1f}"
+        f"swarm sim, N={m['agents']}, dmpc, recorder {where}, {m['steps']} steps measured:"
+        f" {m['steps_per_s']:.2f} steps/s, {m['cpu_ms_per_step']:.0f} ms CPU per step"
+        f" ({m['main_cpu_ms_per_step']:.0f} in the sim's process), startup"
+        f" {m['startup_s']:.1f} s, peak RSS {m['peak_rss_mb']:.0f} MB"
+        f" ({m['rss_per_agent_mb']:.3f} MB per agent), {m['published']} messages,"
+        f" load {m['load_1min']:.1f}"
     )
     target = 2.0
-    cpu_rate = 1e3 / m["cpu_ms_per_step"]
-    print(
-        f"  target >= {target:g} steps/s: wall {'ok' if m['steps_per_s'] >= target else 'MISSED'};"
-        f" one free core would give {cpu_rate:.2f} steps/s (1 / CPU per step)"
-    )
+    print(f"  target >= {target:g} steps/s: {'ok' if m['steps_per_s'] >= target else 'MISSED'}")
 
 
 if __name__ == "__main__":

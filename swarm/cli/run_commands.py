@@ -52,6 +52,7 @@ from swarm.core import config as cfg
 from swarm.core.config.presets import describe
 from swarm.results import strict_json
 from swarm.run.external import EXTERNAL_STARTUP_TIMEOUT_S, check_external_agents
+from swarm.run.sim_recorder import RecorderProcessError
 from swarm.security import SECURE_BY_DEFAULT
 
 
@@ -107,6 +108,8 @@ def sim(
                 )
             except OSError as exc:
                 raise fail(f"cannot write {path}: {exc}", code=1) from None
+            except RecorderProcessError as exc:
+                raise fail(f"recording {path}: {exc}", code=1) from None
     finally:
         if view is not None:
             view.close()

@@ -197,6 +197,12 @@ class LiveSink(Protocol):
         """The simulated time of the Truth whose views were just given."""
 
 
+def ending_status(exc: BaseException) -> str:
+    """The ``run_end`` status of a recording closed by ``exc``: ``interrupted`` for Ctrl-C
+    (KeyboardInterrupt), ``failed`` for anything else."""
+    return "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+
+
 class Recorder:
     """Writes every message it is given into one MCAP stream.
 
@@ -703,4 +709,4 @@ class Recorder:
         if exc is None:
             self.close(status="ok")
         else:
-            self.close(status="failed", error=f"{type(exc).__name__}: {exc}")
+            self.close(status=ending_status(exc), error=f"{type(exc).__name__}: {exc}")

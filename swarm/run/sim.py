@@ -29,8 +29,13 @@ from swarm.results.failures import controller_failures
 from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.collector import RunCollector
 from swarm.run.metadata import run_metadata
+from swarm.run.sim_recorder import RecorderProcess
 from swarm.transport.bus import InMemoryBus
 from world.node import WorldNode
+
+RECORDER_PROCESS_MIN_UAVS = 256
+"""From this many UAVs ``swarm sim`` records in a second process by default (docs/decisions.md,
+"A large swarm sim records in a second process"; docs/benchmarks.md has the measurement)."""
 
 Progress = Callable[[int, int], None]
 """Called with (steps done, steps in all) after each step."""
@@ -41,6 +46,10 @@ class SimResult:
     summary: RunSummary
     states: FloatArray
     """(K+1, N, 6) true states, for tests and analysis."""
+
+
+def _nothing() -> None:
+    pass
 
 
 def _emulate(
@@ -74,60 +83,80 @@ def run_sim(
     run_id: str = "sim",
     progress: Progress | None = None,
     live: LiveSink | None = None,
+    recorder_process: bool | None = None,
 ) -> SimResult:
     """Run ``scenario`` in one process, record it to ``out`` and return its summary; ``live``
     (``--live``, swarm/recording/live.py) also gets the derived Foxglove views as they are
-    written."""
+    written.
+
+    ``recorder_process``: record in a child process of its own (swarm/run/sim_recorder.py),
+    beside the steps on a second core; None (the default) does so from
+    :data:`RECORDER_PROCESS_MIN_UAVS` UAVs on, without ``live``. A sweep, whose runs already
+    fill the cores, passes False."""
     started = time.perf_counter()
     out.parent.mkdir(parents=True, exist_ok=True)
     bus = InMemoryBus()
     world = WorldNode(bus, run_id=run_id, scenario=scenario)
     steps = scenario.time.steps
-    with open(out, "wb") as stream:
-        recorder = Recorder(
-            stream,
-            run_id=run_id,
-            config_json=cfg.to_json(scenario),
-            metadata=run_metadata(scenario, mode="sim"),
-            log_time_ns=lambda: round(world.model.t_s * 1e9),
-            sim_step_ns=sim_step_ns(scenario),
-            live=live,
-        )
-        with recorder:
-            recorder.attach(bus)
-            collector = RunCollector(scenario.n_agents)
-            collector.attach(bus, run_id)
-            events: list[Event] = []
+    if recorder_process is None:
+        recorder_process = live is None and scenario.n_agents >= RECORDER_PROCESS_MIN_UAVS
+    elif recorder_process and live is not None:
+        raise ValueError("the live view takes the recorder's views in this process")
+    sim_clock_ns: Callable[[], int] = lambda: round(world.model.t_s * 1e9)  # noqa: E731
+    config_json, metadata = cfg.to_json(scenario), run_metadata(scenario, mode="sim")
+    with contextlib.ExitStack() as stack:
+        recorder: Recorder | RecorderProcess
+        if recorder_process:
+            recorder = stack.enter_context(
+                RecorderProcess(
+                    out, run_id=run_id, config_json=config_json, metadata=metadata,
+                    publish_time_ns=sim_clock_ns, sim_step_ns=sim_step_ns(scenario),
+                )
+            )  # fmt: skip
+        else:
+            stream = stack.enter_context(open(out, "wb"))
+            recorder = stack.enter_context(
+                Recorder(
+                    stream, run_id=run_id, config_json=config_json, metadata=metadata,
+                    log_time_ns=sim_clock_ns, sim_step_ns=sim_step_ns(scenario), live=live,
+                )
+            )  # fmt: skip
+        end_of_step = recorder.flush if isinstance(recorder, RecorderProcess) else _nothing
+        recorder.attach(bus)
+        collector = RunCollector(scenario.n_agents)
+        collector.attach(bus, run_id)
+        events: list[Event] = []
 
-            def on_event(_key: str, payload: bytes) -> None:
-                with contextlib.suppress(MessageError):
-                    events.append(decode(payload, Event))
+        def on_event(_key: str, payload: bytes) -> None:
+            with contextlib.suppress(MessageError):
+                events.append(decode(payload, Event))
 
-            bus.subscribe(keys.events(run_id), on_event)
-            agents: dict[int, AgentNode] = {
-                i: AgentNode(bus, run_id=run_id, scenario=scenario, agent=i)
-                for i in range(1, scenario.n_agents + 1)
-            }
-            frozen: set[int] = set()
-            schedule = process_schedule(scenario)
-            try:
-                for k in range(steps):
-                    for action in schedule.get(k, ()):
-                        _emulate(action, agents, frozen, world, bus, run_id, scenario)
-                    world.publish_step()
-                    for i, agent in agents.items():
-                        if i not in frozen:
-                            agent.spin_once()
-                    world.advance()
-                    if progress is not None:
-                        progress(k + 1, steps)
-                world.finish("done")
-            except BaseException:
-                world.finish("failed")
-                raise
-            finally:
-                published = bus.published
-                bus.close()
+        bus.subscribe(keys.events(run_id), on_event)
+        agents: dict[int, AgentNode] = {
+            i: AgentNode(bus, run_id=run_id, scenario=scenario, agent=i)
+            for i in range(1, scenario.n_agents + 1)
+        }
+        frozen: set[int] = set()
+        schedule = process_schedule(scenario)
+        try:
+            for k in range(steps):
+                for action in schedule.get(k, ()):
+                    _emulate(action, agents, frozen, world, bus, run_id, scenario)
+                world.publish_step()
+                for i, agent in agents.items():
+                    if i not in frozen:
+                        agent.spin_once()
+                world.advance()
+                end_of_step()
+                if progress is not None:
+                    progress(k + 1, steps)
+            world.finish("done")
+        except BaseException as exc:  # Ctrl-C: the run was interrupted, not failed
+            world.finish("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed")
+            raise
+        finally:
+            published = bus.published
+            bus.close()
     offsets = np.asarray(scenario.formation.offsets_m, dtype=np.float64)
     series = collector.series(offsets)
     failures = controller_failures(events)

@@ -485,7 +485,8 @@ def execute_run(spec: RunSpec) -> Record:
     record = _base_record(spec)
     part = partial_path(spec)
     try:
-        result = run_sim(spec.scenario, out=part, progress=_check_stop)
+        # its runs fill the cores already: no second process per run
+        result = run_sim(spec.scenario, out=part, progress=_check_stop, recorder_process=False)
         os.replace(part, spec.mcap)
         summary = msgspec.structs.replace(result.summary, mcap=str(spec.mcap))
         metrics = summary.metrics
