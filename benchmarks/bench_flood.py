@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks.process_watch import CpuWatch
 from benchmarks.trees import json_in, trees
 from swarm.core import config as cfg
 from swarm.core import keys
@@ -147,7 +148,10 @@ def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> 
     threads: list[threading.Thread] = []
     started: list[float] = []
 
+    cpu = CpuWatch(steps)
+
     def spawned(children: list[Child]) -> None:
+        cpu.spawned(children)
         if kind is None:
             return
         world = next(c for c in children if c.role == "world")
@@ -167,6 +171,7 @@ def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> 
             s,
             out=Path(tmp) / "run.mcap",
             options=RunOptions(run_id=run_id, secure=secure),
+            progress=lambda step, _total: cpu.progress(step),
             on_spawned=spawned,
         )
     ended = time.monotonic()
@@ -188,6 +193,9 @@ def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> 
         "sent": sent[0] if sent else 0,
         "rate_per_s": (sent[0] / flood_s) if sent and flood_s > 0 else 0.0,
         "world_rejected": rejected,
+        # ms of CPU per step by process over the steady state (benchmarks/process_watch.py);
+        # "launcher" is this process: the launcher and the flooder's thread
+        "cpu_ms_per_step": cpu.result(),
     }
 
 
@@ -289,6 +297,18 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"{r['flood']:<9} {r['key']:<14} {r['steps_per_s'] or 0:8.1f} {rel:>8} {r['sent']:8d}"
             f" {r['rate_per_s']:8.0f} {r['world_rejected']:9d}"
+        )
+    print("CPU per step by process, ms (steady state, from /proc; launcher: this process, the")
+    print("flooder's thread included), the same runs:")
+    print(f"{'flood':<9} {'world':>7} {'recorder':>8} {'agents':>7} {'launcher':>8} {'total':>7}")
+    for r in rows:
+        c = r["cpu_ms_per_step"]
+        if c is None:
+            print(f"{r['flood']:<9} (not measured: the run ended before its steady state)")
+            continue
+        print(
+            f"{r['flood']:<9} {c['world']:7.2f} {c['recorder']:8.2f} {c['agents']:7.2f}"
+            f" {c['launcher']:8.2f} {c['total']:7.2f}"
         )
 
 
