@@ -1,14 +1,17 @@
-"""``swarm sim`` of a large generated formation in one process: steps/s, CPU per step, startup
-and memory per agent (issue 16: ``swarm sim --agents 1000`` at least 2 steps/s).
+"""``swarm sim`` of a large generated formation: steps/s, CPU per step, startup and memory per
+agent (issue 16: ``swarm sim --agents 1000`` at least 2 steps/s).
 
 ``python -m benchmarks.bench_sim_large --agents 1000 --steps 20``: ``run_sim`` of paper-straight
-with N agents and the DMPC (the recorder included, as ``swarm sim`` runs it). Startup is the time
-to the first step's progress (building the world, the agents and their controllers); steps/s and
-CPU per step (this process's user + system time, robust to a shared machine's load) are measured
-between the first and the last step; memory is the peak RSS, and per agent that peak over N.
-``--reference TREE --reps K`` alternates the measurement between TREE and this tree, each run in
-a fresh interpreter with its tree first on ``PYTHONPATH`` (benchmarks/trees.py), and prints the
-medians.
+with N agents and the DMPC (the recorder included, as ``swarm sim`` runs it: in a process of its
+own from 256 UAVs on; ``--recorder inline|process`` forces either). Startup is the time to the
+first step's progress (building the world, the agents and their controllers); steps/s and CPU
+per step (user + system time of this process and of its recorder process, from /proc, robust to
+a shared machine's load; the recorder's is read at the same progress marks, so it lags by at
+most one step's batch) are measured between the first and the last step; memory is the peak
+RSS of this process, and per agent that peak over N (the recorder process's own peak printed
+beside). ``--reference TREE --reps K`` alternates the measurement between TREE and this tree,
+each run in a fresh interpreter with its tree first on ``PYTHONPATH`` (benchmarks/trees.py),
+and prints the medians.
 """
 
 from __future__ import annotations
@@ -74,7 +77,12 @@ def measure(
         "main_cpu_ms_per_step": (c1 - c0) / (last - first) * 1e3,
         "recorder_process": recorder == "process"
         or (recorder == "auto" and agents >= RECORDER_PROCESS_MIN_UAVS),
-        "recorder_peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
+        # the largest waited-for child's: the recorder process (None when it records inline)
+        "recorder_peak_rss_mb": (
+            resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            if recorder == "process" or (recorder == "auto" and agents >= RECORDER_PROCESS_MIN_UAVS)
+            else None
+        ),
         "wall_s": wall_s,
         "peak_rss_mb": peak_mb,
         "rss_per_agent_mb": peak_mb / agents,
@@ -129,7 +137,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         print(json.dumps(m))
         return
-    where = "in a process of its own" if m["recorder_process"] else "in the sim's process"
+    where = (
+        f"in a process of its own (peak RSS {m['recorder_peak_rss_mb']:.0f} MB)"
+        if m["recorder_process"]
+        else "in the sim's process"
+    )
     print(
         f"swarm sim, N={m['agents']}, dmpc, recorder {where}, {m['steps']} steps measured:"
         f" {m['steps_per_s']:.2f} steps/s, {m['cpu_ms_per_step']:.0f} ms CPU per step"

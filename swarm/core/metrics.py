@@ -61,13 +61,15 @@ DENSE_MAX_UAVS = 128
 launcher of every small run would pay it for one summary; docs/decisions.md, "The closest pair
 without scipy at small N")."""
 _DENSE_ELEMENTS = 1 << 21
-"""Pairwise distances held at once by the dense path (16 MB of float64)."""
+"""Pairwise distances a chunk of the dense path holds (16 MB of float64; about three times
+that at its peak, one axis's differences at a time)."""
 
 
 class FrameNearest(NamedTuple):
-    """Per frame (row of the positions): the smallest distance between two UAVs, the pair
-    (0-based; ``first`` is the lowest-numbered UAV whose nearest neighbour is that close,
-    ``other`` that neighbour) and, given a threshold, how many pairs are at most that far."""
+    """Per frame (row of the positions): the smallest distance between two UAVs (inf when
+    fewer than two have finite positions) and the lowest-numbered pair that close (0-based,
+    ``first`` < ``other``); given a threshold r, how many pairs have d^2 <= r^2 (scipy's
+    ``query_pairs`` rule)."""
 
     distance_m: FloatArray
     first: IntArray
@@ -76,55 +78,83 @@ class FrameNearest(NamedTuple):
 
 
 def nearest_per_frame(positions_m: FloatArray, within_m: float | None = None) -> FrameNearest:
-    """:class:`FrameNearest` of positions (K, N, 3), N >= 2: distances are
-    ``sqrt(dx^2 + dy^2 + dz^2)`` summed in that order, as scipy's k-d tree sums them, so both
-    paths give the same floats."""
+    """:class:`FrameNearest` of positions (K, N, 3), N >= 2. A distance is
+    ``sqrt((dx^2 + dy^2) + dz^2)``, summed in that order as scipy's k-d tree sums it, so both
+    paths give the same floats; a UAV with a NaN position is in no pair."""
     k_frames, n, _ = positions_m.shape
-    distance = np.empty(k_frames)
-    first = np.empty(k_frames, dtype=np.int64)
-    other = np.empty(k_frames, dtype=np.int64)
+    distance = np.full(k_frames, np.inf)
+    first = np.zeros(k_frames, dtype=np.int64)
+    other = np.zeros(k_frames, dtype=np.int64)
     within = None if within_m is None else np.zeros(k_frames, dtype=np.int64)
     if n <= DENSE_MAX_UAVS:
         upper = np.triu(np.ones((n, n), dtype=bool), k=1)
         chunk = max(1, _DENSE_ELEMENTS // (n * n))
         for start in range(0, k_frames, chunk):
             p = positions_m[start : start + chunk]
-            diff = p[:, :, None, :] - p[:, None, :, :]
-            sq = diff * diff
-            d = np.sqrt((sq[..., 0] + sq[..., 1]) + sq[..., 2])
-            d[np.isnan(d)] = np.inf  # a frame with a NaN position: no pair there
+            sq = _pairwise_squares(p)
+            if within is not None and within_m is not None:
+                within[start : start + len(p)] = ((sq <= within_m * within_m) & upper).sum(
+                    axis=(1, 2)
+                )
+            d = np.sqrt(sq, out=sq)  # compared as distances, as the k-d tree compares them
+            d[np.isnan(d)] = np.inf  # a NaN position: no pair with it
             d[:, np.arange(n), np.arange(n)] = np.inf
             nearest = d.min(axis=2)
-            j = nearest.argmin(axis=1)
+            j = nearest.argmin(axis=1)  # the lowest-numbered UAV with a neighbour that close
             rows = np.arange(len(p))
             end = start + len(p)
             distance[start:end] = nearest[rows, j]
             first[start:end] = j
-            other[start:end] = d[rows, j].argmin(axis=1)
-            if within is not None:
-                within[start:end] = ((d <= within_m) & upper).sum(axis=(1, 2))
+            other[start:end] = d[rows, j].argmin(axis=1)  # its lowest-numbered such neighbour
         return FrameNearest(distance, first, other, within)
     from scipy.spatial import cKDTree  # here: scipy costs every process of a run ~0.4 s
 
     for k, frame in enumerate(positions_m):
-        tree = cKDTree(frame)
-        d_k, idx = tree.query(frame, k=2)
+        finite = np.flatnonzero(np.isfinite(frame).all(axis=1))
+        if finite.size < 2:
+            continue
+        points = frame[finite]
+        tree = cKDTree(points)
+        d_k, idx = tree.query(points, k=2)
+        # Column 1 is each point's distance to its nearest other one (two UAVs at one point:
+        # the nearest of j may be listed as j itself, in either column).
         j = int(np.argmin(d_k[:, 1]))
-        distance[k], first[k] = d_k[j, 1], j
-        # Two UAVs at one point: the nearest of j may be listed as j itself.
-        other[k] = int(idx[j, 1]) if int(idx[j, 1]) != j else int(idx[j, 0])
-        if within is not None and within_m is not None and d_k[j, 1] <= within_m:
+        d_min = float(d_k[j, 1])
+        nearest_j = int(idx[j, 1]) if int(idx[j, 1]) != j else int(idx[j, 0])
+        # Its lowest-numbered neighbour that close: the ball a hair wider than d_min (the tree
+        # compares squares), then the distances as the tree computes them.
+        ball = [c for c in tree.query_ball_point(points[j], d_min * (1 + 1e-9)) if c != j]
+        gaps = points[ball] - points[j]
+        squares = gaps * gaps
+        at = np.sqrt((squares[:, 0] + squares[:, 1]) + squares[:, 2])
+        ties = [c for c, d in zip(ball, at, strict=True) if d == d_min] or [nearest_j]
+        distance[k], first[k], other[k] = d_min, int(finite[j]), int(finite[min(ties)])
+        if within is not None and within_m is not None and d_min <= within_m:
             within[k] = len(tree.query_pairs(within_m))
     return FrameNearest(distance, first, other, within)
 
 
+def _pairwise_squares(p: FloatArray) -> FloatArray:
+    """(F, N, N) squared distances (dx^2 + dy^2) + dz^2 of positions (F, N, 3), one axis at a
+    time (three (F, N, N) arrays at most, not six)."""
+    d = p[:, :, None, 0] - p[:, None, :, 0]
+    sq: FloatArray = d * d
+    for axis in (1, 2):
+        d = p[:, :, None, axis] - p[:, None, :, axis]
+        d *= d
+        sq += d
+    return sq
+
+
 def closest_pair(positions_m: FloatArray) -> ClosestPair | None:
     """The smallest distance between any two UAVs over the run, the first frame it occurs at
-    and the pair; None for one UAV. positions_m (K+1, N, 3)."""
+    and the lowest-numbered pair that close; None for one UAV (or no two finite positions)."""
     if positions_m.shape[1] < 2 or positions_m.shape[0] == 0:
         return None
     found = nearest_per_frame(positions_m)
     k = int(np.argmin(found.distance_m))  # the first frame of the smallest
+    if not np.isfinite(found.distance_m[k]):
+        return None
     a, b = sorted((int(found.first[k]) + 1, int(found.other[k]) + 1))
     return ClosestPair(distance_m=float(found.distance_m[k]), frame=k, pair=(a, b))
 

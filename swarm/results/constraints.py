@@ -76,7 +76,11 @@ def separation(positions: FloatArray, steps: Sequence[int], threshold_m: float) 
     violating_frames = found.distance_m < threshold_m
     k = int(np.argmin(found.distance_m))  # the first frame of the smallest
     best = float(found.distance_m[k])
-    worst_step, worst_pair = steps[k], sorted((int(found.first[k]) + 1, int(found.other[k]) + 1))
+    worst_step: int | None = None
+    worst_pair: list[int] | None = None
+    if math.isfinite(best):  # else no two UAVs with finite positions in any frame
+        worst_step = steps[k]
+        worst_pair = sorted((int(found.first[k]) + 1, int(found.other[k]) + 1))
     count = int(found.within[violating_frames].sum())
     violating = int(violating_frames.sum())
     return Separation(

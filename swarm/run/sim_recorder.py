@@ -5,27 +5,32 @@ The single-process runner spends about a quarter of each step recording at N = 1
 every message, the Foxglove views of the truth, mcap's writer, all Python). On a machine with
 a second core that work can run beside the steps: :class:`RecorderProcess` subscribes to the
 run's keys on the in-memory bus, appends each publication with the simulated time at its
-receipt to a batch, and :meth:`RecorderProcess.flush` sends the batch (once a step) down a pipe
-to a child that replays it, in order, into the same :class:`~swarm.recording.writer.Recorder`
-the in-process runner uses - so the file is the same, byte for byte
-(tests/integration/test_sim_recorder.py).
+receipt to a batch, and :meth:`RecorderProcess.flush` sends the batch (once a step) down a
+socket to a child that replays it, in order, into the same
+:class:`~swarm.recording.writer.Recorder` the in-process runner uses - so the file holds the
+same records, the wall-clock fields (solve times, the clock's wall time, the creation time)
+aside (tests/integration/test_sim_recorder.py).
 
-A slow child holds the parent back (a pipe's send waits for it) rather than letting batches
-pile up. The child ignores SIGINT (the parent's Ctrl-C reaches the whole process group): the
-parent decides how the recording ends and says so in :meth:`RecorderProcess.close`, and the
-child, which dies with its parent (swarm/run/parent_death.py), finalises the file. A child
-that fails is noticed at the parent's next send or at close, and reported with its exit code
-(:class:`RecorderProcessError`); its traceback is in the parent's stderr.
+A slow child holds the parent back (a send waits for it) rather than letting batches pile up.
+The child runs in a process group of its own, so a terminal's Ctrl-C reaches the parent only:
+the parent decides how the recording ends and says so in :meth:`RecorderProcess.close` (a
+send is never cut in two by Ctrl-C: SIGINT is held while it writes). If the parent dies, the
+child reads what is left on the socket and finishes the file (its death signal, SIGTERM, makes
+the socket non-blocking rather than stopping it). A child that fails is noticed at the
+parent's next send or at close, and reported (:class:`RecorderProcessError`); its traceback is
+in the parent's stderr.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -86,6 +91,8 @@ class RecorderProcess:
         self._closed = False
         self.counts: RecorderCounts | None = None
         """Set by :meth:`close` once the child has finished the file."""
+        self._out = out
+        out.open("wb").close()  # an unwritable path fails here, as the in-process recorder's
         # A fresh interpreter running this module (not multiprocessing's spawn, which would
         # import the caller's __main__ again: a script without a main guard would run twice).
         ours, theirs = socket.socketpair()
@@ -96,6 +103,7 @@ class RecorderProcess:
             pass_fds=(theirs.fileno(),),
             stdin=subprocess.DEVNULL,
             env={**os.environ, "PYTHONPATH": path},
+            process_group=0,  # a terminal's Ctrl-C is the parent's to handle
         )
         theirs.close()
         self._conn = Connection(ours.detach())
@@ -148,13 +156,28 @@ class RecorderProcess:
         self._send(("batch", batch))
 
     def _send(self, item: tuple[object, ...]) -> None:
+        """Send one item whole: Ctrl-C (SIGINT) is held while it is written and raised after,
+        so the child never waits for the rest of a message cut in two."""
+        main = threading.current_thread() is threading.main_thread()
+        if main:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             self._conn.send(item)
         except (BrokenPipeError, EOFError, OSError) as exc:
             raise RecorderProcessError(
-                f"the recorder process ended ({self._exit_code()}) before the run did;"
-                " `swarm log recover` reads what it wrote"
+                f"the recorder process ended ({self._exit_code()}) before the run did"
+                f"{self._recover_hint()}"
             ) from exc
+        finally:
+            if main:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+    def _recover_hint(self) -> str:
+        try:
+            written = self._out.stat().st_size > 0
+        except OSError:
+            written = False
+        return f"; `swarm log recover {self._out}` reads what it wrote" if written else ""
 
     def _exit_code(self) -> str:
         """How the child ended, in words."""
@@ -182,10 +205,10 @@ class RecorderProcess:
             if not self._conn.poll(JOIN_S):
                 raise RecorderProcessError(f"the recorder process did not finish in {JOIN_S:.0f} s")
             recorded, carried, rejected = self._conn.recv()
-        except EOFError as exc:
+        except (EOFError, OSError) as exc:
             raise RecorderProcessError(
-                f"the recorder process ended ({self._exit_code()}) before finishing the file;"
-                " `swarm log recover` reads what it wrote"
+                f"the recorder process ended ({self._exit_code()}) before finishing the file"
+                f"{self._recover_hint()}"
             ) from exc
         finally:
             self._conn.close()
@@ -215,19 +238,24 @@ class RecorderProcess:
             _log.exception("the recording could not be finished")
 
 
-def _parent_gone(_signum: int, _frame: object) -> None:
-    raise SystemExit("the recorder's parent went away")
-
-
 def _serve(conn: Connection) -> None:
     """The child: a ("start", ...) message, then replay each batch into a Recorder of the
-    file it names; finish at ("close", status, error) or when the parent goes."""
-    from swarm.run.parent_death import die_with
+    file it names; finish at ("close", status, error), or, when the parent has gone, once
+    what it had sent is read."""
+    from swarm.run.parent_death import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent says how the recording ends
-    signal.signal(signal.SIGTERM, _parent_gone)  # its death signal (or a kill by PID)
+
+    def parent_gone(_signum: int = 0, _frame: object = None) -> None:
+        # Read on without waiting: what the parent sent is still on the socket, then a
+        # would-block (or a message cut short) ends the loop below.
+        os.set_blocking(conn.fileno(), False)
+
+    signal.signal(signal.SIGTERM, parent_gone)  # its death signal (or a kill by PID)
     _, out, run_id, config_json, metadata, sim_step_ns, parent_pid = conn.recv()
-    die_with(parent_pid)
+    die_with_parent()
+    if os.getppid() != parent_pid:  # it died before the death signal was asked for
+        parent_gone()
     receipt = [0]
     with open(out, "wb") as stream:
         recorder = Recorder(
@@ -243,8 +271,8 @@ def _serve(conn: Connection) -> None:
             while True:
                 try:
                     item = conn.recv()
-                except EOFError:
-                    break  # the parent died: finish what was received
+                except (EOFError, OSError):  # the parent went: finish what was received
+                    break
                 if item[0] == "close":
                     _, status, error = item
                     break
@@ -255,8 +283,10 @@ def _serve(conn: Connection) -> None:
             status, error = "failed", f"{type(exc).__name__}: {exc}"
             raise
         finally:
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)  # nothing cuts the finish short
             recorder.close(status=status, error=error)
-    conn.send((recorder.recorded, recorder.carried, recorder.rejected))
+    with contextlib.suppress(OSError):  # a parent that went needs no counts
+        conn.send((recorder.recorded, recorder.carried, recorder.rejected))
 
 
 if __name__ == "__main__":

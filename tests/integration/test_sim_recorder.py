@@ -118,8 +118,13 @@ def test_a_recorder_process_that_dies_is_reported(
 
     monkeypatch.setattr(sim_module, "RecorderProcess", Watched)
 
+    out = tmp_path / "killed.mcap"
+
     def progress(step: int, _total: int) -> None:
         if step == 3:
+            deadline = time.monotonic() + 30.0
+            while out.stat().st_size == 0 and time.monotonic() < deadline:
+                time.sleep(0.01)  # the child has started its file (its header is on disk)
             os.kill(started[0].pid, signal.SIGKILL)
             child = psutil.Process(started[0].pid)
             deadline = time.monotonic() + 10.0
@@ -133,7 +138,7 @@ def test_a_recorder_process_that_dies_is_reported(
     ):
         run_sim(
             _scenario("paper-8", 20),
-            out=tmp_path / "killed.mcap",
+            out=out,
             progress=progress,
             recorder_process=True,
         )
@@ -166,24 +171,33 @@ def test_large_runs_record_in_a_process_small_ones_and_live_ones_in_this_one(
         )
 
 
+def _large_sim(out: Path) -> subprocess.Popen[bytes]:
+    """`swarm sim --agents 256` (the recorder in its own process) in a session of its own, as
+    a terminal runs a command: a signal to its process group is a Ctrl-C at the terminal."""
+    argv = [sys.executable, "-m", "cli", "sim", "paper-straight", "--agents", "256"]
+    argv += ["--steps", "100000", "-o", str(out), "--json"]
+    sim = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and not (
+        out.exists() and out.stat().st_size > 1_000_000  # a few chunks: steps are running
+    ):
+        time.sleep(0.05)
+    return sim
+
+
 def test_ctrl_c_to_a_large_swarm_sim_stops_both_processes_with_a_finished_recording(
     tmp_path: Path,
 ) -> None:
-    """As a user runs it: `swarm sim --agents 256` (the recorder in its own process), Ctrl-C
+    """As a user runs it: Ctrl-C at the terminal (SIGINT to the foreground process group)
     once recording is under way: exit 130 within seconds, no traceback, no process left, the
     recording finished and marked interrupted."""
     out = tmp_path / "big.mcap"
-    argv = [sys.executable, "-m", "cli", "sim", "paper-straight", "--agents", "256"]
-    argv += ["--steps", "100000", "-o", str(out), "--json"]
-    sim = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    sim = _large_sim(out)
     try:
-        deadline = time.monotonic() + 120.0
-        while time.monotonic() < deadline and not (
-            out.exists() and out.stat().st_size > 1_000_000  # a few chunks: steps are running
-        ):
-            time.sleep(0.05)
         children = psutil.Process(sim.pid).children(recursive=True)
-        sim.send_signal(signal.SIGINT)
+        os.killpg(sim.pid, signal.SIGINT)
         stdout, stderr = sim.communicate(timeout=60)  # a hang, not a speed, fails here
     finally:
         if sim.poll() is None:
@@ -198,3 +212,27 @@ def test_ctrl_c_to_a_large_swarm_sim_stops_both_processes_with_a_finished_record
     assert recording.metadata["run_end"]["status"] == "interrupted"
     clocks = [m for key, _t, m in recording.messages if key.endswith("/world/clock")]
     assert clocks[-1].state == "interrupted"
+
+
+def test_a_recorder_process_whose_parent_is_killed_finishes_what_it_was_sent(
+    tmp_path: Path,
+) -> None:
+    """SIGKILL to `swarm sim` (no handler of its own can run): its recorder process reads
+    what was sent, finishes the file (a complete, readable recording whose run_end says the
+    parent went away) and exits."""
+    out = tmp_path / "orphan.mcap"
+    sim = _large_sim(out)
+    try:
+        (child,) = psutil.Process(sim.pid).children(recursive=True)
+        sim.kill()
+        sim.wait()
+        child.wait(60)  # not our child: psutil polls until it is gone
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
+    recording = read_recording(out)  # raises on an unfinished file
+    end = recording.metadata["run_end"]
+    assert end["status"] == "failed" and "parent went away" in end["error"]
+    truths = [m for key, _t, m in recording.messages if key.endswith("/world/truth")]
+    assert truths and [m.step for m in truths] == list(range(len(truths)))
