@@ -133,6 +133,31 @@ def absolute(spec: RunSpec) -> RunSpec:
     return dataclasses.replace(spec, mcap=spec.mcap.absolute(), record=spec.record.absolute())
 
 
+class SyncCancelRace(logging.Filter):
+    """Drops one log record of a known race in distributed's ``sync`` (seen with 2026.11): a
+    Ctrl-C (or the sweep's SIGTERM, raised as one) that lands before ``sync`` has made its
+    future makes its ``cancel`` callback raise NameError ("cannot access free variable
+    'future'"), which tornado logs as an error with a traceback. The interrupt itself goes on
+    as it should; only that record, from that function, is dropped."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if not isinstance(exc, NameError) or "'future'" not in str(exc):
+            return True
+        tb = exc.__traceback__
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        frame = tb.tb_frame if tb is not None else None
+        return not (
+            frame is not None
+            and frame.f_code.co_name == "cancel"
+            and frame.f_globals.get("__name__") == "distributed.utils"
+        )
+
+
+_SYNC_CANCEL_RACE = SyncCancelRace()
+
+
 class DaskExecutor:
     """A :class:`~swarm.run.sweep.RunExecutor` on a connected Dask client (and the LocalCluster
     started for it, if any, which it closes)."""
@@ -140,6 +165,7 @@ class DaskExecutor:
     def __init__(self, client: Client, cluster: LocalCluster | None = None) -> None:
         self.client = client
         self.cluster = cluster
+        logging.getLogger("tornado.application").addFilter(_SYNC_CANCEL_RACE)
         self._closer: threading.Thread | None = None
         self._log_level = logging.getLogger("distributed").level
         """Dask's log level before, restored once closed (:func:`_quiet_distributed`)."""
@@ -170,6 +196,7 @@ class DaskExecutor:
                     self.cluster.close()
             finally:
                 logging.getLogger("distributed").setLevel(self._log_level)
+                logging.getLogger("tornado.application").removeFilter(_SYNC_CANCEL_RACE)
 
     def run_all(
         self, pending: Sequence[RunSpec], on_record: Callable[[Record], None] | None
