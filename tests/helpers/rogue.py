@@ -34,6 +34,11 @@ NAV = {
 HUGE = 10**12
 
 
+SINGLE_GAP_S = 0.02
+"""At least this long between two single-message attacks (20 x the world's ingress cap period
+of 1 ms: two forgeries on one key always both get through to the receivers)."""
+
+
 def _json(obj: object) -> bytes:
     return json.dumps(obj).encode()
 
@@ -118,6 +123,7 @@ def main() -> int:
     conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
     finished = threading.Event()
     fired: set[str] = set()
+    last_fired = [-1.0]  # monotonic s of the last single-message attack
     lock = threading.Lock()
     deadline = time.monotonic() + args.limit_s
     while True:  # the world's router may not listen yet
@@ -149,12 +155,15 @@ def main() -> int:
                 return  # not the world's clock (its own forgeries come back to it too)
             with lock:
                 attacks = once(args.run, step)
-                # One single-message attack per world step: the world's session keeps at most
-                # one message per key every 1/cap s from each link (swarm's ingress caps), and
-                # a step apart every one of them reaches the receivers.
-                for name in args.attack:
+                # One single-message attack per world step, and SINGLE_GAP_S apart: the world's
+                # session keeps at most one message per key every 1/cap s from each link
+                # (swarm's ingress caps), and clocks delivered in a burst (this process
+                # descheduled) are not a step apart in time.
+                due = time.monotonic() - last_fired[0] >= SINGLE_GAP_S
+                for name in args.attack if due else ():
                     if name in attacks and name not in fired:
                         fired.add(name)
+                        last_fired[0] = time.monotonic()
                         for key, payload in attacks[name]:
                             put(key, payload)
                         print(f"fired {name}", flush=True)

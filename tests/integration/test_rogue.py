@@ -110,10 +110,10 @@ def test_single_forged_messages_change_nothing(tmp_path: Path) -> None:
     """Far-future steps, a huge seq, a huge input, impostor truth and clocks, a step of 2^70,
     forged events: every one rejected or set aside and counted; the trajectory is the
     unattacked run's bit for bit and the run ends ok."""
-    # 130 steps after the attack: at a few hundred steps a second the run must still be going
-    # when the rogue's messages (a Python process of its own, on the same cores) arrive, or
-    # the recorder, done with its drain, never sees the last of them (seen at 40 steps after)
-    steps = 150
+    # The rogue fires one attack a step, 20 ms apart (tests/helpers/rogue.py, SINGLE_GAP_S):
+    # about 0.3 s from step 20, which must end well before the run does at a few hundred
+    # steps a second (the recorder, done with its drain, would not see the last of them)
+    steps = 200
     # the unattacked flight: swarm sim's, equal bit for bit to swarm run's (test_golden.py)
     clean = run_sim(scenario("paper-straight", steps=steps), out=tmp_path / "clean.mcap")
     assert clean.summary.metrics is not None
