@@ -25,31 +25,29 @@ import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks.process_watch import process_cpu_s
 from benchmarks.runtime_layouts import scenario_for
 from benchmarks.trees import json_in, median, trees
-from swarm.run.sim import RECORDER_PROCESS_MIN_UAVS, run_sim
-
-_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
+from swarm.run.sim import records_in_a_process, run_sim
 
 
 def _children_cpu_s() -> float:
-    """CPU time (user + system) of this process's running children (the recorder process),
-    from /proc: ``os.times`` counts a child only once it has been waited for."""
-    total = 0.0
-    for children in Path("/proc/self/task").glob("*/children"):
-        for pid in children.read_text().split():
-            try:
-                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue  # it has just ended
-            total += (int(fields[11]) + int(fields[12])) / _TICKS_PER_S  # utime, stime
-    return total
+    """CPU time of this process's running children (the recorder process), from /proc:
+    ``os.times`` counts a child only once it has been waited for."""
+    pids = [
+        int(pid)
+        for children in Path("/proc/self/task").glob("*/children")
+        for pid in children.read_text().split()
+    ]
+    return sum(process_cpu_s(pid) or 0.0 for pid in pids)  # None: it has just ended
 
 
 def measure(
     agents: int, steps: int, controller: str = "dmpc", recorder: str = "auto"
 ) -> dict[str, Any]:
     scenario = scenario_for(agents, steps=steps, controller=controller)
+    requested = {"auto": None, "process": True, "inline": False}[recorder]
+    in_a_process = records_in_a_process(agents, requested)
     marks: dict[int, tuple[float, float, float]] = {}
 
     def progress(step: int, _total: int) -> None:
@@ -62,7 +60,7 @@ def measure(
             scenario,
             out=Path(tmp) / "sim.mcap",
             progress=progress,
-            recorder_process={"auto": None, "process": True, "inline": False}[recorder],
+            recorder_process=requested,
         )
         wall_s = time.perf_counter() - started
     first, last = min(marks), max(marks)
@@ -75,13 +73,10 @@ def measure(
         "steps_per_s": (last - first) / (t1 - t0),
         "cpu_ms_per_step": (c1 - c0 + r1 - r0) / (last - first) * 1e3,
         "main_cpu_ms_per_step": (c1 - c0) / (last - first) * 1e3,
-        "recorder_process": recorder == "process"
-        or (recorder == "auto" and agents >= RECORDER_PROCESS_MIN_UAVS),
+        "recorder_process": in_a_process,
         # the largest waited-for child's: the recorder process (None when it records inline)
         "recorder_peak_rss_mb": (
-            resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-            if recorder == "process" or (recorder == "auto" and agents >= RECORDER_PROCESS_MIN_UAVS)
-            else None
+            resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024 if in_a_process else None
         ),
         "wall_s": wall_s,
         "peak_rss_mb": peak_mb,

@@ -146,17 +146,24 @@ def _pairwise_squares(p: FloatArray) -> FloatArray:
     return sq
 
 
-def closest_pair(positions_m: FloatArray) -> ClosestPair | None:
-    """The smallest distance between any two UAVs over the run, the first frame it occurs at
-    and the lowest-numbered pair that close; None for one UAV (or no two finite positions)."""
-    if positions_m.shape[1] < 2 or positions_m.shape[0] == 0:
+def closest_of(found: FrameNearest) -> ClosestPair | None:
+    """The smallest distance of :func:`nearest_per_frame`'s frames, the first frame it occurs
+    at and its pair (1-based); None if no frame has two finite positions."""
+    if found.distance_m.size == 0:
         return None
-    found = nearest_per_frame(positions_m)
     k = int(np.argmin(found.distance_m))  # the first frame of the smallest
     if not np.isfinite(found.distance_m[k]):
         return None
     a, b = sorted((int(found.first[k]) + 1, int(found.other[k]) + 1))
     return ClosestPair(distance_m=float(found.distance_m[k]), frame=k, pair=(a, b))
+
+
+def closest_pair(positions_m: FloatArray) -> ClosestPair | None:
+    """The smallest distance between any two UAVs over the run, the first frame it occurs at
+    and the lowest-numbered pair that close; None for one UAV (or no two finite positions)."""
+    if positions_m.shape[1] < 2:
+        return None
+    return closest_of(nearest_per_frame(positions_m))
 
 
 def min_separation(positions_m: FloatArray) -> float:

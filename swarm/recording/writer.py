@@ -197,10 +197,12 @@ class LiveSink(Protocol):
         """The simulated time of the Truth whose views were just given."""
 
 
-def ending_status(exc: BaseException) -> str:
-    """The ``run_end`` status of a recording closed by ``exc``: ``interrupted`` for Ctrl-C
-    (KeyboardInterrupt), ``failed`` for anything else."""
-    return "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+def ending(exc: BaseException) -> tuple[str, str]:
+    """(status, error) of a run ended by ``exc``, for its final clock and its recording's
+    ``run_end``: ``interrupted`` for Ctrl-C (KeyboardInterrupt), ``failed`` for anything
+    else."""
+    status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+    return status, f"{type(exc).__name__}: {exc}"
 
 
 class Recorder:
@@ -709,4 +711,5 @@ class Recorder:
         if exc is None:
             self.close(status="ok")
         else:
-            self.close(status=ending_status(exc), error=f"{type(exc).__name__}: {exc}")
+            status, error = ending(exc)
+            self.close(status=status, error=error)

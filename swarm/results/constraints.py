@@ -7,7 +7,6 @@ the limits are those of swarm/core/config/schema.py (docs/model.md, the vehicle'
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Final
 
@@ -15,7 +14,7 @@ import numpy as np
 
 from swarm.core import config as cfg
 from swarm.core.frames import FloatArray
-from swarm.core.metrics import nearest_per_frame
+from swarm.core.metrics import closest_of, nearest_per_frame
 from swarm.results.report import Constraints, Limit, Separation
 
 __all__ = ["SEPARATION_THRESHOLD_M", "TOLERANCE", "constraints", "limit_entry", "separation"]
@@ -74,22 +73,16 @@ def separation(positions: FloatArray, steps: Sequence[int], threshold_m: float) 
     found = nearest_per_frame(positions, within_m=threshold_m)
     assert found.within is not None
     violating_frames = found.distance_m < threshold_m
-    k = int(np.argmin(found.distance_m))  # the first frame of the smallest
-    best = float(found.distance_m[k])
-    worst_step: int | None = None
-    worst_pair: list[int] | None = None
-    if math.isfinite(best):  # else no two UAVs with finite positions in any frame
-        worst_step = steps[k]
-        worst_pair = sorted((int(found.first[k]) + 1, int(found.other[k]) + 1))
+    closest = closest_of(found)  # None: no two UAVs with finite positions in any frame
     count = int(found.within[violating_frames].sum())
     violating = int(violating_frames.sum())
     return Separation(
         limit=threshold_m,
         count=count,
         steps=violating,
-        worst=best if math.isfinite(best) else None,
-        worst_step=worst_step,
-        worst_pair=worst_pair,
+        worst=None if closest is None else closest.distance_m,
+        worst_step=None if closest is None else steps[closest.frame],
+        worst_pair=None if closest is None else list(closest.pair),
     )
 
 

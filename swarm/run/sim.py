@@ -24,7 +24,7 @@ from swarm.core.frames import FloatArray
 from swarm.core.messages import Event, MessageError, decode
 from swarm.core.truth_series import truth_metrics
 from swarm.faults.process import ProcessAction, process_schedule
-from swarm.recording.writer import LiveSink, Recorder, sim_step_ns
+from swarm.recording.writer import LiveSink, Recorder, ending, sim_step_ns
 from swarm.results.failures import controller_failures
 from swarm.results.summary import MessageCounts, RunSummary
 from swarm.run.collector import RunCollector
@@ -48,8 +48,17 @@ class SimResult:
     """(K+1, N, 6) true states, for tests and analysis."""
 
 
-def _nothing() -> None:
-    pass
+def records_in_a_process(
+    n_agents: int, requested: bool | None, *, live: LiveSink | None = None
+) -> bool:
+    """Whether ``run_sim`` records in a process of its own: as ``requested``, or (None) from
+    :data:`RECORDER_PROCESS_MIN_UAVS` UAVs on without a live view, which takes the recorder's
+    views in this process."""
+    if requested is None:
+        return live is None and n_agents >= RECORDER_PROCESS_MIN_UAVS
+    if requested and live is not None:
+        raise ValueError("the live view takes the recorder's views in this process")
+    return requested
 
 
 def _emulate(
@@ -98,10 +107,7 @@ def run_sim(
     bus = InMemoryBus()
     world = WorldNode(bus, run_id=run_id, scenario=scenario)
     steps = scenario.time.steps
-    if recorder_process is None:
-        recorder_process = live is None and scenario.n_agents >= RECORDER_PROCESS_MIN_UAVS
-    elif recorder_process and live is not None:
-        raise ValueError("the live view takes the recorder's views in this process")
+    recorder_process = records_in_a_process(scenario.n_agents, recorder_process, live=live)
     sim_clock_ns: Callable[[], int] = lambda: round(world.model.t_s * 1e9)  # noqa: E731
     config_json, metadata = cfg.to_json(scenario), run_metadata(scenario, mode="sim")
     with contextlib.ExitStack() as stack:
@@ -121,7 +127,7 @@ def run_sim(
                     log_time_ns=sim_clock_ns, sim_step_ns=sim_step_ns(scenario), live=live,
                 )
             )  # fmt: skip
-        end_of_step = recorder.flush if isinstance(recorder, RecorderProcess) else _nothing
+        batched = recorder if isinstance(recorder, RecorderProcess) else None
         recorder.attach(bus)
         collector = RunCollector(scenario.n_agents)
         collector.attach(bus, run_id)
@@ -147,12 +153,13 @@ def run_sim(
                     if i not in frozen:
                         agent.spin_once()
                 world.advance()
-                end_of_step()
+                if batched is not None:
+                    batched.flush()  # the step's messages to the recorder process
                 if progress is not None:
                     progress(k + 1, steps)
             world.finish("done")
         except BaseException as exc:  # Ctrl-C: the run was interrupted, not failed
-            world.finish("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed")
+            world.finish(ending(exc)[0])
             raise
         finally:
             published = bus.published

@@ -38,7 +38,7 @@ from pathlib import Path
 from types import TracebackType
 
 from swarm.core import keys
-from swarm.recording.writer import Recorder, ending_status
+from swarm.recording.writer import Recorder, ending
 from swarm.transport.bus import Bus, Subscription
 
 _log = logging.getLogger(__name__)
@@ -63,7 +63,6 @@ class RecorderCounts:
 
     recorded: int
     carried: int
-    rejected: int
 
 
 class RecorderProcess:
@@ -71,7 +70,8 @@ class RecorderProcess:
 
     ``publish_time_ns`` is read at each message's receipt (``swarm sim``: the simulated time,
     as the in-process recorder's ``log_time_ns``). Use as a context manager, like the
-    Recorder: an exception closes the recording with status ``failed``.
+    Recorder: an exception closes the recording as :func:`~swarm.recording.writer.ending`
+    says (``interrupted`` for Ctrl-C, else ``failed``).
     """
 
     def __init__(
@@ -163,31 +163,31 @@ class RecorderProcess:
             signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             self._conn.send(item)
-        except (BrokenPipeError, EOFError, OSError) as exc:
-            raise RecorderProcessError(
-                f"the recorder process ended ({self._exit_code()}) before the run did"
-                f"{self._recover_hint()}"
-            ) from exc
+        except OSError as exc:  # BrokenPipeError, ConnectionResetError
+            raise self._ended("before the run did") from exc
         finally:
             if main:
                 signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
-    def _recover_hint(self) -> str:
+    def _ended(self, when: str) -> RecorderProcessError:
+        """The error for a child that ended ``when``: how it ended, and whether it left a
+        file for ``swarm log recover``."""
+        try:
+            code: int | None = self._process.wait(5.0)
+        except subprocess.TimeoutExpired:
+            code = None
+        if code is None:
+            how = "still running"
+        elif code < 0:
+            how = f"killed by {signal.Signals(-code).name}"
+        else:
+            how = f"exit code {code}: its error is logged above"
         try:
             written = self._out.stat().st_size > 0
         except OSError:
             written = False
-        return f"; `swarm log recover {self._out}` reads what it wrote" if written else ""
-
-    def _exit_code(self) -> str:
-        """How the child ended, in words."""
-        try:
-            code = self._process.wait(5.0)
-        except subprocess.TimeoutExpired:
-            return "still running"
-        if code < 0:
-            return f"killed by {signal.Signals(-code).name}"
-        return f"exit code {code}: its error is logged above"
+        hint = f"; `swarm log recover {self._out}` reads what it wrote" if written else ""
+        return RecorderProcessError(f"the recorder process ended ({how}) {when}{hint}")
 
     def close(self, *, status: str = "ok", error: str | None = None) -> RecorderCounts:
         """Send the rest, have the child finish the file with ``status`` and wait for it;
@@ -204,12 +204,9 @@ class RecorderProcess:
             self._send(("close", status, error))
             if not self._conn.poll(JOIN_S):
                 raise RecorderProcessError(f"the recorder process did not finish in {JOIN_S:.0f} s")
-            recorded, carried, rejected = self._conn.recv()
+            recorded, carried = self._conn.recv()
         except (EOFError, OSError) as exc:
-            raise RecorderProcessError(
-                f"the recorder process ended ({self._exit_code()}) before finishing the file"
-                f"{self._recover_hint()}"
-            ) from exc
+            raise self._ended("before finishing the file") from exc
         finally:
             self._conn.close()
             try:
@@ -217,7 +214,7 @@ class RecorderProcess:
             except subprocess.TimeoutExpired:  # it has answered or failed: nothing to lose
                 self._process.kill()
                 self._process.wait()
-        self.counts = RecorderCounts(recorded=recorded, carried=carried, rejected=rejected)
+        self.counts = RecorderCounts(recorded=recorded, carried=carried)
         return self.counts
 
     def __enter__(self) -> RecorderProcess:
@@ -232,8 +229,9 @@ class RecorderProcess:
         if exc is None:
             self.close(status="ok")
             return
+        status, error = ending(exc)
         try:
-            self.close(status=ending_status(exc), error=f"{type(exc).__name__}: {exc}")
+            self.close(status=status, error=error)
         except RecorderProcessError:
             _log.exception("the recording could not be finished")
 
@@ -286,7 +284,7 @@ def _serve(conn: Connection) -> None:
             signal.signal(signal.SIGTERM, signal.SIG_IGN)  # nothing cuts the finish short
             recorder.close(status=status, error=error)
     with contextlib.suppress(OSError):  # a parent that went needs no counts
-        conn.send((recorder.recorded, recorder.carried, recorder.rejected))
+        conn.send((recorder.recorded, recorder.carried))
 
 
 if __name__ == "__main__":

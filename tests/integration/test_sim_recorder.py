@@ -106,18 +106,23 @@ def test_a_run_that_fails_midway_still_finishes_its_recording(tmp_path: Path) ->
     assert _children() == before
 
 
-def test_a_recorder_process_that_dies_is_reported(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    started: list[RecorderProcess] = []
+@pytest.fixture
+def started(monkeypatch: pytest.MonkeyPatch) -> list[RecorderProcess]:
+    """Every RecorderProcess that run_sim starts, in order."""
+    made: list[RecorderProcess] = []
 
     class Watched(RecorderProcess):
         def __init__(self, *args: Any, **kwargs: Any) -> None:
             super().__init__(*args, **kwargs)
-            started.append(self)
+            made.append(self)
 
     monkeypatch.setattr(sim_module, "RecorderProcess", Watched)
+    return made
 
+
+def test_a_recorder_process_that_dies_is_reported(
+    tmp_path: Path, started: list[RecorderProcess]
+) -> None:
     out = tmp_path / "killed.mcap"
 
     def progress(step: int, _total: int) -> None:
@@ -146,22 +151,14 @@ def test_a_recorder_process_that_dies_is_reported(
 
 
 def test_large_runs_record_in_a_process_small_ones_and_live_ones_in_this_one(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, started: list[RecorderProcess]
 ) -> None:
-    made: list[int] = []
-
-    class Counted(RecorderProcess):
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            made.append(1)
-            super().__init__(*args, **kwargs)
-
-    monkeypatch.setattr(sim_module, "RecorderProcess", Counted)
     monkeypatch.setattr(sim_module, "RECORDER_PROCESS_MIN_UAVS", 8)
     assert RECORDER_PROCESS_MIN_UAVS > 8  # the real threshold is larger than this test's
     run_sim(_scenario("paper-straight", 3), out=tmp_path / "4.mcap")
-    assert made == []
+    assert started == []
     run_sim(_scenario("paper-8", 3), out=tmp_path / "8.mcap")
-    assert made == [1]
+    assert len(started) == 1
     with pytest.raises(ValueError, match="live view"):
         run_sim(
             _scenario("paper-8", 3),
