@@ -9,6 +9,7 @@ reason and reported as events.
 
 from __future__ import annotations
 
+import functools
 import logging
 import queue
 import threading
@@ -26,8 +27,10 @@ from swarm.core.admission import (
     REANCHOR_BUNDLES,
     REJECTED_KIND,
     WORLD_PUBLISHER,
+    Detail,
     RejectionBook,
     command_bound_mps2,
+    detail_text,
     publisher_may_send,
 )
 from swarm.core.config import Scenario
@@ -37,12 +40,12 @@ from swarm.core.messages import (
     Command,
     Event,
     Faults,
-    MessageError,
     Plan,
     Sensors,
     Telemetry,
-    decode,
+    decode_or_none,
     encode,
+    undecodable_reason,
 )
 from swarm.faults.inbound import InboundLinks
 from swarm.faults.links import LinkTable
@@ -172,10 +175,10 @@ class AgentNode:
         if key.endswith("/plan"):
             self._handle_plan(key, payload)
             return
-        try:
-            sensors = decode(payload, Sensors)
-        except MessageError as exc:
-            self._reject(key, "undecodable", str(exc), step=self._last_step)
+        sensors = decode_or_none(payload, Sensors)
+        if sensors is None:
+            why = functools.partial(undecodable_reason, payload, Sensors)
+            self._reject(key, "undecodable", why, step=self._last_step)
             return
         if not self._admit_bundle(key, sensors):
             return
@@ -330,10 +333,10 @@ class AgentNode:
         return True
 
     def _handle_plan(self, key: str, payload: bytes) -> None:
-        try:
-            plan = decode(payload, Plan)
-        except MessageError as exc:
-            self._reject(key, "undecodable", str(exc), step=self._last_step)
+        plan = decode_or_none(payload, Plan)
+        if plan is None:
+            why = functools.partial(undecodable_reason, payload, Plan)
+            self._reject(key, "undecodable", why, step=self._last_step)
             return
         if not self._admit_plan(key, plan):
             return
@@ -402,7 +405,7 @@ class AgentNode:
             ),
         )
 
-    def _reject(self, key: str, reason: str, detail: str, *, step: int) -> None:
+    def _reject(self, key: str, reason: str, detail: Detail, *, step: int) -> None:
         """Count a rejection per key and reason; the first of each is an event at once (a
         conflict also a ``message_conflict`` event), later ones go out after the next bundle
         handled, one event with the running count (:meth:`_publish_rejections`)."""
@@ -411,10 +414,11 @@ class AgentNode:
         if count != 1:
             return
         self._book.published(counted, reason)
-        _log.warning("%s rejected message on %s (%s): %s", self.name, key, reason, detail)
-        self._rejection_event(counted, reason, 1, detail, step=step)
+        text = detail_text(detail)
+        _log.warning("%s rejected message on %s (%s): %s", self.name, key, reason, text)
+        self._rejection_event(counted, reason, 1, text, step=step)
         if reason == "conflict":
-            self._event(CONFLICT_KIND, f"agent {self.agent}: {detail}", source=counted, step=step)
+            self._event(CONFLICT_KIND, f"agent {self.agent}: {text}", source=counted, step=step)
 
     def _rejection_event(
         self, key: str, reason: str, count: int, detail: str, *, step: int

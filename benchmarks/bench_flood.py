@@ -199,34 +199,41 @@ def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> 
     }
 
 
-def _run_in(tree: Path, steps: int, kind: str | None, rate: float) -> dict[str, Any]:
+def _run_in(tree: Path, steps: int, kind: str | None, rate: float, secure: bool) -> dict[str, Any]:
     """:func:`one_run` of ``tree``'s bench_flood, in a process of its own (its code imported)."""
     code = (
         "import json, sys; from benchmarks.bench_flood import one_run; "
-        f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r})))"
+        f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r}, {secure!r})))"
     )
     return json_in(tree, ["-c", code])
 
 
-def side_by_side(reference: Path, steps: int, rate: float, reps: int) -> None:
+def side_by_side(
+    reference: Path, steps: int, rate: float, reps: int, kinds: list[str], secure: bool
+) -> None:
     """The reference tree and this one in turn, run by run (reference none, this none,
-    reference forged, this forged, ... ``reps`` times), so that a drift of the machine's load
-    hits both alike; the medians of each tree's steps/s and the forged flood's relative to the
-    unflooded run."""
+    reference kind, this kind, ... ``reps`` times), so that a drift of the machine's load
+    hits both alike; the medians of each tree's steps/s and each flood's relative to the
+    unflooded run of its tree."""
     runs: dict[tuple[str, str], list[float]] = {}
     for rep in range(reps):
-        for kind in (None, "forged"):
+        for kind in (None, *kinds):
             for name, tree in trees(reference):
-                row = _run_in(tree, steps, kind, rate)
+                row = _run_in(tree, steps, kind, rate, secure)
                 rate_s = row["steps_per_s"] or 0.0
                 runs.setdefault((name, row["flood"]), []).append(rate_s)
-                print(f"  rep {rep} {name:<9} {row['flood']:<6} {rate_s:7.1f} steps/s", flush=True)
-    print(f"lockstep paper-straight, {steps} steps, flood {rate:.0f} msg/s on agent/2/cmd")
-    print(f"{'tree':<10} {'none/s':>8} {'forged/s':>9} {'relative':>9}")
+                print(f"  rep {rep} {name:<9} {row['flood']:<9} {rate_s:7.1f} steps/s", flush=True)
+    mode = "secure" if secure else "open"
+    print(f"lockstep paper-straight ({mode}), {steps} steps, flood {rate:.0f} msg/s on one key")
+    heads = "".join(f" {kind + '/s':>12} {'relative':>9}" for kind in kinds)
+    print(f"{'tree':<10} {'none/s':>8}{heads}")
     for name in ("reference", "this"):
         none = statistics.median(runs[(name, "none")])
-        forged = statistics.median(runs[(name, "forged")])
-        print(f"{name:<10} {none:8.1f} {forged:9.1f} {forged / none:9.2f}")
+        line = f"{name:<10} {none:8.1f}"
+        for kind in kinds:
+            flooded = statistics.median(runs[(name, kind)])
+            line += f" {flooded:12.1f} {flooded / none:9.2f}"
+        print(line)
 
 
 def _flooded(
@@ -255,15 +262,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--reference",
         type=Path,
-        help="a checkout to compare with: unflooded and forged runs of both trees in turn",
+        help="a checkout to compare with: unflooded and flooded runs (--kinds; forged unless "
+        "given) of both trees in turn",
     )
     parser.add_argument("--reps", type=int, default=3, help="runs per kind")
     parser.add_argument(
         "--kinds",
         nargs="+",
         choices=(*BASELINES, *KINDS),
-        default=list(KINDS),
-        help="the floods, each beside an unflooded run; the baselines: "
+        default=None,
+        help=f"the floods, each beside an unflooded run (default: {' '.join(KINDS)}; "
+        f"--secure: {' '.join(SECURE_KINDS)}; --reference: forged); the baselines: "
         "alone (the flooder's own CPU), elsewhere (through the router, to no subscriber)",
     )
     parser.add_argument(
@@ -273,13 +282,15 @@ def main(argv: list[str] | None = None) -> None:
         f"(--kinds {' '.join(SECURE_KINDS)})",
     )
     args = parser.parse_args(argv)
-    if args.reference is not None:
-        side_by_side(args.reference, args.steps, args.rate, args.reps)
-        return
-    if args.secure and set(args.kinds) - set(SECURE_KINDS):
+    if args.secure and set(args.kinds or ()) - set(SECURE_KINDS):
         parser.error(f"--secure floods agent 2's keys only: --kinds {' '.join(SECURE_KINDS)}")
+    if args.reference is not None:
+        kinds = args.kinds or ["forged"]
+        side_by_side(args.reference, args.steps, args.rate, args.reps, kinds, args.secure)
+        return
+    kinds = args.kinds or list(SECURE_KINDS if args.secure else KINDS)
     rows = _flooded(
-        args.steps, args.kinds, args.rate, args.reps, verbose=not args.json, secure=args.secure
+        args.steps, kinds, args.rate, args.reps, verbose=not args.json, secure=args.secure
     )
     base = next(r for r in rows if r["flood"] == "none")["steps_per_s"] or 0.0
     for row in rows:

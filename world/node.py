@@ -14,6 +14,7 @@ handled by the policy: hold the last applied input.
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -28,8 +29,10 @@ from swarm.core.admission import (
     CONFLICT_KIND,
     REALTIME_LATE_STEPS,
     REJECTED_KIND,
+    Detail,
     RejectionBook,
     command_bound_mps2,
+    detail_text,
     publisher_may_send,
 )
 from swarm.core.config import Scenario
@@ -39,9 +42,9 @@ from swarm.core.messages import (
     Event,
     Faults,
     Impairment,
-    MessageError,
     Truth,
-    decode,
+    decode_or_none,
+    undecodable_reason,
 )
 from swarm.faults.links import DelayLine, LinkTable
 from swarm.faults.sensors import SensorFaultLayer
@@ -116,10 +119,10 @@ class WorldNode:
             self._reject(key, "duplicate", "the last payload on its key again")
             return
         self._last_payload[key] = payload
-        try:
-            cmd = decode(payload, Command)
-        except MessageError as exc:
-            self._reject(key, "undecodable", str(exc))
+        cmd = decode_or_none(payload, Command)
+        if cmd is None:
+            why = functools.partial(undecodable_reason, payload, Command)
+            self._reject(key, "undecodable", why)
             return
         agent = keys.agent_of(key)
         u = cmd.u_mps2
@@ -188,7 +191,7 @@ class WorldNode:
             line = self._in_flight[cmd.agent] = DelayLine(reorder=link.reorder)
         line.push(u, made_s + verdict.delay_s)
 
-    def _reject(self, key: str, reason: str, detail: str) -> None:
+    def _reject(self, key: str, reason: str, detail: Detail) -> None:
         """Count a rejection per key and reason; the first of each is an event at once (a
         conflict also a ``message_conflict`` event), later ones go out with the next step as
         one event carrying the running count (:meth:`_publish_rejections`)."""
@@ -199,10 +202,11 @@ class WorldNode:
                 self._book.published(counted, reason)
         if count != 1:
             return
-        _log.warning("rejected message on %s (%s): %s", key, reason, detail)
-        self._rejection_event(counted, reason, 1, detail)
+        text = detail_text(detail)
+        _log.warning("rejected message on %s (%s): %s", key, reason, text)
+        self._rejection_event(counted, reason, 1, text)
         if reason == "conflict":
-            self.event(CONFLICT_KIND, detail, source=counted)
+            self.event(CONFLICT_KIND, text, source=counted)
 
     def _rejection_event(self, key: str, reason: str, count: int, detail: str) -> None:
         self.event(REJECTED_KIND, detail, source=key, reason=reason, count=count)

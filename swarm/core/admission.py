@@ -26,8 +26,8 @@ published as ``rejected_message`` events carrying the running count (``Event.rea
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
-from typing import Final
+from collections.abc import Callable, Iterator
+from typing import Final, TypeAlias
 
 __all__ = [
     "COMMANDS_LATE_KIND",
@@ -156,6 +156,16 @@ def publisher_may_send(key: str, publisher: str) -> bool:
     if len(_cache) < _CACHE_LIMIT:
         _cache[pair] = verdict
     return verdict
+
+
+Detail: TypeAlias = str | Callable[[], str]
+"""Why a message was rejected: its text, or how to make it (an undecodable payload's reason is
+only worked out when it is reported, docs/admission.md "Floods")."""
+
+
+def detail_text(detail: Detail) -> str:
+    """The text of a :data:`Detail`."""
+    return detail if isinstance(detail, str) else detail()
 
 
 OTHER_KEYS: Final = "(other keys)"

@@ -6,6 +6,7 @@ message type that travels on it (the recorder and the validating subscribers use
 
 from __future__ import annotations
 
+import functools
 import re
 
 from swarm.core.messages import (
@@ -111,6 +112,9 @@ _SUFFIX_TYPES: dict[str, type[Message]] = {
     "world/faults": Faults,
     "faults": Faults,
 }
+KEY_CACHE_SIZE = 4096
+"""Keys whose parse is kept (least recently used first out): a run's own keys several times
+over, so that a flood of made-up keys costs a bounded table."""
 _KEY = re.compile(
     r"swarm/[A-Za-z0-9_-]{1,64}/"
     r"(world/clock|world/truth|world/faults|events"
@@ -118,8 +122,10 @@ _KEY = re.compile(
 )
 
 
+@functools.lru_cache(maxsize=KEY_CACHE_SIZE)
 def message_type_for(key: str) -> type[Message] | None:
-    """The message type carried on a concrete key, or None for a key that is not ours."""
+    """The message type carried on a concrete key, or None for a key that is not ours
+    (cached: every received message asks, a flood on one key too)."""
     m = _KEY.fullmatch(key)
     if m is None:
         return None
@@ -127,8 +133,9 @@ def message_type_for(key: str) -> type[Message] | None:
     return _SUFFIX_TYPES[suffix]
 
 
+@functools.lru_cache(maxsize=KEY_CACHE_SIZE)
 def agent_of(key: str) -> int | None:
-    """The agent id in an ``agent/<i>/...`` key, else None."""
+    """The agent id in an ``agent/<i>/...`` key, else None (cached)."""
     m = _KEY.fullmatch(key)
     if m is None or m.group(2) is None:
         return None

@@ -267,6 +267,27 @@ def decode(payload: bytes, message_type: type[M]) -> M:
     return message
 
 
+def decode_or_none(payload: bytes, message_type: type[M]) -> M | None:
+    """:func:`decode` for a receiver's hot path: ``None`` for what :func:`decode` refuses,
+    without building the error's text. A flood of undecodable payloads then costs msgspec's
+    own failure and nothing more per message; the reason, which is only reported now and
+    then, is :func:`undecodable_reason` (docs/admission.md, "Floods")."""
+    try:
+        message: M = _decoders[message_type].decode(payload)
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+    return message
+
+
+def undecodable_reason(payload: bytes, message_type: type[Message]) -> str:
+    """Why :func:`decode_or_none` refused ``payload``: :func:`decode`'s error text."""
+    try:
+        decode(payload, message_type)
+    except MessageError as exc:
+        return str(exc)
+    return f"a valid {message_type.__name__}"
+
+
 def schema_type(message_type: type[Message]) -> type[msgspec.Struct]:
     """The struct whose msgspec JSON Schema describes ``message_type`` on the wire."""
     return _SCHEMA_TYPES.get(message_type, message_type)

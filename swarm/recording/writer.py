@@ -87,7 +87,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.core.admission import RejectionBook, publisher_may_send
+from swarm.core.admission import Detail, RejectionBook, detail_text, publisher_may_send
 from swarm.core.messages import (
     NO_TELEMETRY,
     Clock,
@@ -100,8 +100,10 @@ from swarm.core.messages import (
     Truth,
     carried_telemetry,
     decode,
+    decode_or_none,
     encode,
     schema_type,
+    undecodable_reason,
 )
 from swarm.recording.chunk_policy import ChunkAge, ChunkLimits
 from swarm.recording.foxglove import SCHEMAS as DERIVED_SCHEMAS
@@ -374,10 +376,10 @@ class Recorder:
                 key, "foreign_key", "not a message key of this run", len(payload), log_time
             )
             return None
-        try:
-            message = decode(payload, message_type)
-        except MessageError as exc:
-            self._reject(key, "undecodable", str(exc), len(payload), log_time)
+        message = decode_or_none(payload, message_type)
+        if message is None:
+            why = functools.partial(undecodable_reason, payload, message_type)
+            self._reject(key, "undecodable", why, len(payload), log_time)
             return None
         data, carried = bytes(payload), None
         command = message if isinstance(message, Command) else None
@@ -556,7 +558,7 @@ class Recorder:
         self._derived_channels[topic] = channel_id
         return channel_id
 
-    def _reject(self, key: str, reason: str, detail: str, size: int, log_time: int) -> None:
+    def _reject(self, key: str, reason: str, detail: Detail, size: int, log_time: int) -> None:
         """Count a rejected payload per key and reason (docs/admission.md); the first of each,
         every 1000th and the last (at close) are written as ``rejected_message`` events with
         the running count, so a flood costs a few events."""
@@ -569,11 +571,11 @@ class Recorder:
                 counted,
                 reason,
                 count,
-                f"rejected {size}-byte payload on {key!r}: {detail}",
+                f"rejected {size}-byte payload on {key!r}: {detail_text(detail)}",
                 log_time,
             )
 
-    def _log_rejection(self, key: str, detail: str) -> None:
+    def _log_rejection(self, key: str, detail: Detail) -> None:
         """Log the first :data:`_LOG_FIRST` rejections, then one a :data:`LOG_EVERY_S`."""
         rejected, now = self.rejected, self._wall_clock_s()
         last_count, last_s = self._rejections_logged_at
@@ -586,7 +588,7 @@ class Recorder:
             key,
             rejected,
             since,
-            detail,
+            detail_text(detail),
         )
 
     def _rejection_event(

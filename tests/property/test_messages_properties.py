@@ -31,7 +31,9 @@ from swarm.core.messages import (
     Telemetry,
     Truth,
     decode,
+    decode_or_none,
     encode,
+    undecodable_reason,
 )
 
 FINITE = st.floats(allow_nan=False, allow_infinity=False)
@@ -114,10 +116,16 @@ JSON_VALUES = st.recursive(
 
 
 def _valid_or_message_error(payload: bytes, message_type: type[Message]) -> Message | None:
+    """``decode`` gives a valid message or MessageError, and the receivers' hot path
+    (``decode_or_none``, ``undecodable_reason``) agrees with it on every payload."""
+    hot = decode_or_none(payload, message_type)
     try:
         message = decode(payload, message_type)
-    except MessageError:
+    except MessageError as exc:
+        assert hot is None
+        assert undecodable_reason(payload, message_type) == str(exc)
         return None
+    assert hot == message
     assert type(message) is message_type
     assert message.step >= 0 and message.seq >= 0
     builtins = json.loads(encode(message))
