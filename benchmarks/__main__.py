@@ -1,8 +1,9 @@
 """Run every benchmark in turn: world step, controller solve, ACO gap, the DMPC over gains or
 inputs, distributed runtime, analysis, transport, the DMPC's robustness to faults, a flood on
-one key, secure runs, the live view's cost, a sweep on a Dask LocalCluster against the local
-pool, and issue 16's: the per-thread profile, ``swarm sim`` at N = 1000 and the side-by-side runs
-(against the tree named by ``SWARM_BENCH_REFERENCE``, if set; this tree alone otherwise).
+one key and what one undecodable payload costs its receivers, secure runs, the live view's
+cost, a sweep on a Dask LocalCluster against the local pool, and issue 16's: the per-thread
+profile, ``swarm sim`` at N = 1000 and the side-by-side runs (against the tree named by
+``SWARM_BENCH_REFERENCE``, if set; this tree alone otherwise).
 
 ``python -m benchmarks`` prints each benchmark's table; ``--quick`` runs the short version of
 each (a smoke run, not figures to quote); ``--json`` prints one JSON object holding each
@@ -29,6 +30,7 @@ from benchmarks import (
     bench_dmpc_search,
     bench_faults,
     bench_flood,
+    bench_ingress,
     bench_live,
     bench_profile,
     bench_runtime,
@@ -77,6 +79,11 @@ def _plan(quick: bool) -> list[tuple[str, Main, list[str]]]:
             "bench_flood",
             bench_flood.main,
             ["--steps", "100", "--rate", "5000", "--reps", "1"] if quick else [],
+        ),
+        (
+            "bench_ingress",
+            bench_ingress.main,
+            ["--payloads", "500", "--reps", "1"] if quick else [],
         ),
         ("bench_secure", bench_secure.main, ["--quick"] if quick else []),
         ("bench_live", bench_live.main, ["--quick", "--levels", "sim"] if quick else []),

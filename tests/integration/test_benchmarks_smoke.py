@@ -24,6 +24,7 @@ from benchmarks import (
     bench_analysis,
     bench_dmpc_search,
     bench_faults,
+    bench_ingress,
     bench_solve,
     bench_transport,
     bench_world,
@@ -198,3 +199,15 @@ def test_bench_dmpc_search_quick(capsys: pytest.CaptureFixture[str]) -> None:
         assert r["formation_rms_last5_m"] >= 0.0
         # Only the gain search chooses gains.
         assert (r["k1_tv_mean"] is None) == variant.startswith("inputs")
+
+
+def test_bench_ingress_quick(capsys: pytest.CaptureFixture[str]) -> None:
+    """The world's and the recorder's cost per undecodable payload, timed in a fresh
+    interpreter of this tree: finite and positive for both receivers."""
+    out = _run_json(bench_ingress.main, ["--payloads", "200", "--reps", "1"], capsys)
+    assert out["payloads"] == 200
+    rows = {(r["receiver"], r["tree"]): r for r in out["rows"]}
+    assert set(rows) == {("world", "this"), ("recorder", "this")}
+    for row in rows.values():
+        assert row["unit"] == "us"
+        assert math.isfinite(row["per_payload"]) and row["per_payload"] > 0
