@@ -14,8 +14,9 @@ summary, computed from the recording), the throughput relative to the unflooded 
 messages sent and their rate, the world's rejection count on the key.
 
 ``--reference DIR`` compares a checkout (e.g. ``git worktree add /tmp/ref <commit>``) with this
-tree, run by run in turn: the unflooded and the forged-command runs only, ``--reps`` each,
-medians printed.
+tree, run by run in turn: the unflooded run and each of ``--kinds`` (forged unless given; with
+``--secure``, secure runs: the reference needs a ``one_run`` that takes ``secure``), ``--reps``
+each, medians printed.
 
 Wall-clock figures on this machine, with whatever else it is running.
 """
@@ -203,7 +204,8 @@ def _run_in(tree: Path, steps: int, kind: str | None, rate: float, secure: bool)
     """:func:`one_run` of ``tree``'s bench_flood, in a process of its own (its code imported)."""
     code = (
         "import json, sys; from benchmarks.bench_flood import one_run; "
-        f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r}, {secure!r})))"
+        # secure only when asked: a tree older than --secure has a one_run of three parameters
+        f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r}{', True' if secure else ''})))"
     )
     return json_in(tree, ["-c", code])
 
@@ -232,7 +234,8 @@ def side_by_side(
         line = f"{name:<10} {none:8.1f}"
         for kind in kinds:
             flooded = statistics.median(runs[(name, kind)])
-            line += f" {flooded:12.1f} {flooded / none:9.2f}"
+            relative = f"{flooded / none:9.2f}" if none else f"{'-':>9}"
+            line += f" {flooded:12.1f} {relative}"
         print(line)
 
 

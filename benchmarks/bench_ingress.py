@@ -12,7 +12,7 @@ are not counted. Two measures:
 - ``--callgrind``: instructions per payload, counted by valgrind's callgrind (the difference
   between a probe that handles ``--payloads`` payloads and one that handles none, over the
   same pool, ``PYTHONHASHSEED=0``), which the machine's load does not move (two runs of one
-  tree: the recorder's within 0.1 %, the world's within 15 %). Needs valgrind; one to two
+  tree: the recorder's within 0.1 %, the world's 13-15 % apart). Needs valgrind; one to two
   minutes per probe.
 
 ``--reference TREE`` measures a checkout of other code beside this one (the probe is this file,
@@ -100,9 +100,9 @@ def _probe_argv(who: str, n: int, pool: int, reps: int) -> list[str]:
     return [str(Path(__file__).resolve()), "--probe", who, str(n), str(pool), str(reps)]
 
 
-def _run(tree: Path, argv: list[str], prefix: list[str] | None = None) -> str:
+def _run(tree: Path, argv: list[str], prefix: list[str] | None = None) -> tuple[str, str]:
     """``python ARGV`` (after ``prefix``, e.g. valgrind) with ``tree`` first on the import
-    path; its stdout and stderr together."""
+    path; its stdout and its stderr."""
     done = subprocess.run(
         [*(prefix or []), sys.executable, *argv],
         env={**os.environ, "PYTHONPATH": str(tree), "PYTHONHASHSEED": "0"},
@@ -114,12 +114,12 @@ def _run(tree: Path, argv: list[str], prefix: list[str] | None = None) -> str:
     )
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)} in {tree} failed: {done.stderr.strip()[-400:]}")
-    return done.stdout + done.stderr
+    return done.stdout, done.stderr
 
 
 def timed(tree: Path, who: str, n: int, reps: int) -> float:
     """Microseconds per payload, the best of ``reps`` passes, in a fresh interpreter."""
-    out = _run(tree, _probe_argv(who, n, n, reps))
+    out, _err = _run(tree, _probe_argv(who, n, n, reps))
     return float(json.loads(out.strip().splitlines()[-1])["us_per_payload"])
 
 
@@ -131,14 +131,14 @@ def instructions(tree: Path, who: str, n: int) -> float:
     that of one handling none, over the same pool (imports and setup cancel)."""
     counts = []
     for handled in (0, n):
-        out = _run(
+        _out, err = _run(
             tree,
             _probe_argv(who, handled, n, 1),
             prefix=["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null"],
         )
-        found = _COLLECTED.search(out)
+        found = _COLLECTED.search(err)  # valgrind reports on stderr
         if found is None:
-            raise RuntimeError(f"no instruction count from callgrind in {tree}: {out[-400:]}")
+            raise RuntimeError(f"no instruction count from callgrind in {tree}: {err[-400:]}")
         counts.append(int(found.group(1)))
     return (counts[1] - counts[0]) / n
 
@@ -158,15 +158,19 @@ def main(argv: list[str] | None = None) -> None:
         who, n, pool, reps = args.probe
         print(json.dumps(probe(who, int(n), int(pool), int(reps))))
         return
-    if args.payloads < 1:
-        parser.error("--payloads must be at least 1")
+    if args.payloads < 2:  # one payload again and again would be the duplicate path
+        parser.error("--payloads must be at least 2")
+    if args.reps < 1:
+        parser.error("--reps must be at least 1")
+    if args.reference is not None and not (args.reference / "world").is_dir():
+        parser.error(f"--reference {args.reference}: not a checkout of this project")
     if args.callgrind and shutil.which("valgrind") is None:
         parser.error("--callgrind needs valgrind on the PATH (Debian: apt-get install valgrind)")
     trees = [("this", THIS_TREE)]
     if args.reference is not None:
         trees.insert(0, ("reference", args.reference.resolve()))
     unit = "instructions" if args.callgrind else "us"
-    rows = []
+    rows: list[dict[str, Any]] = []
     for who in RECEIVERS:
         for name, tree in trees:
             print(f"  {who} in {name} ({tree})", file=sys.stderr, flush=True)

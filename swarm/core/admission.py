@@ -45,9 +45,11 @@ __all__ = [
     "REJECTED_KIND",
     "SEQ_JUMP_MAX",
     "WORLD_PUBLISHER",
+    "Detail",
     "RejectionBook",
     "agent_of_publisher",
     "command_bound_mps2",
+    "detail_text",
     "publisher_may_send",
 ]
 

@@ -6,8 +6,8 @@ message type that travels on it (the recorder and the validating subscribers use
 
 from __future__ import annotations
 
-import functools
 import re
+from typing import Final
 
 from swarm.core.messages import (
     Clock,
@@ -112,31 +112,42 @@ _SUFFIX_TYPES: dict[str, type[Message]] = {
     "world/faults": Faults,
     "faults": Faults,
 }
-KEY_CACHE_SIZE = 4096
-"""Keys whose parse is kept (least recently used first out): a run's own keys several times
-over, so that a flood of made-up keys costs a bounded table."""
+KEY_CACHE_SIZE: Final = 16_384
+"""The most keys whose parse is kept. The first met stay: a run's own keys come first (about
+4,000 at N = 1,000), and keys met once the table is full - a flood of made-up ones - are parsed
+each time without evicting them."""
+_KEY_CACHE_MAX_CHARS: Final = 128
+"""Longer keys are never kept (a real one is at most about 100 characters)."""
 _KEY = re.compile(
     r"swarm/[A-Za-z0-9_-]{1,64}/"
     r"(world/clock|world/truth|world/faults|events"
-    r"|agent/([0-9]+)/(sensors|cmd|plan|telemetry|faults))"
+    r"|agent/([0-9]{1,9})/(sensors|cmd|plan|telemetry|faults))"
 )
+_parsed: dict[str, tuple[type[Message], int | None] | None] = {}
 
 
-@functools.lru_cache(maxsize=KEY_CACHE_SIZE)
+def _parse(key: str) -> tuple[type[Message], int | None] | None:
+    """(message type, agent id or None) of a concrete key of ours, or None: cached, since every
+    received message asks (docs/admission.md, "Floods")."""
+    if key in _parsed:
+        return _parsed[key]
+    m = _KEY.fullmatch(key)
+    parsed = None
+    if m is not None:
+        agent = m.group(2)
+        parsed = (_SUFFIX_TYPES[m.group(3) or m.group(1)], None if agent is None else int(agent))
+    if len(_parsed) < KEY_CACHE_SIZE and len(key) <= _KEY_CACHE_MAX_CHARS:
+        _parsed[key] = parsed
+    return parsed
+
+
 def message_type_for(key: str) -> type[Message] | None:
-    """The message type carried on a concrete key, or None for a key that is not ours
-    (cached: every received message asks, a flood on one key too)."""
-    m = _KEY.fullmatch(key)
-    if m is None:
-        return None
-    suffix = m.group(3) or m.group(1)
-    return _SUFFIX_TYPES[suffix]
+    """The message type carried on a concrete key, or None for a key that is not ours."""
+    parsed = _parse(key)
+    return None if parsed is None else parsed[0]
 
 
-@functools.lru_cache(maxsize=KEY_CACHE_SIZE)
 def agent_of(key: str) -> int | None:
-    """The agent id in an ``agent/<i>/...`` key, else None (cached)."""
-    m = _KEY.fullmatch(key)
-    if m is None or m.group(2) is None:
-        return None
-    return int(m.group(2))
+    """The agent id in an ``agent/<i>/...`` key (at most 9 digits), else None."""
+    parsed = _parse(key)
+    return None if parsed is None else parsed[1]

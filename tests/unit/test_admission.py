@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import io
+import logging
+
 import msgspec
 import pytest
 from conftest import scenario
@@ -10,7 +13,18 @@ from agents.node import AgentNode
 from swarm.core import config as cfg
 from swarm.core import keys
 from swarm.core.admission import RejectionBook, publisher_may_send
-from swarm.core.messages import Command, Event, MessageError, Sensors, decode, encode
+from swarm.core.messages import (
+    Command,
+    Event,
+    MessageError,
+    Plan,
+    Sensors,
+    decode,
+    encode,
+    undecodable_reason,
+)
+from swarm.recording.reader import read_recording
+from swarm.recording.writer import Recorder
 from swarm.transport.bus import InMemoryBus
 from world.node import WorldNode
 from world.simulation import WorldModel
@@ -162,3 +176,53 @@ def test_the_world_applies_a_command_whatever_telemetry_it_carries() -> None:
     world.advance()
     assert world.model.u_applied[1][0] == pytest.approx(0.25)
     assert not [e for e in events if e.kind == "rejected_message"]
+
+
+def test_an_undecodable_payload_is_reported_with_msgspecs_reason(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """The receivers make a rejection's text only when they report it (docs/admission.md,
+    "Floods"): the world's, an agent's (its bundle and a neighbour's plan) and the recorder's
+    first undecodable payload of a key is reported with ``decode``'s own error text, in the
+    event and in the log line."""
+    s = scenario("paper-straight", steps=60, controller="dmpc")
+    s = msgspec.structs.replace(
+        s, controller=msgspec.structs.replace(s.controller, communication=True)
+    )  # plans on the wire (docs/faults.md)
+    bus = InMemoryBus()
+    events = _events(bus)
+    world = WorldNode(bus, run_id=RUN, scenario=s, late_commands=False)
+    node = AgentNode(bus, run_id=RUN, scenario=s, agent=2)
+    assert world.rejected == 0
+    neighbour = sorted(node.logic.targets)[0]
+    out = io.BytesIO()
+    recorder = Recorder(out, run_id=RUN, config_json=b"{}", metadata={}, log_time_ns=lambda: 0)
+    garbage = b"\x00\xff not a message"
+    sent = {
+        keys.command(RUN, 2): Command,
+        keys.sensors(RUN, 2): Sensors,
+        keys.plan(RUN, neighbour): Plan,
+    }
+    with caplog.at_level(logging.WARNING):
+        for key in sent:
+            bus.publish(key, garbage)
+            recorder.on_message(key, garbage)
+        node.spin_once()
+    recorder.close()
+    assert (world.rejected, node.rejected, recorder.rejected) == (1, 2, 3)
+    expected = {key: undecodable_reason(garbage, kind) for key, kind in sent.items()}
+    assert all(text.startswith("invalid ") for text in expected.values())
+    rejected = [e for e in events if e.kind == "rejected_message"]
+    by_source = {(e.publisher, e.source): e for e in rejected}
+    assert by_source[("world", keys.command(RUN, 2))].detail == expected[keys.command(RUN, 2)]
+    for key in (keys.sensors(RUN, 2), keys.plan(RUN, neighbour)):
+        assert by_source[("agent/2", key)].detail == expected[key]
+    assert all(e.reason == "undecodable" and e.count == 1 for e in rejected)
+    logged = " ".join(r.getMessage() for r in caplog.records)
+    for text in expected.values():
+        assert text in logged
+    assert "functools.partial" not in logged
+    out.seek(0)
+    recorded = [m for k, _, m in read_recording(out).messages if k == keys.events(RUN)]
+    for key, text in expected.items():
+        assert any(isinstance(e, Event) and e.source == key and text in e.detail for e in recorded)

@@ -194,6 +194,33 @@ def test_non_ascii_digits_are_not_an_agent_id() -> None:
     assert keys.agent_of("swarm/r/agent/\u0663/cmd") is None
 
 
+def test_an_agent_id_of_thousands_of_digits_is_no_key() -> None:
+    """Python refuses int() of more than 4,300 digits (ValueError): such a key is foreign, as
+    publisher_may_send already says, instead of raising in a receiver."""
+    key = f"swarm/r/agent/{'9' * 5000}/cmd"
+    assert keys.agent_of(key) is None
+    assert keys.message_type_for(key) is None
+    assert keys.agent_of(f"swarm/r/agent/{'9' * 9}/cmd") == 999_999_999
+
+
+def test_a_flood_of_made_up_keys_never_evicts_the_runs_own() -> None:
+    """The parse cache keeps the keys met first and never grows past its size, whatever the
+    keys met after (docs/admission.md, "Floods")."""
+    keys._parsed.clear()  # a cache: whatever earlier tests of this process met
+    own = keys.command("cached", 3)
+    assert keys.agent_of(own) == 3
+    for i in range(keys.KEY_CACHE_SIZE + 100):
+        assert keys.agent_of(f"swarm/flood{i}/agent/{i % 1000 + 1}/plan") == i % 1000 + 1
+        assert keys.message_type_for(f"swarm/cached/x{i}") is None
+    assert len(keys._parsed) <= keys.KEY_CACHE_SIZE
+    assert own in keys._parsed
+    assert keys.agent_of(own) == 3
+    assert keys.message_type_for(own) is Command
+    long_key = "swarm/" + "r" * 64 + "/agent/1/telemetry" + "/x" * 100
+    assert keys.message_type_for(long_key) is None
+    assert long_key not in keys._parsed
+
+
 @pytest.mark.parametrize("run_id", ["", "a/b", "a*", "a b", "x" * 65, "é"])
 def test_invalid_run_ids(run_id: str) -> None:
     with pytest.raises(ValueError):
