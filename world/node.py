@@ -30,6 +30,7 @@ from swarm.core.admission import (
     REALTIME_LATE_STEPS,
     REJECTED_KIND,
     Detail,
+    LastPayloads,
     RejectionBook,
     command_bound_mps2,
     detail_text,
@@ -102,7 +103,7 @@ class WorldNode:
         self.missing_by_agent = dict.fromkeys(range(1, self.n_agents + 1), 0)
         """Per agent, steps integrated while its command had not arrived (the UAV held)."""
         self._started: float | None = None
-        self._last_payload: dict[str, bytes] = {}
+        self._last_payload = LastPayloads(max_keys=self.n_agents + 64)
         """The last payload on each command key (a byte-identical repeat is a duplicate)."""
         self._sub = bus.subscribe(keys.commands(run_id), self._on_command)
 
@@ -115,10 +116,9 @@ class WorldNode:
         conflict. Sequence numbers play no part. A payload equal, byte for byte, to the last
         one on its key is a duplicate before any decoding (a flood of one forged command costs a
         comparison each, docs/admission.md "Floods")."""
-        if self._last_payload.get(key) == payload:
+        if self._last_payload.repeat(key, payload):
             self._reject(key, "duplicate", "the last payload on its key again")
             return
-        self._last_payload[key] = payload
         cmd = decode_or_none(payload, Command)
         if cmd is None:
             why = functools.partial(undecodable_reason, payload, Command)

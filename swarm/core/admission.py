@@ -46,6 +46,7 @@ __all__ = [
     "SEQ_JUMP_MAX",
     "WORLD_PUBLISHER",
     "Detail",
+    "LastPayloads",
     "RejectionBook",
     "agent_of_publisher",
     "command_bound_mps2",
@@ -168,6 +169,43 @@ only worked out when it is reported, docs/admission.md "Floods")."""
 def detail_text(detail: Detail) -> str:
     """The text of a :data:`Detail`."""
     return detail if isinstance(detail, str) else detail()
+
+
+class LastPayloads:
+    """The last payload seen on each key, to tell a byte-identical repeat before decoding it
+    (docs/admission.md, "Floods"), in a bounded table: at most ``max_keys`` keys (the first
+    met stay: a flood of made-up keys can neither grow it nor push a run's own keys out) and
+    ``max_bytes`` of payloads in all (a payload that does not fit is not kept: if it repeats,
+    it is decoded again). Not thread-safe: its owner calls it from one thread at a time."""
+
+    def __init__(self, max_keys: int = 16_384, max_bytes: int = 64 << 20) -> None:
+        self._last: dict[str, bytes] = {}
+        self._bytes = 0
+        self._max_keys = max_keys
+        self._max_bytes = max_bytes
+
+    def repeat(self, key: str, payload: bytes) -> bool:
+        """Whether ``payload`` equals the last one kept on ``key``; if not, it becomes the
+        one kept (when it fits)."""
+        old = self._last.get(key)
+        if old == payload:
+            return True
+        kept = 0 if old is None else len(old)
+        fits = self._bytes - kept + len(payload) <= self._max_bytes
+        if fits and (old is not None or len(self._last) < self._max_keys):
+            self._last[key] = payload
+            self._bytes += len(payload) - kept
+        elif old is not None:  # the kept one is no longer the last on its key
+            del self._last[key]
+            self._bytes -= kept
+        return False
+
+    def __len__(self) -> int:
+        return len(self._last)
+
+    @property
+    def bytes_kept(self) -> int:
+        return self._bytes
 
 
 OTHER_KEYS: Final = "(other keys)"

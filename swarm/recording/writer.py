@@ -87,7 +87,13 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.core.admission import Detail, RejectionBook, detail_text, publisher_may_send
+from swarm.core.admission import (
+    Detail,
+    LastPayloads,
+    RejectionBook,
+    detail_text,
+    publisher_may_send,
+)
 from swarm.core.messages import (
     NO_TELEMETRY,
     Clock,
@@ -277,7 +283,7 @@ class Recorder:
         """Payloads received after close (not written)."""
         self.counts: dict[str, int] = {}
         """Valid messages recorded, per key."""
-        self._last_payload: dict[str, bytes] = {}
+        self._last_payload = LastPayloads()
         """The last payload seen on each key (a byte-identical repeat is a duplicate)."""
         self._wall_clock_s = wall_clock_s
         self._rejections_logged_at = (0, -math.inf)
@@ -364,12 +370,11 @@ class Recorder:
         (docs/admission.md, "Floods")."""
         publish_time = self._log_time_ns()
         log_time = self._now_log_ns(publish_time)
-        if self._last_payload.get(key) == payload:
+        if self._last_payload.repeat(key, payload):
             self._reject(
                 key, "duplicate", "the last payload on its key again", len(payload), log_time
             )
             return None
-        self._last_payload[key] = payload
         message_type = keys.message_type_for(key) if key.startswith(self._prefix) else None
         if message_type is None:
             self._reject(

@@ -12,7 +12,7 @@ from conftest import scenario
 from agents.node import AgentNode
 from swarm.core import config as cfg
 from swarm.core import keys
-from swarm.core.admission import RejectionBook, publisher_may_send
+from swarm.core.admission import LastPayloads, RejectionBook, publisher_may_send
 from swarm.core.messages import (
     Command,
     Event,
@@ -226,3 +226,38 @@ def test_an_undecodable_payload_is_reported_with_msgspecs_reason(
     recorded = [m for k, _, m in read_recording(out).messages if k == keys.events(RUN)]
     for key, text in expected.items():
         assert any(isinstance(e, Event) and e.source == key and text in e.detail for e in recorded)
+
+
+def test_the_last_payloads_table_is_bounded_and_keeps_the_keys_met_first() -> None:
+    """A flood of made-up keys neither grows the repeat check's table past its bounds nor
+    pushes the run's own keys out; a payload that does not fit is not kept, and the one it
+    replaced is no longer taken for the last (docs/admission.md, "Floods")."""
+    table = LastPayloads(max_keys=3, max_bytes=100)
+    assert not table.repeat("own", b"a" * 10)
+    assert table.repeat("own", b"a" * 10)
+    for i in range(1000):
+        assert not table.repeat(f"made-up/{i}", bytes([i % 256]) * 10)
+    assert len(table) == 3 and table.bytes_kept == 30
+    assert table.repeat("own", b"a" * 10)  # still kept
+    assert not table.repeat("made-up/999", b"x")  # never kept: checked, not remembered
+    assert not table.repeat("made-up/999", b"x")
+    assert not table.repeat("own", b"b" * 95)  # does not fit: not kept, the old one dropped
+    assert not table.repeat("own", b"a" * 10)
+    assert table.repeat("own", b"a" * 10)
+    assert table.bytes_kept <= 100
+
+
+def test_the_world_remembers_no_more_keys_than_it_has_agents_and_a_margin() -> None:
+    """The world's command subscription matches any ``agent/*/cmd``: made-up agent keys are
+    rejected and its repeat check stays within its agents' keys and a margin."""
+    bus = InMemoryBus()
+    world = WorldNode(bus, run_id=RUN, scenario=straight(), late_commands=False)
+    for i in range(5000):
+        bus.publish(f"swarm/{RUN}/agent/x{i}/cmd", b"\x00" + i.to_bytes(4, "big"))
+    assert world.rejected == 5000
+    assert len(world._last_payload) <= world.n_agents + 64
+    key = keys.command(RUN, 2)
+    world.publish_step()
+    bus.publish(key, _command(0, 0))
+    bus.publish(key, _command(0, 0))  # the same bytes again: a duplicate, before decoding
+    assert world.rejected == 5001
