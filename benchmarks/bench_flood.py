@@ -13,6 +13,11 @@ run has ended. Printed per kind (the run of median steps/s): the run's steps/s (
 summary, computed from the recording), the throughput relative to the unflooded run, the
 messages sent and their rate, the world's rejection count on the key.
 
+Open runs pin their sessions by default (``--no-secure``: swarm/security/pins.py), so the
+flooder, a session of its own, is sent nothing and its messages never leave its process or
+are dropped by the world's router; ``--unpinned`` measures open runs without pins, where the
+flood reaches the receivers and their own checks reject it.
+
 ``--reference DIR`` compares a checkout (e.g. ``git worktree add /tmp/ref <commit>``) with this
 tree, run by run in turn: the unflooded run and each of ``--kinds`` (forged unless given; with
 ``--secure``, secure runs: the reference needs a ``one_run`` that takes ``secure``), ``--reps``
@@ -133,9 +138,13 @@ def _ids(argv: list[str]) -> list[str]:
     return [argv[i + 1] for i, a in enumerate(argv) if a == "--id"]
 
 
-def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> dict[str, Any]:
+def one_run(
+    steps: int, kind: str | None, rate: float, secure: bool = False, pinned: bool = True
+) -> dict[str, Any]:
     """One lockstep run under ``kind``'s flood (None: none); ``secure``: a secure run, the
-    flooder holding the certificate of agent 2's process (docs/security.md)."""
+    flooder holding the certificate of agent 2's process (docs/security.md); else an open run,
+    ``pinned`` its sessions (the default of ``--no-secure``: the flooder's session is not one
+    of the run's) or not (anyone may publish: the receivers' checks do the work)."""
     s = cfg.apply_overrides(cfg.load_scenario("paper-straight"), source="bench", steps=steps)
     run_id = f"flood-{kind or 'none'}"
     if kind == "truth":
@@ -171,7 +180,7 @@ def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> 
         result = run_distributed(
             s,
             out=Path(tmp) / "run.mcap",
-            options=RunOptions(run_id=run_id, secure=secure),
+            options=RunOptions(run_id=run_id, secure=secure, pin_sessions=pinned),
             progress=lambda step, _total: cpu.progress(step),
             on_spawned=spawned,
         )
@@ -186,6 +195,7 @@ def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> 
     flood_s = ended - started[0] if started else 0.0
     return {
         "secure": secure,
+        "pinned": pinned and not secure,
         "flood": kind or "none",
         "key": key.split("/", 2)[-1],
         "exit_code": result.exit_code,
@@ -200,18 +210,31 @@ def one_run(steps: int, kind: str | None, rate: float, secure: bool = False) -> 
     }
 
 
-def _run_in(tree: Path, steps: int, kind: str | None, rate: float, secure: bool) -> dict[str, Any]:
-    """:func:`one_run` of ``tree``'s bench_flood, in a process of its own (its code imported)."""
+def _run_in(
+    tree: Path, steps: int, kind: str | None, rate: float, secure: bool, pinned: bool
+) -> dict[str, Any]:
+    """:func:`one_run` of ``tree``'s bench_flood, in a process of its own (its code imported).
+    ``secure`` and ``pinned`` are passed only when they differ from the defaults: a tree older
+    than them has a one_run without them (and its open runs are unpinned)."""
+    extra = ", secure=True" if secure else ""
     code = (
-        "import json, sys; from benchmarks.bench_flood import one_run; "
-        # secure only when asked: a tree older than --secure has a one_run of three parameters
-        f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r}{', True' if secure else ''})))"
+        "import inspect, json, sys; from benchmarks.bench_flood import one_run; "
+        # an older tree's open runs are unpinned and its one_run has no `pinned`
+        f"kw = {{}} if {pinned!r} or 'pinned' not in inspect.signature(one_run).parameters "
+        "else {'pinned': False}; "
+        f"print(json.dumps(one_run({steps}, {kind!r}, {rate!r}{extra}, **kw)))"
     )
     return json_in(tree, ["-c", code])
 
 
 def side_by_side(
-    reference: Path, steps: int, rate: float, reps: int, kinds: list[str], secure: bool
+    reference: Path,
+    steps: int,
+    rate: float,
+    reps: int,
+    kinds: list[str],
+    secure: bool,
+    pinned: bool = True,
 ) -> None:
     """The reference tree and this one in turn, run by run (reference none, this none,
     reference kind, this kind, ... ``reps`` times), so that a drift of the machine's load
@@ -221,11 +244,12 @@ def side_by_side(
     for rep in range(reps):
         for kind in (None, *kinds):
             for name, tree in trees(reference):
-                row = _run_in(tree, steps, kind, rate, secure)
+                row = _run_in(tree, steps, kind, rate, secure, pinned)
                 rate_s = row["steps_per_s"] or 0.0
                 runs.setdefault((name, row["flood"]), []).append(rate_s)
                 print(f"  rep {rep} {name:<9} {row['flood']:<9} {rate_s:7.1f} steps/s", flush=True)
-    mode = "secure" if secure else "open"
+    # a reference older than pinned sessions runs its open runs unpinned, whatever is asked
+    mode = "secure" if secure else f"open; this tree {_mode(False, pinned).removeprefix('open, ')}"
     print(f"lockstep paper-straight ({mode}), {steps} steps, flood {rate:.0f} msg/s on one key")
     heads = "".join(f" {kind + '/s':>12} {'relative':>9}" for kind in kinds)
     print(f"{'tree':<10} {'none/s':>8}{heads}")
@@ -239,15 +263,28 @@ def side_by_side(
         print(line)
 
 
+def _mode(secure: bool, pinned: bool) -> str:
+    if secure:
+        return "secure"
+    return "open, pinned sessions" if pinned else "open, unpinned"
+
+
 def _flooded(
-    steps: int, kinds: list[str], rate: float, reps: int, *, verbose: bool, secure: bool = False
+    steps: int,
+    kinds: list[str],
+    rate: float,
+    reps: int,
+    *,
+    verbose: bool,
+    secure: bool = False,
+    pinned: bool = True,
 ) -> list[dict[str, Any]]:
     """``reps`` rounds of an unflooded run and one run per kind, in turn (a drift of the
     machine's load hits every kind alike); per kind the run of median steps/s."""
     runs: dict[str, list[dict[str, Any]]] = {}
     for rep in range(reps):
         for kind in (None, *kinds):
-            row = one_run(steps, kind, rate, secure)
+            row = one_run(steps, kind, rate, secure, pinned)
             runs.setdefault(row["flood"], []).append(row)
             if verbose and reps > 1:
                 print(f"  rep {rep} {row['flood']:<9} {row['steps_per_s'] or 0:7.1f} steps/s")
@@ -284,16 +321,33 @@ def main(argv: list[str] | None = None) -> None:
         help="a secure run, the flooder holding the certificate of agent 2's process "
         f"(--kinds {' '.join(SECURE_KINDS)})",
     )
+    parser.add_argument(
+        "--unpinned",
+        action="store_true",
+        help="open runs without pinned sessions (--no-pin-sessions): the flood reaches the "
+        "receivers, whose own checks reject it (the default pins them: the world's router "
+        "drops the flooder's messages)",
+    )
     args = parser.parse_args(argv)
+    if args.secure and args.unpinned:
+        parser.error("--unpinned is for open runs (a secure run is pinned by its certificates)")
     if args.secure and set(args.kinds or ()) - set(SECURE_KINDS):
         parser.error(f"--secure floods agent 2's keys only: --kinds {' '.join(SECURE_KINDS)}")
     if args.reference is not None:
         kinds = args.kinds or ["forged"]
-        side_by_side(args.reference, args.steps, args.rate, args.reps, kinds, args.secure)
+        side_by_side(
+            args.reference, args.steps, args.rate, args.reps, kinds, args.secure, not args.unpinned
+        )
         return
     kinds = args.kinds or list(SECURE_KINDS if args.secure else KINDS)
     rows = _flooded(
-        args.steps, kinds, args.rate, args.reps, verbose=not args.json, secure=args.secure
+        args.steps,
+        kinds,
+        args.rate,
+        args.reps,
+        verbose=not args.json,
+        secure=args.secure,
+        pinned=not args.unpinned,
     )
     base = next(r for r in rows if r["flood"] == "none")["steps_per_s"] or 0.0
     for row in rows:
@@ -301,7 +355,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         print(json.dumps({"benchmark": "flood", "rate": args.rate, "runs": rows}))
         return
-    mode = "secure, the flooder holding agent 2's process certificate" if args.secure else "open"
+    mode = (
+        "secure, the flooder holding agent 2's process certificate"
+        if args.secure
+        else _mode(False, not args.unpinned)
+    )
     rate = f"{args.rate:.0f} msg/s"
     print(f"lockstep paper-straight ({mode}), {args.steps} steps, flood {rate} on one key")
     head = f"{'flood':<9} {'key':<14} {'steps/s':>8} {'relative':>8} {'sent':>8} {'msg/s':>8}"

@@ -6,7 +6,9 @@ secure default costs the suite). Each size (generated paper-straight formations,
 N = 64, the DMPC in the loop, the launcher's default packing) is run ``--reps`` times plain and
 secure in turn (plain, secure, plain, secure, ...: a drift in the machine's load hits both
 alike), one run at a time, with ``swarm.run.launcher.run_distributed``: real processes over
-zenoh on loopback, TCP or mutual TLS with access control. Figures from the run summary
+zenoh on loopback, plain TCP with no access control (``--no-secure --no-pin-sessions``, as
+before pinned sessions, so the figures compare with the earlier ones) or mutual TLS with access
+control. Figures from the run summary
 (computed from the recording): steps/s of the running phase, startup (launch to step 0), wall
 time (launch to the summary); the cost is 1 - secure steps/s / plain steps/s of the medians.
 Every secure run is also checked to record the plain run's truth bit for bit. Wall-clock
@@ -49,7 +51,9 @@ def _one(agents: int, steps: int, *, secure: bool, tmp: Path, label: str) -> dic
     )
     out = tmp / f"{label}.mcap"
     result = run_distributed(
-        scenario, out=out, options=RunOptions(secure=secure, startup_timeout_s=180)
+        scenario,
+        out=out,
+        options=RunOptions(secure=secure, pin_sessions=False, startup_timeout_s=180),
     )
     s = result.summary
     row = {

@@ -196,16 +196,22 @@ class FormationPd:
 
 # -- the protocol -----------------------------------------------------------------------------
 def zenoh_config(
-    endpoint: str, connect_timeout_s: float, tls: dict[str, str] | None = None
+    endpoint: str,
+    connect_timeout_s: float,
+    tls: dict[str, str] | None = None,
+    zid: str | None = None,
 ) -> zenoh.Config:
     """A client of the world's endpoint; multicast scouting off (loopback only). With ``tls``
     (a secure run's details: the run's CA, this agent's certificate and key), the link is TLS
     with mutual authentication: the agent trusts the run's CA only and shows its certificate,
-    whose common name the world's access control knows (docs/protocol.md, "Connection
-    details")."""
+    whose common name the world's access control knows. With ``zid`` (an open run's pinned
+    session id for this agent), the session takes that id, the only one the world admits for
+    this agent (docs/protocol.md, "Connection details")."""
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("scouting/multicast/enabled", "false")
+    if zid is not None:
+        conf.insert_json5("id", json.dumps(zid))
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("connect/timeout_ms", str(int(connect_timeout_s * 1000)))
     conf.insert_json5("connect/exit_on_failure", "true")
@@ -257,7 +263,12 @@ class Agent:
             "congestion_control": zenoh.CongestionControl.BLOCK,
             "reliability": zenoh.Reliability.RELIABLE,
         }
-        conf = zenoh_config(self.details["endpoint"], connect_timeout_s, self.details.get("tls"))
+        conf = zenoh_config(
+            self.details["endpoint"],
+            connect_timeout_s,
+            self.details.get("tls"),
+            self.details.get("zid"),
+        )
         with zenoh.open(conf) as session:
             command = session.declare_publisher(self.keys["command"], **qos)
             plan = session.declare_publisher(self.keys["plan"], **qos)

@@ -57,6 +57,16 @@ TlsOpt = Annotated[
         "(docs/security.md).",
     ),
 ]
+PinsOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--pins",
+        metavar="FILE",
+        help="Open run: this role's zenoh session id from FILE (pins.json, made by swarm run); "
+        "the world admits only the sessions FILE names, connected to it directly (not "
+        "through swarm router, which has no pin; docs/security.md).",
+    ),
+]
 ROUTER_LISTEN = "127.0.0.1:7447"
 """Where ``swarm router`` listens unless told otherwise: loopback only."""
 
@@ -76,20 +86,24 @@ def _zenoh_options(
     listen: list[str] | None,
     *,
     tls: Path | None = None,
+    pins: Path | None = None,
     role: str = "",
     access: dict[str, Any] | None = None,
     ingress_caps_hz: dict[str, float] | None = None,
     connect_timeout_s: float | None = 120.0,
 ) -> ZenohOptions:
-    """The zenoh session of this role (with ``tls``: ``role``'s certificate, and ``access``
-    enforced if it listens); exit 2 on a mode zenoh does not have, a missing certificate or an
-    endpoint of the wrong scheme."""
+    """The zenoh session of this role (with ``tls``: ``role``'s certificate; with ``pins``:
+    ``role``'s session id; ``access`` enforced if it listens); exit 2 on a mode zenoh does not
+    have, a missing certificate or pin or an endpoint of the wrong scheme."""
     from swarm.security.certs import role_files
+    from swarm.security.pins import read_pins, zid_of
     from swarm.transport.zenoh_bus import ZenohOptions
 
     if mode not in ("peer", "client", "router"):
         raise fail(f"--mode: one of peer, client, router, got {mode!r}")
+    _one_credential(tls, pins)
     try:
+        zid = zid_of(read_pins(pins), role) if pins is not None else None
         # A bounded first connection, so a process whose world never appears exits on its own.
         return ZenohOptions(
             mode=mode,  # type: ignore[arg-type]
@@ -97,22 +111,37 @@ def _zenoh_options(
             listen=tuple(listen or ()),
             connect_timeout_s=connect_timeout_s,
             tls=role_files(tls, role) if tls is not None else None,
-            access_control=access if tls is not None and mode != "client" else None,
+            access_control=access if mode != "client" else None,
             ingress_caps_hz=ingress_caps_hz if listen and mode != "client" else None,
+            zid=zid,
         )
     except ValueError as exc:  # CertError too
         raise fail(str(exc)) from None
 
 
-def _access(tls: Path | None, *, run: str, n_agents: int | None) -> dict[str, Any] | None:
-    """The access control of a listening role: every role of the run, the agent
-    certificates of DIR's roster (swarm/security/acl.py)."""
-    if tls is None:
+def _one_credential(tls: Path | None, pins: Path | None) -> None:
+    if tls is not None and pins is not None:
+        raise fail("--pins is for open runs: with --tls the certificates name the roles")
+
+
+def _access(
+    tls: Path | None, *, run: str, n_agents: int | None, pins: Path | None = None
+) -> dict[str, Any] | None:
+    """The access control of a listening role (swarm/security/acl.py): every role of the run,
+    the agent certificates of DIR's roster; or, open, the sessions of the pins file."""
+    _one_credential(tls, pins)
+    if tls is None and pins is None:
         return None
     from swarm.security.acl import access_control
     from swarm.security.certs import read_roster
+    from swarm.security.pins import read_pins, roster_of
 
     try:
+        if pins is not None:
+            pinned = read_pins(pins)
+            zids = {role: pin.zid for role, pin in pinned.items()}
+            return access_control(roster_of(pinned), run=run, n_agents=n_agents, zids=zids)
+        assert tls is not None
         return access_control(read_roster(tls), run=run, n_agents=n_agents)
     except ValueError as exc:
         raise fail(str(exc)) from None
@@ -124,6 +153,7 @@ def world(
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
     tls: TlsOpt = None,
+    pins: PinsOpt = None,
     mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "router",
     time_mode: Annotated[str, typer.Option("--time", help="lockstep or realtime.")] = "lockstep",
     speed: Annotated[float, typer.Option("--speed", help="Realtime speed factor.")] = 1.0,
@@ -168,8 +198,9 @@ def world(
                 connect,
                 listen,
                 tls=tls,
+                pins=pins,
                 role="world",
-                access=_access(tls, run=run_id, n_agents=resolved.n_agents),
+                access=_access(tls, run=run_id, n_agents=resolved.n_agents, pins=pins),
                 # the run's router: a flood on one key is cut per link (docs/admission.md)
                 ingress_caps_hz=ingress_caps_hz(run_id, resolved.n_agents),
             ),
@@ -188,6 +219,7 @@ def agent(
     connect: ConnectOpt = None,
     listen: ListenOpt = None,
     tls: TlsOpt = None,
+    pins: PinsOpt = None,
     mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
     controller: ControllerOpt = None,
     seed: SeedOpt = None,
@@ -232,8 +264,9 @@ def agent(
                 connect,
                 listen,
                 tls=tls,
+                pins=pins,
                 role=agent_role(ids),
-                access=_access(tls, run=run_id, n_agents=resolved.n_agents),
+                access=_access(tls, run=run_id, n_agents=resolved.n_agents, pins=pins),
             ),
             stop=stop,
             incarnation=incarnation,
@@ -251,6 +284,7 @@ def record(
     connect: ConnectOpt = None,
     listen: ListenOpt = None,
     tls: TlsOpt = None,
+    pins: PinsOpt = None,
     mode: Annotated[str, typer.Option("--mode", help="zenoh mode of this process.")] = "client",
     controller: ControllerOpt = None,
     seed: SeedOpt = None,
@@ -277,7 +311,7 @@ def record(
         else None
     )
     try:
-        code = _record(resolved, out, run_id, connect, listen, tls, mode, stop, view)
+        code = _record(resolved, out, run_id, connect, listen, (tls, pins), mode, stop, view)
     finally:
         if view is not None:
             view.close()
@@ -290,11 +324,12 @@ def _record(
     run_id: str,
     connect: list[str] | None,
     listen: list[str] | None,
-    tls: Path | None,
+    credentials: tuple[Path | None, Path | None],
     mode: str,
     stop: StopFlag,
     view: LiveView | None,
 ) -> int:
+    """``credentials``: the ``--tls`` directory and the ``--pins`` file (either or none)."""
     from swarm.run.metadata import run_metadata
     from swarm.run.runtime import run_recorder
 
@@ -306,9 +341,12 @@ def _record(
             mode,
             connect,
             listen,
-            tls=tls,
+            tls=credentials[0],
+            pins=credentials[1],
             role="recorder",
-            access=_access(tls, run=run_id, n_agents=resolved.n_agents),
+            access=_access(
+                credentials[0], run=run_id, n_agents=resolved.n_agents, pins=credentials[1]
+            ),
         ),
         stop=stop,
         metadata=run_metadata(resolved, mode="distributed"),

@@ -11,6 +11,7 @@ project.
 from __future__ import annotations
 
 import json
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -64,17 +65,21 @@ def connection_details(
     agent: int,
     time_mode: str,
     tls: dict[str, str] | None = None,
+    zid: str | None = None,
 ) -> dict[str, Any]:
     """The JSON an external agent ``agent`` is given (docs/protocol.md, "Connection details");
-    ``tls`` (a secure run): the paths of the run's CA and of the agent's certificate and key."""
+    ``tls`` (a secure run): the paths of the run's CA and of the agent's certificate and key;
+    ``zid`` (an open run's pinned sessions): the zenoh session id it must connect with."""
     targets = [t + 1 for t in cfg.sensing_targets(scenario)[agent - 1]]
     heard = set(targets)
     for change in scenario.faults.topology:
         heard |= {t for o, t in change.sensing if o == agent}
     vehicle = scenario.vehicle
     secure = {"tls": dict(tls)} if tls is not None else {}
+    pinned = {"zid": zid} if zid is not None else {}
     return {
         **secure,
+        **pinned,
         "protocol_version": PROTOCOL_VERSION,
         "endpoint": endpoint,
         "run_id": run_id,
@@ -110,9 +115,13 @@ def connection_details(
 
 
 def write_details(directory: Path, details: dict[str, Any]) -> Path:
-    """Write ``details`` to ``<directory>/external-agent-<i>.json``; returns its path."""
+    """Write ``details`` to ``<directory>/external-agent-<i>.json``, readable by its owner only
+    (a pinned run's details hold the agent's session id, a secret of the run); returns its
+    path."""
     path = directory / f"{external_role(int(details['agent']))}.json"
-    path.write_text(json.dumps(details, indent=2) + "\n", encoding="utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(json.dumps(details, indent=2) + "\n")
     return path
 
 

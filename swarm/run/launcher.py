@@ -8,7 +8,9 @@ losses, interrupts, and stopping SIGINT, SIGTERM, SIGKILL within :data:`STOP_BUD
 
 A secure run (:attr:`RunOptions.secure`, docs/security.md) makes a fresh CA and one certificate
 per process in the run's temporary directory, passes each child ``--tls`` to it, and removes the
-certificates when the run ends, however it ends.
+certificates when the run ends, however it ends. An open run pins its sessions instead
+(:attr:`RunOptions.pin_sessions`, swarm/security/pins.py): a zenoh session id per process in
+the same directory, each child given ``--pins`` to it, the world admitting those sessions only.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ from swarm.run.supervisor import (
 )
 from swarm.security import SECURE_BY_DEFAULT
 from swarm.security.certs import issue_run_set, role_files
+from swarm.security.pins import PINS, make_pins, read_pins, write_pins, zid_of
 from swarm.security.roles import agent_role
 from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
@@ -171,6 +174,11 @@ class RunOptions:
     secure: bool = SECURE_BY_DEFAULT
     """Mutual TLS on every link and access control by certificate (docs/security.md), with
     certificates made for this run only."""
+    pin_sessions: bool = True
+    """An open run (``secure`` off): a zenoh session id made for each process of the run, and
+    the world admitting those sessions only (swarm/security/pins.py); off, anyone who reaches
+    the world's port may publish on the run's keys (the receivers' own checks are all there is,
+    docs/admission.md)."""
     external_agents: tuple[int, ...] = ()
     """Agents whose process the launcher does not start: agents written elsewhere join over
     the protocol of docs/protocol.md (swarm/run/external.py)."""
@@ -283,10 +291,12 @@ def _specs(
     run_id: str,
     out: Path,
     certs: Path | None = None,
+    pins_dir: Path | None = None,
 ) -> tuple[ProcessSpec, ProcessSpec, list[ProcessSpec], str]:
     """The processes of a run; with ``certs`` each one's certificate is made there first
     (a certificate per process: its common name is the process's role, the agents it holds
-    are the roster's)."""
+    are the roster's); with ``pins_dir`` (an open run), each one's session id, in
+    ``pins_dir/pins.json``."""
     scheme = "tls" if certs is not None else "tcp"
     endpoint = f"{scheme}/{options.host}:{free_port(options.host)}"
     per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
@@ -297,6 +307,11 @@ def _specs(
         alone = [[agent] for agent in options.external_agents]
         issue_run_set(certs, [*groups, *alone], world_hosts=(options.host,))
         tls = ("--tls", str(certs))
+    elif pins_dir is not None:
+        # An external agent's id too: its connection details carry it (swarm/run/external.py).
+        held = [*groups, *([agent] for agent in options.external_agents)]
+        pins = make_pins({agent_role(group): group for group in held})
+        tls = ("--pins", str(write_pins(pins_dir, pins)))
     world = ProcessSpec(
         "world",
         tuple(
@@ -382,14 +397,17 @@ def run_distributed(
     config_path = work / "scenario.json"
     config_path.write_bytes(cfg.to_json(scenario))
     certs = work / "certs" if options.secure else None
+    pins_dir = work if not options.secure and options.pin_sessions else None
     try:
         world, recorder, agents, endpoint = _specs(
-            scenario, options, config_path, run_id, out, certs
+            scenario, options, config_path, run_id, out, certs, pins_dir
         )
+        pins = read_pins(pins_dir / PINS) if pins_dir is not None else None
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
     tls = role_files(certs, "launcher") if certs is not None else None
+    zid = zid_of(pins, "launcher") if pins is not None else None
     for agent in options.external_agents:
         files = role_files(certs, agent_role([agent])) if certs is not None else None
         details = external.connection_details(
@@ -401,6 +419,7 @@ def run_distributed(
             tls=None
             if files is None
             else {"ca": str(files.ca), "cert": str(files.cert), "key": str(files.key)},
+            zid=zid_of(pins, agent_role([agent])) if pins is not None else None,
         )
         details_path = external.write_details(work, details)
         if on_external is not None:
@@ -413,7 +432,13 @@ def run_distributed(
     def connect() -> Bus:
         timeout_s = max(options.startup_timeout_s, 30.0)
         return ZenohBus(
-            ZenohOptions(mode="client", connect=(endpoint,), connect_timeout_s=timeout_s, tls=tls)
+            ZenohOptions(
+                mode="client",
+                connect=(endpoint,),
+                connect_timeout_s=timeout_s,
+                tls=tls,
+                zid=zid,
+            )
         )
 
     startup: dict[str, StartupDetail] = {}
@@ -450,6 +475,8 @@ def run_distributed(
         control.reap()
         if certs is not None:  # the keys of this run's CA die with it, logs kept or not
             shutil.rmtree(certs, ignore_errors=True)
+        if pins_dir is not None:  # so do its session ids
+            (pins_dir / PINS).unlink(missing_ok=True)
     exit_code = report.exit_code
     if not out.exists() or out.stat().st_size == 0:
         _write_empty_recording(scenario, out, run_id, report.outcome.value)

@@ -139,12 +139,24 @@ def _rules(role: str, grant: Grant, run_prefix: str) -> list[dict[str, Any]]:
 
 
 def access_control(
-    roster: Mapping[str, Sequence[int]], *, run: str = ANY_RUN, n_agents: int | None = None
+    roster: Mapping[str, Sequence[int]],
+    *,
+    run: str = ANY_RUN,
+    n_agents: int | None = None,
+    zids: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """zenoh's ``access_control`` settings for a run: the single roles, every agent role of
     ``roster`` (role -> its agents), and when ``n_agents`` is given, ``agent-N`` for every
     agent the roster does not name (a certificate issued per agent, across machines). Anything
-    not granted is denied; a certificate of another CN gets nothing."""
+    not granted is denied; a certificate of another CN gets nothing.
+
+    ``zids`` (role -> zenoh session id): an open run's pinned sessions (swarm/security/pins.py).
+    Each role's subject is then its session id instead of its certificate's name, and the roles
+    are exactly those of ``zids`` (an agent role with its roster's agents): an agent no pin
+    names gets nothing (``n_agents`` is not used), a session of any other id nothing at all."""
+    if zids is not None:
+        pinned = {role: grants(role, run=run, agents=roster.get(role)) for role in zids}
+        return _settings(pinned, run, zids)
     roles: dict[str, Grant] = {role: grants(role, run=run) for role in SINGLE_ROLES}
     covered = {i for ids in roster.values() for i in ids}
     for role, ids in roster.items():
@@ -152,18 +164,26 @@ def access_control(
     for i in range(1, (n_agents or 0) + 1):
         if i not in covered and f"agent-{i}" not in roles:
             roles[f"agent-{i}"] = grants(f"agent-{i}", run=run)
+    return _settings(roles, run, None)
+
+
+def _settings(
+    roles: Mapping[str, Grant], run: str, zids: Mapping[str, str] | None
+) -> dict[str, Any]:
+    """zenoh's settings for ``roles``, each one's subject its certificate's name or its id."""
     rules: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     for role, grant in roles.items():
         role_rules = _rules(role, grant, _prefix(run))
         rules.extend(role_rules)
-        subjects.append({"id": f"cn-{role}", "cert_common_names": [role]})
+        subject = _subject(role, zids)
+        subjects.append(subject)
         policies.append(
             {
                 "id": f"policy-{role}",
                 "rules": [r["id"] for r in role_rules],
-                "subjects": [f"cn-{role}"],
+                "subjects": [subject["id"]],
             }
         )
     return {
@@ -173,3 +193,15 @@ def access_control(
         "subjects": subjects,
         "policies": policies,
     }
+
+
+def _subject(role: str, zids: Mapping[str, str] | None) -> dict[str, Any]:
+    """Who holds ``role``: its certificate's name, or its pinned session id."""
+    if zids is None:
+        return {"id": f"cn-{role}", "cert_common_names": [role]}
+    return {"id": f"zid-{role}", "zids": [zids[role]]}
+
+
+def names_certificates(settings: Mapping[str, Any]) -> bool:
+    """Whether access control ``settings`` name certificates (they then need TLS)."""
+    return any("cert_common_names" in s for s in settings.get("subjects", ()))

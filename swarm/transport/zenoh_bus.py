@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 import zenoh
 
+from swarm.security.acl import names_certificates
 from swarm.security.certs import RoleFiles
 from swarm.transport.bus import AliveCallback, AliveToken, Callback, Subscription, check_key
 
@@ -48,7 +49,10 @@ class ZenohOptions:
     authenticated (endpoints ``tls/...``); None: plain TCP."""
     access_control: Mapping[str, Any] | None = None
     """zenoh's ``access_control`` settings (swarm/security/acl.py), enforced by this session on
-    what it receives; only with ``tls`` (the rules name certificate common names)."""
+    what it receives and sends; rules that name certificates only with ``tls``, rules that
+    name session ids (an open run's pins, swarm/security/pins.py) with or without."""
+    zid: str | None = None
+    """This session's zenoh id (an open run's pin); None: a random one, zenoh's own."""
     ingress_caps_hz: Mapping[str, float] | None = None
     """Per key, the most messages per second this session takes from each link
     (swarm/core/ingress.py): zenoh drops the rest before routing them."""
@@ -62,13 +66,19 @@ class ZenohOptions:
                     + ("a secure session uses tls/HOST:PORT" if self.tls else "use tcp/HOST:PORT")
                     + (" (or give the certificates: --tls DIR)" if self.tls is None else "")
                 )
-        if self.access_control is not None and self.tls is None:
+        if (
+            self.access_control is not None
+            and self.tls is None
+            and names_certificates(self.access_control)
+        ):
             raise ValueError("access control names certificates: it needs tls")
 
     def to_config(self) -> zenoh.Config:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(self.mode))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        if self.zid is not None:
+            conf.insert_json5("id", json.dumps(self.zid))
         listen = list(self.listen)
         if not listen and self.mode == "peer":
             # A peer must be reachable by the peers gossip tells about it: loopback, any port.

@@ -9,6 +9,13 @@ others fire once.
 Single attacks fire one per world step from ``--at`` on. It prints ``fired <attack>`` for each
 attack it has sent, then ``done``, and exits.
 
+``--blind``: for a run it cannot hear (pinned sessions, docs/security.md: a session the run did
+not start is sent nothing, not even the clock), it fires every attack again and again, one
+every ``SINGLE_GAP_S``, with the steps ``--at``, ``--at`` + 1, ..., and floods, until it is
+stopped, printing ``fired <attack> at <unix time>`` for the first of each. ``--zid Z``: the
+zenoh session id to connect with; if the world refuses it for ``--limit-s`` (an id already
+connected), it prints ``refused`` and exits 3.
+
     python tests/helpers/rogue.py --connect tcp/127.0.0.1:7447 --run RUN --at 20 \\
         --attack far_sensors --attack impersonate --for 10
 """
@@ -21,6 +28,7 @@ import random
 import sys
 import threading
 import time
+from typing import Any
 
 import zenoh
 
@@ -116,11 +124,15 @@ def main() -> int:
     parser.add_argument("--for", dest="steps", type=int, default=10)
     parser.add_argument("--limit-s", type=float, default=120.0)
     parser.add_argument("--rate", type=float, default=5000.0, help="flood: messages a second")
+    parser.add_argument("--blind", action="store_true", help="fire without the world's clock")
+    parser.add_argument("--zid", help="connect with this zenoh session id")
     args = parser.parse_args()
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("client"))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+    if args.zid is not None:
+        conf.insert_json5("id", json.dumps(args.zid))
     finished = threading.Event()
     fired: set[str] = set()
     last_fired = [-1.0]  # monotonic s of the last single-message attack
@@ -132,6 +144,9 @@ def main() -> int:
             break
         except zenoh.ZError:
             if time.monotonic() > deadline:
+                if args.zid is not None:
+                    print("refused", flush=True)
+                    return 3
                 raise
             time.sleep(0.2)
     with session:
@@ -202,6 +217,10 @@ def main() -> int:
             threading.Thread(target=flood, daemon=True).start()
             print("fired flood", flush=True)
 
+        if args.blind:
+            blind(args, put, flood)
+            return 0
+
         flooding = "flood" in args.attack
         if flooding:
             args.attack.remove("flood")
@@ -213,6 +232,30 @@ def main() -> int:
         time.sleep(0.2)  # what was put is on its way before the session closes
     print("done", flush=True)
     return 0 if finished.is_set() else 1
+
+
+def blind(args: argparse.Namespace, put: Any, flood: Any) -> None:
+    """Every attack of ``args.attack`` again and again, ``SINGLE_GAP_S`` apart, and the flood,
+    until the process is stopped (or ``--limit-s``)."""
+    if "flood" in args.attack:
+        threading.Thread(target=flood, daemon=True).start()
+        print(f"fired flood at {time.time():.6f}", flush=True)
+    names = [name for name in args.attack if name != "flood"]
+    step, deadline, reported = args.at, time.monotonic() + args.limit_s, set()
+    while names and time.monotonic() < deadline:
+        attacks = once(args.run, step)
+        for name in names:
+            if name == "impersonate":
+                put(f"swarm/{args.run}/agent/2/cmd", _command(step, HUGE + step, [2.0, 2.0, 0]))
+            else:
+                for key, payload in attacks[name]:
+                    put(key, payload)
+            if name not in reported:
+                reported.add(name)
+                print(f"fired {name} at {time.time():.6f}", flush=True)
+            time.sleep(SINGLE_GAP_S)
+        step += 1
+    threading.Event().wait(max(deadline - time.monotonic(), 0.0))
 
 
 if __name__ == "__main__":

@@ -133,13 +133,18 @@ def _agent_error_m(states: list[Any], scenario: cfg.Scenario, agent: int) -> np.
 
 
 @pytest.mark.integration
-def test_killed_agent_restarts_rejoins_and_recovers_over_zenoh(tmp_path: Path) -> None:
+@pytest.mark.parametrize("secure", [True, False], ids=["secure", "open-pinned"])
+def test_killed_agent_restarts_rejoins_and_recovers_over_zenoh(
+    tmp_path: Path, secure: bool
+) -> None:
     """Issue 4: killed at 5 s, restarted at 7 s, back below 1 m within 5 s of rejoining; the
-    same trajectory as the in-process emulation of the same faults."""
+    same trajectory as the in-process emulation of the same faults. Secure, and open with
+    pinned sessions: the restarted process joins with its certificate, or with the session id
+    of the process it replaces (docs/security.md, "Open runs: pinned sessions")."""
     s = _faulted("paper-straight", steps=150, kill=("3@5",), restart=("3@7",))
     sim = run_sim(s, out=tmp_path / "sim.mcap")
     result = run_distributed(
-        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120)
+        s, out=tmp_path / "run.mcap", options=RunOptions(startup_timeout_s=120, secure=secure)
     )
     assert result.exit_code == 0, result.summary.exit
     processes = result.summary.exit.processes
@@ -201,7 +206,10 @@ def test_forged_fault_requests_over_zenoh_are_rejected_and_change_nothing(tmp_pa
     result = run_distributed(
         s,
         out=tmp_path / "run.mcap",
-        options=RunOptions(run_id="forged", startup_timeout_s=120, secure=False),  # open
+        # open and unpinned: the forger has neither a certificate nor a session id of the run
+        options=RunOptions(
+            run_id="forged", startup_timeout_s=120, secure=False, pin_sessions=False
+        ),
         progress=progress,
         on_spawned=spawned,
     )

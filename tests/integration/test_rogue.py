@@ -1,5 +1,5 @@
-"""A rogue process attacks open (``--no-secure``) lockstep and realtime runs from outside (issue 13,
-docs/admission.md).
+"""A rogue process attacks open (``--no-secure --no-pin-sessions``) lockstep and realtime runs
+from outside (issue 13, docs/admission.md): the receivers' own checks, with nothing in front.
 
 The injector, tests/helpers/rogue.py, imports zenoh, json and the standard library only; it is
 started as its own process with the run's endpoint and stopped by its PID.
@@ -93,12 +93,16 @@ def _attacked(
 
 
 def _open(run_id: str, *, realtime: bool) -> RunOptions:
-    """An open run (``--no-secure``: the injector has no certificate); realtime at 2x speed
-    (a period of 50 ms: a loaded machine rarely delays a command past it, and late commands,
-    not the attack, would then set the error)."""
+    """An open run (``--no-secure``: the injector has no certificate) without pinned sessions
+    (``--no-pin-sessions``: with them the world would admit nothing of the injector,
+    test_pinned_sessions.py), so that what is tested is the receivers' own checks; realtime at
+    2x speed (a period of 50 ms: a loaded machine rarely delays a command past it, and late
+    commands, not the attack, would then set the error)."""
     if realtime:
-        return RunOptions(run_id=run_id, secure=False, time_mode="realtime", speed=2.0)
-    return RunOptions(run_id=run_id, secure=False)
+        return RunOptions(
+            run_id=run_id, secure=False, pin_sessions=False, time_mode="realtime", speed=2.0
+        )
+    return RunOptions(run_id=run_id, secure=False, pin_sessions=False)
 
 
 def _rejected(result: RunResult) -> Callable[[str, str, str], int]:

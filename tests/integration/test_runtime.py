@@ -150,7 +150,8 @@ def test_bad_input_from_the_network_is_rejected_and_changes_nothing(tmp_path: Pa
     result = run_distributed(
         s,
         out=tmp_path / "bad.mcap",
-        options=RunOptions(run_id=run_id, secure=False),  # open: the injector has no certificate
+        # open, unpinned: the injector has no certificate, nor a session id the world admits
+        options=RunOptions(run_id=run_id, secure=False, pin_sessions=False),
         progress=progress,
         on_spawned=spawned,
     )

@@ -73,8 +73,7 @@ def test_the_recorder_publishes_nothing_and_hears_everything() -> None:
 
 
 def _policy_rules(settings: dict[str, Any], role: str) -> list[dict[str, Any]]:
-    (subject,) = [s for s in settings["subjects"] if s["cert_common_names"] == [role]]
-    (policy,) = [p for p in settings["policies"] if p["subjects"] == [subject["id"]]]
+    (policy,) = [p for p in settings["policies"] if p["id"] == f"policy-{role}"]
     by_id = {r["id"]: r for r in settings["rules"]}
     return [by_id[i] for i in policy["rules"]]
 
@@ -124,3 +123,30 @@ def test_rules_for_any_run_use_a_wildcard_chunk() -> None:
 def test_an_unknown_role_gets_no_rules() -> None:
     with pytest.raises(ValueError, match="unknown role"):
         acl.grants("admin", run=RUN)
+
+
+def test_pinned_sessions_are_the_subjects_of_an_open_run() -> None:
+    """An open run's pins (swarm/security/pins.py): each role's subject is its session id, no
+    certificate is named (so no TLS is needed), no router role, and an agent no pin names gets
+    nothing - not even when ``n_agents`` counts it (a hand-started world given a pins file that
+    leaves a process out admits no session for it)."""
+    zids = {"world": "a" * 32, "recorder": "b" * 32, "launcher": "c" * 32, "agents-1-2": "d" * 32}
+    settings = acl.access_control({"agents-1-2": (1, 2)}, run=RUN, n_agents=3, zids=zids)
+    assert not acl.names_certificates(settings)
+    assert settings["default_permission"] == "deny"
+    assert {s["id"]: s["zids"] for s in settings["subjects"]} == {
+        f"zid-{role}": [zid] for role, zid in zids.items()
+    }
+    assert {p["id"] for p in settings["policies"]} == {f"policy-{role}" for role in zids}
+    every = {e for r in settings["rules"] for e in r["key_exprs"]}
+    assert keys.command(RUN, 3) not in every  # agent 3: no pin, no grant
+    pinned = _policy_rules(settings, "agents-1-2")
+    puts = {
+        e for r in pinned if r["flows"] == ["ingress"] and "put" in r["messages"]
+        for e in r["key_exprs"]
+    }  # fmt: skip
+    assert puts == set(acl.grants("agents-1-2", run=RUN, agents=(1, 2)).publish)
+    assert _policy_rules(settings, "recorder") == _policy_rules(
+        acl.access_control({}, run=RUN), "recorder"
+    )  # the same grants as a secure run's
+    assert acl.names_certificates(acl.access_control({}, run=RUN))
