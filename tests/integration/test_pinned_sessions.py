@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 from conftest import scenario, truth_hash
+from helpers.rogue import once
 
 from swarm.core import keys
 from swarm.run.launcher import Child, RunOptions, free_port, run_distributed
@@ -30,20 +31,8 @@ from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
 pytestmark = pytest.mark.integration
 
 ROGUE = Path(__file__).parents[1] / "helpers" / "rogue.py"
-ATTACKS = (
-    "far_sensors",
-    "far_command",
-    "huge_input",
-    "stale_huge_seq",
-    "impostor_truth",
-    "impostor_clock",
-    "step_2_70",
-    "huge_seq_event",
-    "impostor_lost",
-    "garbage",
-    "impersonate",
-    "flood",
-)
+ATTACKS = (*once("any", 0), "impersonate", "flood")
+"""Every attack the rogue has: its single messages, the impersonation and the flood."""
 
 
 def _stop(process: subprocess.Popen[str]) -> str:
