@@ -4,14 +4,17 @@ Run ``python -m benchmarks.bench_secure`` (``--json`` for one JSON object, ``--q
 short version, ``--sizes 4:20`` for other sizes: 4 UAVs x 20 steps is a test's run, what the
 secure default costs the suite). Each size (generated paper-straight formations, N = 8 and
 N = 64, the DMPC in the loop, the launcher's default packing) is run ``--reps`` times plain and
-secure in turn (plain, secure, plain, secure, ...: a drift in the machine's load hits both
-alike), one run at a time, with ``swarm.run.launcher.run_distributed``: real processes over
-zenoh on loopback, plain TCP with no access control (``--no-secure --no-pin-sessions``, as
-before pinned sessions, so the figures compare with the earlier ones) or mutual TLS with access
-control. Figures from the run summary
-(computed from the recording): steps/s of the running phase, startup (launch to step 0), wall
-time (launch to the summary); the cost is 1 - secure steps/s / plain steps/s of the medians.
-Every secure run is also checked to record the plain run's truth bit for bit. Wall-clock
+secure in turn (plain, secure, secure, plain, ...: each turn starts one mode later, so a drift
+in the machine's load and a mode's place in the turn hit both alike), one run at a time, with
+``swarm.run.launcher.run_distributed``: real processes over zenoh on loopback, plain TCP with
+no access control (``--no-secure --no-pin-sessions``, as before pinned sessions, so the
+figures compare with the earlier ones) or mutual TLS with access control. Figures from the run
+summary (computed from the recording): steps/s of the running phase, startup (launch to step
+0), wall time (launch to the summary); the cost is 1 - secure steps/s / plain steps/s of the
+medians. Every secure run is also checked to record the plain run's truth bit for bit. ``--pinned``
+adds a third run in each turn, the open run as ``--no-secure`` flies it by default (plain TCP,
+pinned sessions: access control by session id, docs/security.md), and its cost beside
+plain's. Wall-clock
 figures on this machine, with whatever else it is running.
 """
 
@@ -45,7 +48,12 @@ def _truth_digest(path: Path) -> str:
     return h.hexdigest()
 
 
-def _one(agents: int, steps: int, *, secure: bool, tmp: Path, label: str) -> dict[str, Any]:
+MODES = {"plain": (False, False), "pinned": (False, True), "secure": (True, False)}
+"""Each mode's ``RunOptions`` (secure, pin_sessions)."""
+
+
+def _one(agents: int, steps: int, *, mode: str, tmp: Path, label: str) -> dict[str, Any]:
+    secure, pinned = MODES[mode]
     scenario = cfg.apply_overrides(
         cfg.load_scenario(SCENARIO), source=SCENARIO, agents=agents, steps=steps
     )
@@ -53,12 +61,13 @@ def _one(agents: int, steps: int, *, secure: bool, tmp: Path, label: str) -> dic
     result = run_distributed(
         scenario,
         out=out,
-        options=RunOptions(secure=secure, pin_sessions=False, startup_timeout_s=180),
+        options=RunOptions(secure=secure, pin_sessions=pinned, startup_timeout_s=180),
     )
     s = result.summary
     row = {
         "agents": agents,
         "secure": secure,
+        "mode": mode,
         "exit_code": result.exit_code,
         "steps_per_s": s.steps_per_s,
         "startup_s": s.startup_s,
@@ -68,7 +77,7 @@ def _one(agents: int, steps: int, *, secure: bool, tmp: Path, label: str) -> dic
     out.unlink(missing_ok=True)
     rate, startup = s.steps_per_s or float("nan"), s.startup_s or float("nan")
     print(
-        f"  N={agents:<3} {'secure' if secure else 'plain ':6} exit {result.exit_code} "
+        f"  N={agents:<3} {mode:6} exit {result.exit_code} "
         f"{rate:7.1f} steps/s, startup {startup:5.1f} s",
         file=sys.stderr,
     )
@@ -80,20 +89,28 @@ def _median(rows: list[dict[str, Any]], key: str) -> float | None:
     return statistics.median(values) if values else None
 
 
-def run(sizes: list[tuple[int, int]], reps: int) -> dict[str, Any]:
+def run(sizes: list[tuple[int, int]], reps: int, pinned: bool = False) -> dict[str, Any]:
     out: dict[str, Any] = {"sizes": []}
+    modes = ("plain", "pinned", "secure") if pinned else ("plain", "secure")
     with tempfile.TemporaryDirectory(prefix="bench-secure-") as tmp:
         for agents, steps in sizes:
             rows: list[dict[str, Any]] = []
             for rep in range(reps):
-                for secure in (False, True):
-                    label = f"n{agents}-{'s' if secure else 'p'}{rep}"
-                    rows.append(_one(agents, steps, secure=secure, tmp=Path(tmp), label=label))
-            plain = [r for r in rows if not r["secure"]]
-            secure_rows = [r for r in rows if r["secure"]]
+                # each turn starts one mode later: a mode's place in the turn (after which
+                # other run's teardown, say) is the same for every mode over the turns
+                for mode in (*modes[rep % len(modes) :], *modes[: rep % len(modes)]):
+                    label = f"n{agents}-{mode}{rep}"
+                    rows.append(_one(agents, steps, mode=mode, tmp=Path(tmp), label=label))
+            plain = [r for r in rows if r["mode"] == "plain"]
+            secure_rows = [r for r in rows if r["mode"] == "secure"]
             p, s = _median(plain, "steps_per_s"), _median(secure_rows, "steps_per_s")
+            extra: dict[str, Any] = {}
+            if pinned:
+                q = _median([r for r in rows if r["mode"] == "pinned"], "steps_per_s")
+                extra = {"pinned_steps_per_s": q, "pinned_cost": (1.0 - q / p) if p and q else None}
             out["sizes"].append(
                 {
+                    **extra,
                     "agents": agents,
                     "steps": steps,
                     "runs": rows,
@@ -113,6 +130,13 @@ def run(sizes: list[tuple[int, int]], reps: int) -> dict[str, Any]:
 
 def _print(result: dict[str, Any]) -> None:
     print("lockstep throughput, plain vs --secure (medians)")
+    for r in result["sizes"]:
+        if "pinned_steps_per_s" in r:
+            cost = r["pinned_cost"] * 100 if r["pinned_cost"] is not None else float("nan")
+            print(
+                f"  N={r['agents']}: pinned (--no-secure's default) {r['pinned_steps_per_s']:.1f}"
+                f" steps/s, {cost:.1f}% below plain"
+            )
     print(
         f"{'N':>4} {'steps':>5} {'plain/s':>8} {'secure/s':>9} {'cost':>6} "
         f"{'startup plain':>14} {'secure':>7} {'wall plain':>11} {'secure':>7} "
@@ -140,12 +164,17 @@ def main(argv: list[str] | None = None) -> None:
         help="sizes to fly instead of N = 8 x 150 and 64 x 60 (e.g. 4:20, a test's run: what "
         "the secure default costs the suite per run)",
     )
+    parser.add_argument(
+        "--pinned",
+        action="store_true",
+        help="also the open run with pinned sessions (--no-secure's default) in each turn",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     sizes = [(2, 10), (4, 10)] if args.quick else [(8, 150), (64, 60)]
     if args.sizes:
         sizes = [(int(n), int(k)) for n, k in (size.split(":") for size in args.sizes)]
-    result = run(sizes, 1 if args.quick else args.reps)
+    result = run(sizes, 1 if args.quick else args.reps, args.pinned)
     if args.json:
         print(json.dumps(result))
     else:
