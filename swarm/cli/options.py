@@ -152,11 +152,11 @@ PinSessionsOpt = Annotated[
     bool,
     typer.Option(
         "--pin-sessions/--no-pin-sessions",
-        help="With --no-secure: a zenoh session id made for each process of the run, and the "
-        "world admitting those sessions only, so a process the run did not start cannot "
-        'publish on its keys (docs/security.md, "Open runs: pinned sessions"). '
-        "--no-pin-sessions: anyone who reaches the world's port may publish (an external "
-        "agent's keys are open either way).",
+        help="With --no-secure: a zenoh session id made for each process of the run (an "
+        "external agent's in its connection details), and the world admitting those sessions "
+        "only, so a process the run did not start hears nothing and cannot publish on its "
+        'keys (docs/security.md, "Open runs: pinned sessions"). --no-pin-sessions: anyone '
+        "who reaches the world's port may publish and listen. Ignored with --secure.",
     ),
 ]
 
