@@ -28,9 +28,11 @@ def main(argv: list[str]) -> int:
     from swarm.run.launcher import RunOptions
 
     agents, steps, controller, per_process = int(argv[0]), int(argv[1]), argv[2], int(argv[3])
-    # Both trees plain, without TLS, which every tree has (a tree from before the secure
-    # default would otherwise run plain against this one over TLS).
-    plain = {"secure": False} if "secure" in RunOptions.__dataclass_fields__ else {}
+    # Both trees plain, without TLS or access control, which every tree has (a tree from
+    # before the secure default, or before pinned sessions, would otherwise run plain against
+    # this one over TLS, or with the pins' access control).
+    fields = RunOptions.__dataclass_fields__
+    plain = {flag: False for flag in ("secure", "pin_sessions") if flag in fields}
     scenario = scenario_for(agents, steps=steps, controller=controller)
     with tempfile.TemporaryDirectory(prefix="ab-probe-") as tmp:
         out = Path(tmp) / "run.mcap"

@@ -142,7 +142,8 @@ SecureOpt = Annotated[
         "--secure/--no-secure",
         help="Mutual TLS on every link with certificates made for this run, and zenoh's access "
         "control by certificate: agent N publishes only its own keys, only the world truth, "
-        "sensors and clock (docs/security.md). --no-secure: plain TCP, for a process that "
+        "sensors and clock (docs/security.md). --no-secure: plain TCP, sessions pinned unless "
+        "--no-pin-sessions, for a process that "
         "connects without a certificate (docs/decisions.md, "
         '"Secure runs are the default (issue 13)").',
     ),

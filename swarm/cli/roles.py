@@ -62,7 +62,8 @@ PinsOpt = Annotated[
     typer.Option(
         "--pins",
         metavar="FILE",
-        help="Open run: this role's zenoh session id from FILE (pins.json, made by swarm run); "
+        help="Open run: this role's zenoh session id from FILE (the pins.json form of "
+        "swarm/security/pins.py; swarm run writes one for each of its runs); "
         "the world admits only the sessions FILE names, connected to it directly (not "
         "through swarm router, which has no pin; docs/security.md).",
     ),

@@ -261,7 +261,8 @@ def _startup_details(report: Report, control: PopenControl) -> dict[str, Startup
                 log="",
                 tail=[],
                 cause=f"{role} never declared its liveliness token: it was not started, or "
-                "could not reach the endpoint printed (docs/protocol.md)",
+                "could not reach the endpoint printed, or connected without the certificate "
+                "(tls) or session id (zid) of its connection details (docs/protocol.md)",
             )
         elif child is not None:
             tail = log_tail(child.log_path)

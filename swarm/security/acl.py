@@ -48,7 +48,11 @@ def _agent_grant(run: str, agents: Sequence[int]) -> Grant:
     ]
     return Grant(
         publish=(*own, f"{p}/events"),
-        subscribe=(*(f"{p}/agent/{i}/sensors" for i in agents), f"{p}/agent/*/plan"),
+        subscribe=(
+            *(f"{p}/agent/{i}/sensors" for i in agents),
+            f"{p}/agent/*/plan",
+            f"{p}/world/clock",  # the end of the run (docs/protocol.md, "Keys"); not secret
+        ),
         tokens=tuple(f"{p}/agent/{i}/alive" for i in agents),
         watch=(f"{p}/world/alive",),
     )

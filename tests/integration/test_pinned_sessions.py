@@ -11,6 +11,7 @@ process.
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import threading
@@ -76,6 +77,7 @@ def test_a_session_the_run_did_not_start_changes_nothing(tmp_path: Path) -> None
         if words[:1] == ["fired"]
     }  # fmt: skip
     assert set(fired) == set(ATTACKS), stdout
+    assert rogue[0].returncode == -signal.SIGTERM  # attacking still when the run was over
     # every attack was under way while the run flew (and went on until the rogue was stopped)
     assert flying and max(fired.values()) < flying[-1], (fired, flying[0], flying[-1])
     summary = result.summary

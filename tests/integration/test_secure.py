@@ -40,9 +40,14 @@ def _run(
     return run_distributed(
         scenario("paper-straight", steps=STEPS),
         out=out,
-        # one process per agent: the injectors present agent-2's own certificate
+        # one process per agent: the injectors present agent-2's own certificate; the plain
+        # run unpinned, with no access control at all (what the secure run is compared with)
         options=RunOptions(
-            secure=secure, startup_timeout_s=120, run_id=run_id, agents_per_process=1
+            secure=secure,
+            pin_sessions=False,
+            startup_timeout_s=120,
+            run_id=run_id,
+            agents_per_process=1,
         ),
         on_spawned=on_spawned,  # type: ignore[arg-type]
     )

@@ -45,6 +45,7 @@ def test_an_agent_subscribes_to_what_it_needs_only() -> None:
     assert _may(grant.subscribe, keys.plan(RUN, 5))
     assert not _may(grant.subscribe, keys.truth(RUN))
     assert not _may(grant.subscribe, keys.command(RUN, 1))
+    assert _may(grant.subscribe, keys.clock(RUN))  # the end (docs/protocol.md, "Keys")
     assert grant.watch == (keys.world_alive(RUN),)
 
 
