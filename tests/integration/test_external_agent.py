@@ -68,14 +68,16 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-@pytest.mark.parametrize("security", ["--no-secure", "--secure"])
+@pytest.mark.parametrize("security", ["--no-secure", "--no-secure --no-pin-sessions", "--secure"])
 def test_the_example_agent_flies_the_plugin_trajectories(
     tmp_path: Path, started: list[subprocess.Popen[Any]], security: str, reference: Path
 ) -> None:
-    """Open, and secure: there the agent connects with the certificate the launcher issued it
+    """Open with pinned sessions (the agent connects with the session id of its details), open
+    without, and secure: there the agent connects with the certificate the launcher issued it
     (TLS, mutual authentication; the world's access control lets it send agent 2's keys)."""
     out = tmp_path / "external.mcap"
-    run = _swarm_run(*PLUGIN, security, "--external-agent", "2", "--out", str(out), "--json")
+    flags = security.split()
+    run = _swarm_run(*PLUGIN, *flags, "--external-agent", "2", "--out", str(out), "--json")
     started.append(run)
     assert run.stderr is not None and run.stdout is not None
     said: queue.SimpleQueue[str] = queue.SimpleQueue()
@@ -93,6 +95,10 @@ def test_the_example_agent_flies_the_plugin_trajectories(
         assert details["tls"]["cert"] in text and Path(details["tls"]["key"]).is_file()
     else:
         assert details["endpoint"].startswith("tcp/") and "tls" not in details
+        assert ("zid" in details) == ("--no-pin-sessions" not in flags)
+        if "zid" in details:  # a secret: in the 0600 file, not on the screen
+            assert details["zid"] not in text
+        assert Path(found.group(1)).stat().st_mode & 0o077 == 0
 
     # Its own process, isolated (-I: no PYTHONPATH, no script directory), from elsewhere.
     agent = subprocess.Popen(
