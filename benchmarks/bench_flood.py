@@ -249,7 +249,7 @@ def side_by_side(
                 runs.setdefault((name, row["flood"]), []).append(rate_s)
                 print(f"  rep {rep} {name:<9} {row['flood']:<9} {rate_s:7.1f} steps/s", flush=True)
     # a reference older than pinned sessions runs its open runs unpinned, whatever is asked
-    mode = "secure" if secure else f"open; this tree {_mode(False, pinned).removeprefix('open, ')}"
+    mode = "secure" if secure else f"open; this tree {'pinned' if pinned else 'unpinned'}"
     print(f"lockstep paper-straight ({mode}), {steps} steps, flood {rate:.0f} msg/s on one key")
     heads = "".join(f" {kind + '/s':>12} {'relative':>9}" for kind in kinds)
     print(f"{'tree':<10} {'none/s':>8}{heads}")

@@ -28,9 +28,12 @@ from swarm.cli.scenario_input import resolve_scenario
 from swarm.core.ingress import ingress_caps_hz
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from swarm.core import config as cfg
     from swarm.recording.live import LiveView
     from swarm.run.runtime import StopFlag
+    from swarm.security.pins import Pin
     from swarm.transport.zenoh_bus import ZenohOptions
 
 RunIdOpt = Annotated[str, typer.Option("--run-id", help="Run id shared by every process of a run.")]
@@ -89,22 +92,27 @@ def _zenoh_options(
     tls: Path | None = None,
     pins: Path | None = None,
     role: str = "",
-    access: dict[str, Any] | None = None,
+    run: str = "*",
+    n_agents: int | None = None,
     ingress_caps_hz: dict[str, float] | None = None,
     connect_timeout_s: float | None = 120.0,
 ) -> ZenohOptions:
-    """The zenoh session of this role (with ``tls``: ``role``'s certificate; with ``pins``:
-    ``role``'s session id; ``access`` enforced if it listens); exit 2 on a mode zenoh does not
-    have, a missing certificate or pin or an endpoint of the wrong scheme."""
+    """The zenoh session of this role: with ``tls``, ``role``'s certificate; with ``pins``,
+    ``role``'s session id; and if it listens (not a client), the access control of run ``run``
+    enforced (:func:`_access`). Exit 2 on a mode zenoh does not have, both ``tls`` and
+    ``pins``, a missing certificate or pin, a bad pins file or an endpoint of the wrong
+    scheme."""
     from swarm.security.certs import role_files
     from swarm.security.pins import read_pins, zid_of
     from swarm.transport.zenoh_bus import ZenohOptions
 
     if mode not in ("peer", "client", "router"):
         raise fail(f"--mode: one of peer, client, router, got {mode!r}")
-    _one_credential(tls, pins)
+    if tls is not None and pins is not None:
+        raise fail("--pins is for open runs: with --tls the certificates name the roles")
     try:
-        zid = zid_of(read_pins(pins), role) if pins is not None else None
+        pinned = read_pins(pins) if pins is not None else None
+        listening = mode != "client"
         # A bounded first connection, so a process whose world never appears exits on its own.
         return ZenohOptions(
             mode=mode,  # type: ignore[arg-type]
@@ -112,40 +120,30 @@ def _zenoh_options(
             listen=tuple(listen or ()),
             connect_timeout_s=connect_timeout_s,
             tls=role_files(tls, role) if tls is not None else None,
-            access_control=access if mode != "client" else None,
-            ingress_caps_hz=ingress_caps_hz if listen and mode != "client" else None,
-            zid=zid,
+            access_control=_access(tls, pinned, run=run, n_agents=n_agents) if listening else None,
+            ingress_caps_hz=ingress_caps_hz if listen and listening else None,
+            zid=zid_of(pinned, role) if pinned is not None else None,
         )
-    except ValueError as exc:  # CertError too
+    except ValueError as exc:  # CertError and PinError too
         raise fail(str(exc)) from None
-
-
-def _one_credential(tls: Path | None, pins: Path | None) -> None:
-    if tls is not None and pins is not None:
-        raise fail("--pins is for open runs: with --tls the certificates name the roles")
 
 
 def _access(
-    tls: Path | None, *, run: str, n_agents: int | None, pins: Path | None = None
+    tls: Path | None, pinned: Mapping[str, Pin] | None, *, run: str, n_agents: int | None
 ) -> dict[str, Any] | None:
     """The access control of a listening role (swarm/security/acl.py): every role of the run,
-    the agent certificates of DIR's roster; or, open, the sessions of the pins file."""
-    _one_credential(tls, pins)
-    if tls is None and pins is None:
-        return None
+    the agent certificates of DIR's roster; or, open, the sessions of the pins; None: neither
+    (ValueError from a bad roster)."""
     from swarm.security.acl import access_control
     from swarm.security.certs import read_roster
-    from swarm.security.pins import read_pins, roster_of
+    from swarm.security.pins import roster_of
 
-    try:
-        if pins is not None:
-            pinned = read_pins(pins)
-            zids = {role: pin.zid for role, pin in pinned.items()}
-            return access_control(roster_of(pinned), run=run, n_agents=n_agents, zids=zids)
-        assert tls is not None
+    if pinned is not None:
+        zids = {role: pin.zid for role, pin in pinned.items()}
+        return access_control(roster_of(pinned), run=run, n_agents=n_agents, zids=zids)
+    if tls is not None:
         return access_control(read_roster(tls), run=run, n_agents=n_agents)
-    except ValueError as exc:
-        raise fail(str(exc)) from None
+    return None
 
 
 def world(
@@ -201,7 +199,8 @@ def world(
                 tls=tls,
                 pins=pins,
                 role="world",
-                access=_access(tls, run=run_id, n_agents=resolved.n_agents, pins=pins),
+                run=run_id,
+                n_agents=resolved.n_agents,
                 # the run's router: a flood on one key is cut per link (docs/admission.md)
                 ingress_caps_hz=ingress_caps_hz(run_id, resolved.n_agents),
             ),
@@ -267,7 +266,8 @@ def agent(
                 tls=tls,
                 pins=pins,
                 role=agent_role(ids),
-                access=_access(tls, run=run_id, n_agents=resolved.n_agents, pins=pins),
+                run=run_id,
+                n_agents=resolved.n_agents,
             ),
             stop=stop,
             incarnation=incarnation,
@@ -312,7 +312,7 @@ def record(
         else None
     )
     try:
-        code = _record(resolved, out, run_id, connect, listen, (tls, pins), mode, stop, view)
+        code = _record(resolved, out, run_id, connect, listen, tls, pins, mode, stop, view)
     finally:
         if view is not None:
             view.close()
@@ -325,12 +325,12 @@ def _record(
     run_id: str,
     connect: list[str] | None,
     listen: list[str] | None,
-    credentials: tuple[Path | None, Path | None],
+    tls: Path | None,
+    pins: Path | None,
     mode: str,
     stop: StopFlag,
     view: LiveView | None,
 ) -> int:
-    """``credentials``: the ``--tls`` directory and the ``--pins`` file (either or none)."""
     from swarm.run.metadata import run_metadata
     from swarm.run.runtime import run_recorder
 
@@ -342,12 +342,11 @@ def _record(
             mode,
             connect,
             listen,
-            tls=credentials[0],
-            pins=credentials[1],
+            tls=tls,
+            pins=pins,
             role="recorder",
-            access=_access(
-                credentials[0], run=run_id, n_agents=resolved.n_agents, pins=credentials[1]
-            ),
+            run=run_id,
+            n_agents=resolved.n_agents,
         ),
         stop=stop,
         metadata=run_metadata(resolved, mode="distributed"),
@@ -379,7 +378,6 @@ def router(
         endpoints,
         tls=tls,
         role="router",
-        access=_access(tls, run="*", n_agents=None),
         connect_timeout_s=None,
     )
     exposed = [e for e in endpoints if not _is_loopback(e)]

@@ -55,7 +55,7 @@ from swarm.run.supervisor import (
 )
 from swarm.security import SECURE_BY_DEFAULT
 from swarm.security.certs import issue_run_set, role_files
-from swarm.security.pins import PINS, make_pins, read_pins, write_pins, zid_of
+from swarm.security.pins import PINS, Pin, make_pins, write_pins, zid_of
 from swarm.security.roles import agent_role
 from swarm.transport.bus import Bus
 from swarm.transport.zenoh_bus import ZenohBus, ZenohOptions
@@ -293,16 +293,17 @@ def _specs(
     out: Path,
     certs: Path | None = None,
     pins_dir: Path | None = None,
-) -> tuple[ProcessSpec, ProcessSpec, list[ProcessSpec], str]:
-    """The processes of a run; with ``certs`` each one's certificate is made there first
-    (a certificate per process: its common name is the process's role, the agents it holds
-    are the roster's); with ``pins_dir`` (an open run), each one's session id, in
-    ``pins_dir/pins.json``."""
+) -> tuple[ProcessSpec, ProcessSpec, list[ProcessSpec], str, dict[str, Pin] | None]:
+    """The processes of a run, its endpoint and its pins; with ``certs`` each one's
+    certificate is made there first (a certificate per process: its common name is the
+    process's role, the agents it holds are the roster's); with ``pins_dir`` (an open run),
+    each one's session id, written to ``pins_dir/pins.json`` and returned (else None)."""
     scheme = "tls" if certs is not None else "tcp"
     endpoint = f"{scheme}/{options.host}:{free_port(options.host)}"
     per = options.agents_per_process or default_agents_per_process(scenario.n_agents)
     groups = _groups(scenario, per, options.external_agents)
     tls: tuple[str, ...] = ()
+    pins: dict[str, Pin] | None = None
     if certs is not None:
         # An external agent's certificate too: its person starts it with the printed details.
         alone = [[agent] for agent in options.external_agents]
@@ -349,7 +350,7 @@ def _specs(
             "agent", config_path, run_id, endpoint, *id_args, "--time", options.time_mode, *tls
         )
         agents.append(ProcessSpec(role, tuple(argv), tuple(group)))
-    return world, recorder, agents, endpoint
+    return world, recorder, agents, endpoint, pins
 
 
 def _write_empty_recording(scenario: cfg.Scenario, out: Path, run_id: str, status: str) -> None:
@@ -400,10 +401,9 @@ def run_distributed(
     certs = work / "certs" if options.secure else None
     pins_dir = work if not options.secure and options.pin_sessions else None
     try:
-        world, recorder, agents, endpoint = _specs(
+        world, recorder, agents, endpoint, pins = _specs(
             scenario, options, config_path, run_id, out, certs, pins_dir
         )
-        pins = read_pins(pins_dir / PINS) if pins_dir is not None else None
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
